@@ -1,0 +1,220 @@
+"""The ``remanu`` command line: a thin face over the engine (INTERFACE.md fixes its names).
+
+Exit status: 0 done; 2 bad input or usage (one line on stderr, nothing written); 3 the plan was
+computed but is not safe to run (summary.json written with the reasons, no controller file).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from .engine.errors import RemanuError
+
+
+def _print_json(obj) -> None:
+    json.dump(obj, sys.stdout, indent=2)
+    sys.stdout.write("\n")
+
+
+# --- pipeline ------------------------------------------------------------------------------------
+def _cmd_demo(args) -> int:
+    from .engine import job
+
+    return job.run_demo(Path(args.out), report=print).exit_status
+
+
+def _cmd_run(args) -> int:
+    from .engine import job
+
+    spec = job.JobSpec.from_toml(Path(args.job))
+    if args.out:
+        spec = spec.with_out(Path(args.out))
+    return job.run_job(spec, report=print).exit_status
+
+
+def _cmd_inspect(args) -> int:
+    from .engine import job
+
+    spec = job.JobSpec.from_options(scan=Path(args.scan), nominal=args.nominal,
+                                    threshold_mm=args.threshold, units=args.units)
+    inspection = job.inspect(spec)
+    if args.json:
+        _print_json(inspection.to_json())
+    else:
+        for line in inspection.summary_lines():
+            print(line)
+    return 0
+
+
+def _cmd_plan(args) -> int:
+    from .engine import job
+
+    spec = job.JobSpec.from_options(
+        scan=Path(args.scan), nominal=args.nominal, threshold_mm=args.threshold, units=args.units,
+        process=args.process, robot=args.robot, tool=args.tool, base=args.base,
+        calibration=args.calibration, out=Path(args.out), name=args.name)
+    return job.run_job(spec, report=print).exit_status
+
+
+# --- calibration ---------------------------------------------------------------------------------
+def _cmd_calibrate_tcp(args) -> int:
+    from .engine import calibration
+    from .engine.frames import parse_kuka_frame
+
+    poses = calibration.read_poses_csv(Path(args.poses))
+    plane_pose = parse_kuka_frame(args.plane_pose, "--plane-pose") if args.plane_pose else None
+    normal = _parse_vector(args.plane_normal, "--plane-normal") if args.plane_normal else None
+    result = calibration.calibrate_tcp(poses, plane_pose=plane_pose, plane_normal=normal)
+    if args.json:
+        _print_json(result.to_json())
+    else:
+        for line in result.summary_lines(tool_number=args.tool_number):
+            print(line)
+    return 0
+
+
+def _cmd_calibrate_frame(args) -> int:
+    from .engine import calibration
+
+    scanner = calibration.read_markers_csv(Path(args.scanner))
+    robot = calibration.read_markers_csv(Path(args.robot))
+    target = _parse_vector(args.target, "--target") if args.target else None
+    result = calibration.calibrate_frame(scanner, robot, target=target)
+    if args.json:
+        _print_json(result.to_json())
+    else:
+        for line in result.summary_lines(base_number=args.base_number):
+            print(line)
+    return 0
+
+
+def _cmd_markers(args) -> int:
+    from .engine import calibration
+
+    markers = calibration.find_markers_in_file(Path(args.scan), diameter_mm=args.diameter,
+                                               units=args.units)
+    if args.json:
+        _print_json(calibration.markers_to_json(markers))
+    else:
+        for line in calibration.markers_summary_lines(markers):
+            print(line)
+    return 0
+
+
+# --- controller files ----------------------------------------------------------------------------
+def _cmd_krl_check(args) -> int:
+    from .engine.post import krl_check
+
+    report = krl_check.check_file(Path(args.src))
+    for line in report.lines():
+        print(line)
+    return 0 if report.ok else 2
+
+
+def _parse_vector(text: str, what: str):
+    try:
+        v = [float(p) for p in text.split(",")]
+    except ValueError:
+        v = []
+    if len(v) != 3:
+        raise RemanuError(f"{what}: expected X,Y,Z (three numbers), got {text!r}")
+    return v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="remanu", description="Robotic weld repair: scan, defects, "
+                                "layers, beads, robot simulation and KUKA KRL.")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+
+    def scan_options(sp):
+        sp.add_argument("--nominal", default="plane", metavar="KIND",
+                        help="nominal surface: plane (default), auto, cylinder, ...")
+        sp.add_argument("--threshold", type=float, default=None, metavar="MM",
+                        help="deviation below the nominal that counts as a defect (default from the process)")
+        sp.add_argument("--units", choices=["mm", "m", "in"], default=None,
+                        help="units of the scan file (default: mm, or detected from its extent)")
+
+    sp = sub.add_parser("demo", help="the paper's plate with two grooves, planned end to end")
+    sp.add_argument("--out", default="remanu-demo", metavar="DIR")
+    sp.set_defaults(func=_cmd_demo)
+
+    sp = sub.add_parser("run", help="the whole pipeline from a job file")
+    sp.add_argument("job", metavar="JOB.toml")
+    sp.add_argument("--out", default=None, metavar="DIR")
+    sp.set_defaults(func=_cmd_run)
+
+    sp = sub.add_parser("inspect", help="nominal fit and defects of one scan")
+    sp.add_argument("scan", metavar="SCAN")
+    scan_options(sp)
+    sp.add_argument("--json", action="store_true", help="print JSON (INTERFACE.md)")
+    sp.set_defaults(func=_cmd_inspect)
+
+    sp = sub.add_parser("plan", help="defects -> layers -> beads -> simulation -> controller files")
+    sp.add_argument("scan", metavar="SCAN")
+    scan_options(sp)
+    sp.add_argument("--process", default="paw-a3", metavar="PRESET|FILE")
+    sp.add_argument("--robot", default="kr5_arc", metavar="MODEL|FILE")
+    sp.add_argument("--tool", default=None, metavar="X,Y,Z,A,B,C", help="TCP in the flange frame")
+    sp.add_argument("--base", default=None, metavar="X,Y,Z,A,B,C",
+                    help="scan frame in robot base coordinates (KUKA BASE); default: the part is "
+                         "assumed at the robot's standard work position")
+    sp.add_argument("--calibration", default=None, metavar="FILE",
+                    help="calibration record (JSON) with tool and/or base")
+    sp.add_argument("--name", default="REPAIR", help="program name (KRL DEF name)")
+    sp.add_argument("--out", default="remanu-out", metavar="DIR")
+    sp.set_defaults(func=_cmd_plan)
+
+    cal = sub.add_parser("calibrate", help="cell calibration: torch TCP and scanner-to-robot frame")
+    calsub = cal.add_subparsers(dest="what", metavar="WHAT")
+    calsub.required = True
+    sp = calsub.add_parser("tcp", help="torch TCP from >= 3 flange poses touching one fixed tip")
+    sp.add_argument("poses", metavar="POSES.csv")
+    sp.add_argument("--plane-pose", default=None, metavar="X,Y,Z,A,B,C",
+                    help="flange pose with the torch perpendicular to the reference plane")
+    sp.add_argument("--plane-normal", default=None, metavar="NX,NY,NZ",
+                    help="reference plane normal in base coordinates (default 0,0,1)")
+    sp.add_argument("--tool-number", type=int, default=1, metavar="N")
+    sp.add_argument("--json", action="store_true")
+    sp.set_defaults(func=_cmd_calibrate_tcp)
+    sp = calsub.add_parser("frame", help="scanner-to-robot-base transform from shared markers")
+    sp.add_argument("--scanner", required=True, metavar="S.csv")
+    sp.add_argument("--robot", required=True, metavar="R.csv")
+    sp.add_argument("--target", default=None, metavar="X,Y,Z",
+                    help="point (scanner frame) where the expected error is reported, e.g. the defect")
+    sp.add_argument("--base-number", type=int, default=1, metavar="N")
+    sp.add_argument("--json", action="store_true")
+    sp.set_defaults(func=_cmd_calibrate_frame)
+
+    sp = sub.add_parser("markers", help="centres of spherical / reference markers in a scan")
+    sp.add_argument("scan", metavar="SCAN")
+    sp.add_argument("--diameter", type=float, required=True, metavar="MM")
+    sp.add_argument("--units", choices=["mm", "m", "in"], default=None)
+    sp.add_argument("--json", action="store_true")
+    sp.set_defaults(func=_cmd_markers)
+
+    krl = sub.add_parser("krl", help="KUKA KRL tools")
+    krlsub = krl.add_subparsers(dest="what", metavar="WHAT")
+    krlsub.required = True
+    sp = krlsub.add_parser("check", help="validate a KRL program (.src with its .dat beside it)")
+    sp.add_argument("src", metavar="FILE.src")
+    sp.set_defaults(func=_cmd_krl_check)
+    return p
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except RemanuError as exc:
+        print(f"remanu: {exc}", file=sys.stderr)
+        return exc.exit_status
+    except KeyboardInterrupt:
+        print("remanu: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,31 @@
+"""Errors a user can act on. The faces turn them into one line (CLI: stderr, exit status)."""
+
+
+class RemanuError(Exception):
+    """Bad input or usage: the message names the file (or option) and the problem. Exit 2."""
+
+    exit_status = 2
+
+
+class InputFileError(RemanuError):
+    """A file that cannot be read as what it claims to be."""
+
+    def __init__(self, path, problem):
+        self.path = str(path)
+        self.problem = problem
+        super().__init__(f"{path}: {problem}")
+
+
+class DegenerateInputError(RemanuError):
+    """Input that is well formed but cannot determine the answer (too few points, collinear markers)."""
+
+
+class UnsafePlanError(RemanuError):
+    """The plan was computed but is not safe to run (unreachable, joint limit, collision, underfill). Exit 3."""
+
+    exit_status = 3
+
+    def __init__(self, problems):
+        self.problems = list(problems)
+        super().__init__("plan is not safe to run: " + "; ".join(self.problems[:5])
+                         + (f" (+{len(self.problems) - 5} more)" if len(self.problems) > 5 else ""))
