@@ -25,7 +25,7 @@ from scipy.spatial.transform import Rotation
 
 from .errors import DegenerateInputError, InputFileError, RemanuError
 from .frames import Frame
-from .markers import (Marker, find_markers, find_markers_in_file, fit_sphere,  # noqa: F401 (API)
+from .markers import (BallCriteria, Marker, find_markers, find_markers_in_file, fit_sphere,  # noqa: F401
                       markers_summary_lines, markers_to_json)
 
 #: R_0T of the paper's orientation step: the torch perpendicular to a plane parallel to base XY,
@@ -228,9 +228,6 @@ def pivot_conditioning(rotations: np.ndarray) -> PivotConditioning:
 
 
 def _refuse_degenerate_pivot(conditioning: PivotConditioning, n: int, min_tilt_deg: float) -> None:
-    if n < 3:
-        raise DegenerateInputError(f"TCP calibration needs at least 3 flange poses touching the "
-                                   f"fixed tip, got {n}")
     tilt = conditioning.tilt_deg
     if tilt[-1] < min_tilt_deg:
         raise DegenerateInputError(
@@ -528,7 +525,7 @@ def expected_tre(fiducials: np.ndarray, targets, fle_mm: float) -> np.ndarray | 
         return np.sum(local ** 2, axis=-1, keepdims=True) - local ** 2
 
     f2 = squared_axis_distances(fiducials).mean(axis=0)
-    with np.errstate(divide="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore"):
         ratio = squared_axis_distances(targets) / f2
     tre = fle_mm * np.sqrt((1.0 + ratio.sum(axis=-1) / 3.0) / len(fiducials))
     return float(tre) if tre.ndim == 0 else tre
@@ -696,7 +693,7 @@ def calibrate_frame(scanner_markers, robot_markers, target=None, *, fle_mm: floa
     m = int(inliers.sum())
     fle_given = fle_mm is not None
     if not fle_given:
-        fle_mm = fle_from_fre(_rms(residuals[inliers]), m) if m > 3 else float(_rms(residuals[inliers]))
+        fle_mm = fle_from_fre(_rms(residuals[inliers]), m)
         if m == 3:
             notes.append("with 3 markers the FLE is poorly estimated from the FRE: give it if known")
     tre_target = p[inliers].mean(axis=0) if target is None else np.asarray(target, float).reshape(3)

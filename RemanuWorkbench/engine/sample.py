@@ -100,7 +100,8 @@ class FlatPocket:
 
 def _distance_to_segment(xy, a, b):
     ab = b - a
-    t = np.clip(((xy - a) @ ab) / (ab @ ab), 0.0, 1.0)
+    length2 = float(ab @ ab)
+    t = np.clip(((xy - a) @ ab) / length2, 0.0, 1.0) if length2 > 0 else np.zeros(len(xy))
     return np.linalg.norm(xy - (a + np.outer(t, ab)), axis=1)
 
 
@@ -141,44 +142,50 @@ def paper_grooves() -> tuple:
 def make_sample(n_points: int = 1_000_000, noise_mm: float = 0.03, outlier_fraction: float = 0.003,
                 seed: int = 20141, plate_in_base: Frame | None = None) -> SampleCase:
     """Generate the sample deterministically (same ``seed``, same points)."""
-    rng = np.random.default_rng(seed)
     grooves = paper_grooves()
-    ball, pocket = grooves
-    lx, ly, _ = PLATE_SIZE_MM
-    margin = 0.5  # the scanner loses the last half millimetre at the plate's edges
+    plate_in_scanner = scanner_view()
+    points, n_out = scan_plate(grooves, PLATE_SIZE_MM[:2], n_points, noise_mm, outlier_fraction,
+                               np.random.default_rng(seed))
+    if plate_in_base is None:
+        plate_in_base = Frame.from_kuka(900.0, 0.0, 250.0, 0.0, 0.0, 0.0)
+    return SampleCase(points=plate_in_scanner.apply(points), grooves=grooves,
+                      plate_in_scanner=plate_in_scanner, plate_in_base=plate_in_base,
+                      noise_mm=noise_mm, outlier_count=n_out, truth=[g.truth() for g in grooves])
 
-    # Top face and groove floors: uneven density (overlapping passes), fewer points on slopes.
+
+def scan_plate(grooves, size_xy, n_points: int, noise_mm: float, outlier_fraction: float,
+               rng: np.random.Generator) -> tuple[np.ndarray, int]:
+    """What a handheld scanner records of a plate's top face with ``grooves`` (plate frame, mm):
+    uneven density from overlapping passes, fewer points on slopes, sparse points on vertical
+    pocket walls, Gaussian noise ``noise_mm`` on every coordinate and a fraction of outliers.
+    Returns the (n, 3) points and the number of outliers among them."""
+    lx, ly = size_xy
+    margin = 0.5  # the scanner loses the last half millimetre at the plate's edges
     n_candidates = int(n_points * 2.2)
     xy = rng.uniform([-lx / 2 + margin, -ly / 2 + margin], [lx / 2 - margin, ly / 2 - margin],
                      size=(n_candidates, 2))
     passes = 0.55 + 0.45 * np.sin(xy[:, 0] / 23.0 + 0.7) ** 2 + 0.35 * np.cos(xy[:, 1] / 17.0) ** 2
-    slope_cos = _ball_slope_cos(ball, xy)
+    slope_cos = np.ones(len(xy))
+    for g in grooves:
+        if isinstance(g, BallGroove):
+            slope_cos = np.minimum(slope_cos, _ball_slope_cos(g, xy))
     keep = rng.uniform(0, passes.max(), n_candidates) < passes * slope_cos ** 2
     xy = xy[keep]
-    depth = np.maximum(ball.depth_at(xy), pocket.depth_at(xy))
-    top = np.column_stack([xy, -depth])
-
+    depth = np.max([g.depth_at(xy) for g in grooves], axis=0) if grooves else np.zeros(len(xy))
+    parts = [np.column_stack([xy, -depth])]
     # Vertical pocket walls: seen at a grazing angle, so sparsely (about 1 point/mm²).
-    wall_area = _outline_length(pocket) * pocket.depth
-    n_wall = int(wall_area * 1.0)
-    outline = pocket.boundary(max(n_wall, 1))
-    walls = np.column_stack([outline, -rng.uniform(0, pocket.depth, len(outline))])
-
-    surface = np.vstack([top, walls])
+    for g in grooves:
+        if isinstance(g, FlatPocket):
+            outline = g.boundary(max(1, int(_outline_length(g) * g.depth)))
+            parts.append(np.column_stack([outline, -rng.uniform(0, g.depth, len(outline))]))
+    surface = np.vstack(parts)
     if len(surface) > n_points:
         surface = surface[rng.choice(len(surface), n_points, replace=False)]
     surface = surface + rng.normal(0.0, noise_mm, surface.shape)
     n_out = int(round(outlier_fraction * len(surface)))
     outliers = rng.uniform([-lx / 2, -ly / 2, -10.0], [lx / 2, ly / 2, 10.0], size=(n_out, 3))
-    plate_points = np.vstack([surface, outliers])
-    plate_points = plate_points[rng.permutation(len(plate_points))]
-
-    plate_in_scanner = scanner_view()
-    if plate_in_base is None:
-        plate_in_base = Frame.from_kuka(850.0, 0.0, 150.0, 0.0, 0.0, 0.0)
-    return SampleCase(points=plate_in_scanner.apply(plate_points), grooves=grooves,
-                      plate_in_scanner=plate_in_scanner, plate_in_base=plate_in_base,
-                      noise_mm=noise_mm, outlier_count=n_out, truth=[g.truth() for g in grooves])
+    points = np.vstack([surface, outliers])
+    return points[rng.permutation(len(points))], n_out
 
 
 def scanner_view() -> Frame:

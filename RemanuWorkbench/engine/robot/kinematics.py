@@ -18,6 +18,7 @@ import itertools
 from functools import lru_cache
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from ..frames import Frame
 from ..program import Configuration
@@ -39,27 +40,17 @@ def wrap_deg(angles_deg) -> np.ndarray:
 
 
 def _rotations_about(axis: np.ndarray, angles_rad: np.ndarray) -> np.ndarray:
-    """(n, 4, 4) rotations by ``angles_rad`` (n,) about the unit ``axis`` (3,) (Rodrigues)."""
-    k = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
-    s, c = np.sin(angles_rad)[:, None, None], np.cos(angles_rad)[:, None, None]
+    """(n, 4, 4) rotations by ``angles_rad`` (n,) about the unit ``axis`` (3,)."""
     m = np.zeros((len(angles_rad), 4, 4))
-    m[:, :3, :3] = np.eye(3) + s * k + (1.0 - c) * (k @ k)
+    m[:, :3, :3] = Rotation.from_rotvec(angles_rad[:, None] * axis).as_matrix()
     m[:, 3, 3] = 1.0
     return m
 
 
-def _rz(angles_rad: np.ndarray) -> np.ndarray:
-    """(..., 3, 3) rotations about Z."""
-    s, c = np.sin(angles_rad), np.cos(angles_rad)
-    z, o = np.zeros_like(s), np.ones_like(s)
-    return np.stack([np.stack([c, -s, z], -1), np.stack([s, c, z], -1), np.stack([z, z, o], -1)], -2)
-
-
-def _ry(angles_rad: np.ndarray) -> np.ndarray:
-    """(..., 3, 3) rotations about Y."""
-    s, c = np.sin(angles_rad), np.cos(angles_rad)
-    z, o = np.zeros_like(s), np.ones_like(s)
-    return np.stack([np.stack([c, z, s], -1), np.stack([z, o, z], -1), np.stack([-s, z, c], -1)], -2)
+def _elementary(axis: str, angles_rad: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) rotations about the coordinate axis "x", "y" or "z"."""
+    a = np.asarray(angles_rad, float)
+    return Rotation.from_euler(axis, a.ravel()).as_matrix().reshape(*a.shape, 3, 3)
 
 
 def pose_errors(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -160,7 +151,7 @@ def _opw_solutions(model: RobotModel, flange: np.ndarray) -> np.ndarray:
     theta3 = np.stack([elbow_front - phi, -elbow_front - phi, elbow_back - phi, -elbow_back - phi], -1)
 
     # wrist: R36 = (Rz(theta1) Ry(theta2 + theta3))^T R06 = Rz(theta4) Ry(theta5) Rz(theta6)
-    r03 = _rz(theta1) @ _ry(theta2 + theta3)                          # (n, 4, 3, 3)
+    r03 = _elementary("z", theta1) @ _elementary("y", theta2 + theta3)                          # (n, 4, 3, 3)
     r36 = np.swapaxes(r03, -1, -2) @ rotation[:, None]
     sin5 = np.hypot(r36[..., 0, 2], r36[..., 1, 2])
     theta4 = np.where(sin5 > _WRIST_SINGULAR_SIN, np.arctan2(r36[..., 1, 2], r36[..., 0, 2]), 0.0)
@@ -168,7 +159,7 @@ def _opw_solutions(model: RobotModel, flange: np.ndarray) -> np.ndarray:
     theta4 = np.concatenate([theta4, theta4 + np.pi], -1)              # (n, 8): wrist not flipped, flipped
     theta5 = np.concatenate([theta5, -theta5], -1)
     r36 = np.concatenate([r36, r36], 1)
-    rest = np.swapaxes(_rz(theta4) @ _ry(theta5), -1, -2) @ r36       # = Rz(theta6)
+    rest = np.swapaxes(_elementary("z", theta4) @ _elementary("y", theta5), -1, -2) @ r36       # = Rz(theta6)
     theta6 = np.arctan2(rest[..., 1, 0], rest[..., 0, 0])
 
     theta = np.stack([np.concatenate([theta1, theta1], -1), np.concatenate([theta2, theta2], -1),
@@ -194,8 +185,8 @@ def inverse_many(model: RobotModel, flange_poses, tol_mm: float = 1e-6,
 
 
 def turn_variants(model: RobotModel, axes_deg) -> list[np.ndarray]:
-    """The solution itself and every copy with joints shifted by multiples of 360 deg that is
-    within the joint limits (for the KR5 arc: A4 and A6, whose ranges exceed one turn)."""
+    """The solution itself, then every copy with axes shifted by multiples of 360 deg that lies
+    within all joint limits (for the KR5 arc: A4 and A6, whose ranges exceed one turn)."""
     q = np.asarray(axes_deg, float)
     shifts = np.arange(-2, 3) * 360.0
     choices = []
@@ -203,7 +194,8 @@ def turn_variants(model: RobotModel, axes_deg) -> list[np.ndarray]:
         others = q[j] + shifts[shifts != 0]
         inside = others[(others >= model.lower_deg[j]) & (others <= model.upper_deg[j])]
         choices.append([q[j], *inside])
-    return [np.array(c) for c in itertools.product(*choices)]
+    copies = [np.array(c) for c in itertools.product(*choices)]
+    return [q] + [c for c in copies[1:] if joint_margin_deg(model, c) >= 0]
 
 
 def inverse(model: RobotModel, flange: Frame, turns: bool = True) -> list[np.ndarray]:

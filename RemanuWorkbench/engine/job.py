@@ -1,0 +1,408 @@
+"""RepairJob: the whole pipeline as one call over a job description.
+
+scan file -> cloud (clean) -> nominal -> deviation map and defects -> layers -> beads ->
+deposition prediction -> robot program (tool, base) -> simulation -> controller files.
+
+Every face (CLI, freecadcmd, the FreeCAD GUI) calls :func:`inspect` and :func:`plan` (or
+:func:`run_job`) and gets the same numbers. Nothing is written before the plan is complete; the
+controller files only for a plan that passed simulation and the prediction (no underfill).
+"""
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import time
+import tomllib
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from . import beads as beads_mod
+from . import cloud as cloud_mod
+from . import defect as defect_mod
+from . import layers as layers_mod
+from . import nominal as nominal_mod
+from . import toolpath
+from .errors import InputFileError, RemanuError
+from .frames import Frame, parse_kuka_frame
+from .process import Process, load_process
+from .program import RobotProgram, WeldIO
+
+
+@dataclass(frozen=True)
+class JobSpec:
+    """What to do: the scan, the nominal, the process, the robot cell and where to write."""
+
+    scan: Path
+    nominal: str = "plane"
+    threshold_mm: float | None = None
+    units: str | None = None
+    process: str = "paw-a3"
+    robot: str = "kr5_arc"
+    tool: Frame | None = None
+    base: Frame | None = None
+    out: Path = Path("remanu-out")
+    name: str = "REPAIR"
+
+    @classmethod
+    def from_options(cls, scan, nominal="plane", threshold_mm=None, units=None, process="paw-a3",
+                     robot="kr5_arc", tool=None, base=None, calibration=None, out=Path("remanu-out"),
+                     name="REPAIR") -> "JobSpec":
+        """From command-line style options: tool/base as "X,Y,Z,A,B,C" text, a calibration record."""
+        tool_frame = parse_kuka_frame(tool, "--tool") if isinstance(tool, str) else tool
+        base_frame = parse_kuka_frame(base, "--base") if isinstance(base, str) else base
+        if calibration:
+            from .calibration import read_calibration_record
+
+            cal_tool, cal_base = read_calibration_record(Path(calibration))
+            tool_frame = tool_frame or cal_tool
+            base_frame = base_frame or cal_base
+        return cls(scan=Path(scan), nominal=nominal or "plane", threshold_mm=threshold_mm,
+                   units=units, process=process, robot=robot, tool=tool_frame, base=base_frame,
+                   out=Path(out), name=name)
+
+    @classmethod
+    def from_toml(cls, path: Path) -> "JobSpec":
+        """A job file: keys named like the ``plan`` options (scan, nominal, threshold, units,
+        process, robot, tool, base, calibration, out, name); relative paths are taken from the
+        job file's folder."""
+        try:
+            data = tomllib.loads(Path(path).read_text())
+        except FileNotFoundError:
+            raise InputFileError(path, "no such job file") from None
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+            raise InputFileError(path, f"not a TOML job file: {exc}") from None
+        known = {"scan", "nominal", "threshold", "units", "process", "robot", "tool", "base",
+                 "calibration", "out", "name"}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise InputFileError(path, f"unknown key(s) {', '.join(unknown)} (known: {', '.join(sorted(known))})")
+        if "scan" not in data:
+            raise InputFileError(path, "the job names no scan (scan = \"part.ply\")")
+        here = Path(path).resolve().parent
+
+        def rel(p):
+            return p if p is None or Path(p).is_absolute() else str(here / p)
+
+        process = data.get("process", "paw-a3")
+        if str(process).endswith(".json"):
+            process = rel(process)
+        return cls.from_options(scan=rel(data["scan"]), nominal=data.get("nominal", "plane"),
+                                threshold_mm=data.get("threshold"), units=data.get("units"),
+                                process=process, robot=data.get("robot", "kr5_arc"),
+                                tool=data.get("tool"), base=data.get("base"),
+                                calibration=rel(data.get("calibration")),
+                                out=rel(data.get("out", "remanu-out")), name=data.get("name", "REPAIR"))
+
+    def with_out(self, out: Path) -> "JobSpec":
+        return replace(self, out=Path(out))
+
+
+# --- results ---------------------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class Inspection:
+    """Nominal fit and defects of one scan (coordinates in the scan's own frame)."""
+
+    source: str
+    cloud: cloud_mod.Cloud
+    nominal: nominal_mod.PlaneNominal
+    deviation: defect_mod.DeviationMap
+    defects: list
+    points_read: int
+    timings: dict = field(default_factory=dict)
+
+    def to_json(self) -> dict:
+        return {"points": int(self.points_read), "nominal": self.nominal.to_json(),
+                "defects": [d.to_json() for d in self.defects]}
+
+    def summary_lines(self) -> list[str]:
+        n = self.nominal
+        lines = [f"{self.source}: {self.points_read} points, {len(self.cloud)} after clean-up",
+                 f"nominal {n.kind}: rms {n.rms_mm:.4f} mm, normal {np.round(n.normal, 5).tolist()}",
+                 f"{len(self.defects)} defect(s)"]
+        for d in self.defects:
+            lines.append(f"  defect {d.id}: volume {d.volume_mm3:.1f} mm3, max depth {d.max_depth_mm:.3f} mm, "
+                         f"area {d.area_mm2:.1f} mm2, centroid {np.round(d.centroid, 2).tolist()}")
+        return lines
+
+
+@dataclass(frozen=True, eq=False)
+class DefectPlan:
+    defect: object
+    layers: list
+    beads: list
+    prediction: object
+
+
+@dataclass(frozen=True, eq=False)
+class Plan:
+    """Everything the pipeline computed; ``safe`` tells whether controller files may be written."""
+
+    spec: JobSpec
+    inspection: Inspection
+    process: Process
+    defect_plans: list
+    program: RobotProgram
+    simulation: object
+    placement: str
+    problems: list
+    timings: dict
+
+    @property
+    def safe(self) -> bool:
+        return not self.problems
+
+    def totals(self) -> dict:
+        beads = [b for dp in self.defect_plans for b in dp.beads]
+        path = sum(b.length_mm for b in beads)
+        arc_time = path / self.process.travel_speed_mm_s
+        return {"layers": sum(len(dp.layers) for dp in self.defect_plans), "beads": len(beads),
+                "path_length_mm": round(path, 2), "arc_time_s": round(arc_time, 1),
+                "cycle_time_s": round(float(getattr(self.simulation, "cycle_time_s", arc_time)), 1),
+                "deposit_volume_mm3": round(path * self.process.bead_area_mm2, 1),
+                "defect_volume_mm3": round(sum(dp.defect.volume_mm3 for dp in self.defect_plans), 1)}
+
+    def prediction_json(self) -> dict:
+        preds = [dp.prediction for dp in self.defect_plans]
+        if not preds:
+            return {"flatness_mm": 0.0, "min_overbuild_mm": 0.0, "underfill_area_mm2": 0.0, "per_defect": []}
+        per = [{"defect": dp.defect.id, "flatness_mm": round(p.flatness_mm, 4),
+                "min_overbuild_mm": round(p.min_overbuild_mm, 4), "max_overbuild_mm": round(p.max_overbuild_mm, 4),
+                "underfill_area_mm2": round(p.underfill_area_mm2, 3),
+                "deposited_volume_mm3": round(p.deposited_mm3, 1), "missing_volume_mm3": round(p.missing_mm3, 1)}
+               for dp, p in zip(self.defect_plans, preds)]
+        return {"flatness_mm": max(x["flatness_mm"] for x in per),
+                "min_overbuild_mm": min(x["min_overbuild_mm"] for x in per),
+                "underfill_area_mm2": round(sum(x["underfill_area_mm2"] for x in per), 3),
+                "per_defect": per}
+
+    def summary(self, files: list[str]) -> dict:
+        s = self.inspection.to_json()
+        s["layers"] = [{"index": L.index, "defect": L.defect, "height_mm": round(L.height_mm, 4),
+                        "base_mm": round(L.base_mm, 4),
+                        "beads": [{"length_mm": round(b.length_mm, 3),
+                                   "start": [round(float(x), 4) for x in self._to_scan(b.start)],
+                                   "end": [round(float(x), 4) for x in self._to_scan(b.end)]}
+                                  for b in dp.beads if b.layer == L.index]}
+                       for dp in self.defect_plans for L in dp.layers]
+        s["totals"] = self.totals()
+        s["prediction"] = self.prediction_json()
+        robot = self.simulation.to_json() if self.simulation is not None else {}
+        robot.update({"tool": self.program.tool.to_dict(), "base": self.program.base.to_dict(),
+                      "placement": self.placement})
+        robot.setdefault("collisions", [])
+        s["robot"] = robot
+        s["process"] = self.process.name
+        s["safe"] = self.safe
+        s["problems"] = list(self.problems)
+        s["timings_s"] = {k: round(v, 3) for k, v in self.timings.items()}
+        s["files"] = files
+        return s
+
+    def _to_scan(self, part_point):
+        return self.inspection.nominal.part_frame.apply(part_point)
+
+
+# --- stages ----------------------------------------------------------------------------------------
+def inspect(spec: JobSpec, process: Process | None = None, timings: dict | None = None) -> Inspection:
+    """Read, clean, fit the nominal and find the defects of ``spec.scan``."""
+    process = process or load_process(spec.process)
+    timings = {} if timings is None else timings
+    with _timer(timings, "read"):
+        scan = cloud_mod.read_cloud(spec.scan, units=spec.units)
+    with _timer(timings, "clean"):
+        cleaned = cloud_mod.remove_statistical_outliers(scan)
+    with _timer(timings, "nominal"):
+        nominal = nominal_mod.fit_nominal(cleaned.points, spec.nominal, source=str(spec.scan),
+                                          normals=cleaned.normals)
+    with _timer(timings, "defects"):
+        dmap = defect_mod.deviation_map(cleaned.points, nominal, cell_mm=process.map_cell_mm)
+        threshold = process.defect_threshold_mm if spec.threshold_mm is None else spec.threshold_mm
+        if threshold <= 0:
+            raise RemanuError(f"--threshold must be positive, got {threshold}")
+        defects = defect_mod.find_defects(dmap, threshold_mm=threshold,
+                                          min_area_mm2=process.min_defect_area_mm2)
+    return Inspection(source=str(spec.scan), cloud=cleaned, nominal=nominal, deviation=dmap,
+                      defects=defects, points_read=len(scan), timings=timings)
+
+
+def plan(spec: JobSpec, report: Callable[[str], None] = lambda s: None) -> Plan:
+    """The whole pipeline in memory; nothing is written."""
+    from .robot.model import load_robot
+    from .robot.simulate import simulate
+
+    timings: dict = {}
+    process = load_process(spec.process)
+    robot = load_robot(spec.robot)
+    inspection = inspect(spec, process, timings)
+    for line in inspection.summary_lines():
+        report(line)
+    with _timer(timings, "layers_beads"):
+        defect_plans = []
+        next_layer = 1
+        for d in inspection.defects:
+            layers = layers_mod.slice_defect(inspection.deviation, d, process.layer_height_mm,
+                                             process.overbuild_mm, first_index=next_layer)
+            next_layer += len(layers)
+            defect_plans.append((d, layers, toolpath.plan_beads(layers, process)))
+    with _timer(timings, "prediction"):
+        defect_plans = [DefectPlan(d, ls, bs, beads_mod.predict_deposition(inspection.deviation, d, bs, process))
+                        for d, ls, bs in defect_plans]
+    # Frames: with a base (scanner -> robot base) the program's points are in scanner coordinates;
+    # without one they are in the part frame, placed at the robot's work position.
+    part_frame = inspection.nominal.part_frame
+    if spec.base is not None:
+        base, part_to_program, placement = spec.base, part_frame, "calibrated base frame (scanner to robot)"
+    else:
+        base, part_to_program = robot.work_position, Frame.identity()
+        placement = "assumed: part frame at the robot's work position (no --base given)"
+    tool = spec.tool or robot.default_tool
+    passes = [p for dp in defect_plans for p in toolpath.weld_passes(dp.beads, part_to_program, process)]
+    program = RobotProgram(
+        name=spec.name, tool=tool, base=base, passes=tuple(passes),
+        home_axes_deg=tuple(float(a) for a in robot.home_axes_deg),
+        air_speed_mm_s=process.air_speed_mm_s, interpass_dwell_s=process.interpass_dwell_s,
+        weld_io=WeldIO(arc_on_delay_s=process.arc_on_delay_s, arc_off_delay_s=process.arc_off_delay_s),
+        comment=f"Remanu repair of {Path(spec.scan).name}, process {process.name}")
+    problems = []
+    simulation = None
+    with _timer(timings, "simulation"):
+        if passes:
+            simulation = simulate(robot, program)
+            program = simulation.program
+            problems += list(simulation.problems)
+            if not simulation.reachable and not simulation.problems:
+                problems.append("the robot cannot reach the path")
+    for dp in defect_plans:
+        if dp.prediction.underfill_area_mm2 > 0:
+            problems.append(f"defect {dp.defect.id}: predicted underfill {dp.prediction.underfill_area_mm2:.1f} mm2 "
+                            f"(surface {-dp.prediction.min_overbuild_mm:.2f} mm below nominal)")
+    return Plan(spec=spec, inspection=inspection, process=process, defect_plans=defect_plans,
+                program=program, simulation=simulation, placement=placement, problems=problems,
+                timings=timings)
+
+
+@dataclass(frozen=True)
+class JobOutcome:
+    exit_status: int
+    files: list
+    plan: Plan | None = None
+
+
+def run_job(spec: JobSpec, report: Callable[[str], None] = lambda s: None, extra_summary: dict | None = None,
+            write_document: bool = True) -> JobOutcome:
+    """Plan, then write summary.json, report.html, repair.FCStd and (only when safe) the KRL pair."""
+    the_plan = plan(spec, report)
+    return write_outputs(the_plan, report, extra_summary, write_document)
+
+
+def write_outputs(the_plan: Plan, report=lambda s: None, extra_summary=None, write_document=True) -> JobOutcome:
+    from . import report as report_mod
+    from .post import krl
+
+    out = Path(the_plan.spec.out)
+    out.mkdir(parents=True, exist_ok=True)
+    files = []
+    if the_plan.safe and the_plan.program.passes:
+        with _timer(the_plan.timings, "post"):
+            files += [p.name for p in krl.write_program(the_plan.program, out)]
+    elif not the_plan.program.passes:
+        report("no defect to repair: no robot program written")
+    with _timer(the_plan.timings, "report"):
+        files += report_mod.write_report(the_plan, out)
+    if write_document:
+        with _timer(the_plan.timings, "document"):
+            from ..cad import document
+
+            name = document.write_repair_document(the_plan, out / "repair.FCStd")
+            if name:
+                files.append(name)
+    files.append("summary.json")
+    summary = the_plan.summary(files)
+    if extra_summary:
+        summary.update(extra_summary)
+    write_json_atomic(out / "summary.json", summary)
+    for p in the_plan.problems:
+        report(f"problem: {p}")
+    report(f"wrote {', '.join(files)} to {out}")
+    status = 0 if the_plan.safe else 3
+    if not the_plan.safe:
+        report("the plan is not safe to run: no controller file written (exit 3)")
+    return JobOutcome(exit_status=status, files=files, plan=the_plan)
+
+
+def run_demo(out: Path, report: Callable[[str], None] = lambda s: None) -> JobOutcome:
+    """The bundled sample end to end: generate the plate and its scan, write the scan into ``out``,
+    plan it with the cell's true scanner-to-robot frame, and compare with the analytic truth."""
+    from . import sample
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    case = sample.make_sample()
+    scan_path = out / "sample_scan.ply"
+    cloud_mod.write_ply(scan_path, case.points)
+    report(f"sample: A3 plate 300 x 200 x 20 mm with 2 grooves, {len(case.points)} scan points -> {scan_path}")
+    spec = JobSpec(scan=scan_path, base=case.scanner_to_base, out=out, name="REPAIR")
+    the_plan = plan(spec, report)
+    truth = compare_with_truth(the_plan.inspection, case.truth_in_scanner())
+    for t in truth:
+        report(f"  groove {t['truth']['kind']}: volume error {t['volume_error_percent']:+.2f} %, "
+               f"depth error {t['max_depth_error_mm']:+.4f} mm")
+    return write_outputs(the_plan, report, {"sample": {"truth": truth, "scan": scan_path.name}})
+
+
+def compare_with_truth(inspection: Inspection, truth: list[dict]) -> list[dict]:
+    """Match each true groove to the nearest found defect (centroid to groove centre)."""
+    rows = []
+    for t in truth:
+        centre = np.array(t["centre_scanner"], float)
+        best = min(inspection.defects, key=lambda d: np.linalg.norm(d.centroid - centre), default=None)
+        row = {"truth": {k: (round(v, 4) if isinstance(v, float) else v) for k, v in t.items()
+                         if k not in ("centre_scanner", "centre_xy")}}
+        if best is not None:
+            row.update({"defect": best.id,
+                        "volume_error_percent": round(100 * (best.volume_mm3 / t["volume_mm3"] - 1), 3),
+                        "max_depth_error_mm": round(best.max_depth_mm - t["max_depth_mm"], 4),
+                        "area_error_percent": round(100 * (best.area_mm2 / t["area_mm2"] - 1), 3)})
+        rows.append(row)
+    return rows
+
+
+# --- helpers ---------------------------------------------------------------------------------------
+class _timer:
+    def __init__(self, timings: dict, stage: str):
+        self.timings, self.stage = timings, stage
+
+    def __enter__(self):
+        self.t0 = time.perf_counter()
+
+    def __exit__(self, *exc):
+        self.timings[self.stage] = self.timings.get(self.stage, 0.0) + time.perf_counter() - self.t0
+
+
+def write_json_atomic(path: Path, obj) -> None:
+    """Write JSON through a temporary file in the same folder, then rename (never half a file)."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as fh:
+            json.dump(obj, fh, indent=2, default=_json_default)
+            fh.write("\n")
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _json_default(o):
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")

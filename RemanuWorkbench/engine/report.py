@@ -1,0 +1,136 @@
+"""HTML report and its figures: a computed plan -> report.html and PNG figures in the output folder.
+
+Figures: the deviation map of the scan with the defects outlined; per defect, the bead paths of
+every layer and a cross-section of the scanned, nominal and predicted surfaces; the predicted
+deviation map. Pure matplotlib (Agg), no display needed.
+"""
+from __future__ import annotations
+
+import html
+from pathlib import Path
+
+import numpy as np
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def deviation_figure(the_plan, path: Path) -> None:
+    plt = _pyplot()
+    dmap = the_plan.inspection.deviation
+    extent = [dmap.u0, dmap.u0 + dmap.shape[1] * dmap.cell_mm, dmap.v0, dmap.v0 + dmap.shape[0] * dmap.cell_mm]
+    fig, ax = plt.subplots(figsize=(8, 5.5))
+    lim = max(0.5, float(np.nanmax(np.abs(dmap.deviation))) if np.isfinite(dmap.deviation).any() else 1.0)
+    im = ax.imshow(dmap.deviation, origin="lower", extent=extent, cmap="RdBu", vmin=-lim, vmax=lim)
+    fig.colorbar(im, ax=ax, label="deviation from nominal (mm)")
+    for d in the_plan.inspection.defects:
+        uv = dmap.cell_centres(d.rows[d.core], d.cols[d.core])
+        ax.annotate(f"defect {d.id}\n{d.volume_mm3:.0f} mm³, {d.max_depth_mm:.2f} mm",
+                    uv.mean(axis=0), ha="center", fontsize=8,
+                    bbox=dict(boxstyle="round", fc="white", alpha=0.8))
+    ax.set_xlabel("u (mm, part frame)")
+    ax.set_ylabel("v (mm, part frame)")
+    ax.set_title("Scan deviation map")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def defect_figure(dp, path: Path) -> None:
+    plt = _pyplot()
+    pred = dp.prediction
+    fig, axes = plt.subplots(1, 3, figsize=(16, 4.8))
+    ax = axes[0]
+    for L in dp.layers:
+        polys = getattr(L.region, "geoms", [L.region])
+        for poly in polys:
+            x, y = poly.exterior.xy
+            ax.plot(x, y, color="0.7", lw=0.6)
+    cmap = plt.get_cmap("viridis")
+    n_layers = max(1, len(dp.layers))
+    for b in dp.beads:
+        level = next(L.level for L in dp.layers if L.index == b.layer)
+        ax.annotate("", b.end[:2], b.start[:2],
+                    arrowprops=dict(arrowstyle="->", color=cmap(level / max(1, n_layers - 1)), lw=1.2))
+    ax.set_aspect("equal")
+    ax.autoscale()
+    ax.set_title(f"defect {dp.defect.id}: {len(dp.layers)} layers, {len(dp.beads)} beads")
+    ax.set_xlabel("u (mm)")
+    ax.set_ylabel("v (mm)")
+    # Cross-section through the deepest point, across the bead direction.
+    ax = axes[1]
+    i = np.unravel_index(np.argmin(np.where(pred.inside, pred.scanned, np.inf)), pred.scanned.shape)
+    along_u = dp.beads and abs(dp.beads[0].direction[0]) < 0.7
+    if along_u:
+        x, s, p = pred.u, pred.scanned[i[0], :], pred.predicted[i[0], :]
+    else:
+        x, s, p = pred.v, pred.scanned[:, i[1]], pred.predicted[:, i[1]]
+    ax.fill_between(x, s.min() - 1, s, color="0.8", label="scanned part")
+    ax.fill_between(x, s, p, where=p > s, color="tab:orange", alpha=0.6, label="predicted deposit")
+    ax.axhline(0.0, color="k", lw=0.8, ls="--", label="nominal")
+    ax.set_xlabel("u (mm)" if along_u else "v (mm)")
+    ax.set_ylabel("height (mm)")
+    ax.set_title("cross-section through the deepest point")
+    ax.legend(fontsize=8, loc="lower right")
+    ax = axes[2]
+    shown = np.where(pred.inside, pred.predicted, np.nan)
+    im = ax.imshow(shown, origin="lower", cmap="viridis",
+                   extent=[pred.u[0], pred.u[-1], pred.v[0], pred.v[-1]])
+    fig.colorbar(im, ax=ax, label="predicted height over nominal (mm)")
+    ax.set_title(f"predicted surface: flatness {pred.flatness_mm:.2f} mm, "
+                 f"underfill {pred.underfill_area_mm2:.1f} mm²")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def write_report(the_plan, out: Path) -> list[str]:
+    """Write report.html and its figures into ``out``; return the file names written."""
+    out = Path(out)
+    files = []
+    deviation_figure(the_plan, out / "deviation_map.png")
+    files.append("deviation_map.png")
+    for dp in the_plan.defect_plans:
+        name = f"defect_{dp.defect.id}.png"
+        defect_figure(dp, out / name)
+        files.append(name)
+    totals = the_plan.totals()
+    pred = the_plan.prediction_json()
+    esc = html.escape
+    rows = "".join(
+        f"<tr><td>{d.id}</td><td>{d.volume_mm3:.1f}</td><td>{d.area_mm2:.1f}</td><td>{d.max_depth_mm:.3f}</td>"
+        f"<td>{esc(str(np.round(d.centroid, 2).tolist()))}</td></tr>" for d in the_plan.inspection.defects)
+    problems = "".join(f"<li>{esc(p)}</li>" for p in the_plan.problems) or "<li>none</li>"
+    sim = the_plan.simulation.to_json() if the_plan.simulation is not None else {}
+    figures = "".join(f'<p><img src="{f}" style="max-width:100%"></p>' for f in files)
+    nominal = the_plan.inspection.nominal
+    status = "safe to run: KRL program written" if the_plan.safe else "NOT safe to run: no KRL program written"
+    text = f"""<!DOCTYPE html>
+<html><head><meta charset="utf-8"><title>Remanu repair report: {esc(Path(the_plan.spec.scan).name)}</title>
+<style>body{{font-family:sans-serif;max-width:1100px;margin:auto}} td,th{{padding:2px 10px;text-align:right}}
+table{{border-collapse:collapse}} tr:nth-child(even){{background:#eee}}</style></head><body>
+<h1>Repair report</h1>
+<p>Scan <code>{esc(str(the_plan.spec.scan))}</code>: {the_plan.inspection.points_read} points;
+process <b>{esc(the_plan.process.name)}</b>; robot <b>{esc(str(sim.get('model', '')))}</b>.</p>
+<p><b>{status}</b></p>
+<h2>Nominal</h2><p>{esc(nominal.kind)}, RMS {nominal.rms_mm:.4f} mm over {100 * nominal.inlier_fraction:.1f} % of the points.</p>
+<h2>Defects</h2><table><tr><th>id</th><th>volume mm³</th><th>area mm²</th><th>max depth mm</th><th>centroid (scan frame)</th></tr>{rows}</table>
+<h2>Plan</h2><p>{totals['layers']} layers, {totals['beads']} beads, path {totals['path_length_mm']:.0f} mm,
+arc time {totals['arc_time_s']:.0f} s, cycle time {totals['cycle_time_s']:.0f} s;
+deposit {totals['deposit_volume_mm3']:.0f} mm³ for {totals['defect_volume_mm3']:.0f} mm³ missing.</p>
+<h2>Prediction</h2><p>flatness {pred['flatness_mm']:.3f} mm, minimum overbuild {pred['min_overbuild_mm']:.3f} mm,
+underfill {pred['underfill_area_mm2']:.1f} mm².</p>
+<h2>Robot</h2><p>reachable: {sim.get('reachable')}, minimum joint margin {sim.get('min_joint_margin_deg', float('nan')):.1f}°;
+placement: {esc(the_plan.placement)}.</p>
+<h2>Problems</h2><ul>{problems}</ul>
+<h2>Figures</h2>{figures}
+</body></html>
+"""
+    (out / "report.html").write_text(text)
+    return ["report.html"] + files

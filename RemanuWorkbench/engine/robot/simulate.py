@@ -1,0 +1,396 @@
+"""Robot simulation of a repair program: one joint configuration per pass, reach, joint limits,
+joint speeds and cycle time.
+
+In: a :class:`~.model.RobotModel` and a :class:`~..program.RobotProgram` (TCP poses in the program
+base frame, tool in flange coordinates; robot-base TCP = ``program.base @ pose``, flange = that
+``@ program.tool.inverse()``). Out: a frozen :class:`Simulation` with the joint trajectory of every
+pass, the problems found (one human line each) and a new program whose passes carry their KUKA
+configurations.
+
+How a pass gets its configuration: every pose (approach, weld points, retract) is solved in all
+eight closed-form branches; a branch is followed along the pass continuously (no jump of 360 deg
+between neighbouring points) and each axis gets the turn (multiple of 360 deg) that keeps it
+inside its limits. One branch serves the whole pass, so Status S is the same at every point and
+the arm never flips mid-weld; Turn T follows the axes (it changes only where an axis passes
+through 0 deg, which a LIN move does without stopping). A branch is *valid* when every pose has a
+solution at least ``limits_margin_deg`` from every limit and no axis needs more than its maximum
+speed at the programmed travel speed; *comfortable* when it also keeps ``comfort_margin_deg``
+from the limits and |A5| >= ``wrist_singularity_deg``. Among comfortable branches the one nearest
+(in synchronous PTP time) to the previous pass's last configuration -- home for the first pass --
+wins, then the one with the larger margin. Welding leaves the rotation about the torch (tool Z)
+free: when no branch of the programmed poses is comfortable, all poses of the pass are rotated
+about tool Z in ``tool_z_step_deg`` steps and the best rotation is kept (written into the returned
+program). Collisions are not checked here.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ..errors import RemanuError
+from ..frames import Frame
+from ..program import Configuration, RobotProgram, WeldPass
+from .kinematics import inverse_many, joint_margins_deg, status_turn
+from .model import AXES, RobotModel
+
+_TURNS_DEG = np.arange(-2, 3) * 360.0       # turn offsets tried for every axis
+
+
+@dataclass(frozen=True, eq=False)
+class PassMotion:
+    """The robot motion of one pass. ``axes_deg`` is (n_poses, 6): approach, the weld points,
+    retract, in degrees, NaN where a pose has no solution in the chosen branch."""
+
+    layer: int
+    bead: int
+    label: str
+    axes_deg: np.ndarray
+    reachable: bool
+    status: int | None                # KUKA S of the pass (None when no pose has a solution)
+    turn: int | None                  # KUKA T at the approach pose (the PTP target)
+    tool_z_rotation_deg: float        # rotation about tool Z applied to every pose of the pass
+    min_joint_margin_deg: float       # over poses with a solution (NaN when none)
+    min_abs_a5_deg: float             # closeness to the wrist singularity (NaN when none)
+    max_joint_speed_ratio: float      # largest axis speed / its maximum over the pass
+    problems: tuple[str, ...]
+
+
+@dataclass(frozen=True, eq=False)
+class Simulation:
+    """Result of :func:`simulate`; times in s, angles in degrees."""
+
+    model: str
+    reachable: bool                   # every pass valid: reach, limits with margin, joint speeds
+    min_joint_margin_deg: float       # over all passes (inf for a program without passes)
+    limits_margin_deg: float
+    problems: tuple[str, ...]
+    passes: tuple[PassMotion, ...]
+    program: RobotProgram             # passes with configurations filled (and poses rotated)
+    cycle_time_s: float
+    arc_time_s: float
+    air_time_s: float
+    dwell_time_s: float
+    max_joint_speed_ratio: float
+
+    @property
+    def trajectories(self) -> tuple[np.ndarray, ...]:
+        """Joint trajectory (n_poses, 6) of every pass, degrees."""
+        return tuple(p.axes_deg for p in self.passes)
+
+    def to_json(self) -> dict:
+        """JSON-safe summary (non-finite numbers become null)."""
+        def number(v):
+            return round(float(v), 4) if v is not None and np.isfinite(v) else None
+
+        return {
+            "model": self.model,
+            "reachable": self.reachable,
+            "min_joint_margin_deg": number(self.min_joint_margin_deg),
+            "limits_margin_deg": number(self.limits_margin_deg),
+            "checks": ["reach", "joint limits", "joint speeds"],
+            "collisions": [],
+            "problems": list(self.problems),
+            "cycle_time_s": number(self.cycle_time_s),
+            "arc_time_s": number(self.arc_time_s),
+            "air_time_s": number(self.air_time_s),
+            "dwell_time_s": number(self.dwell_time_s),
+            "max_joint_speed_ratio": number(self.max_joint_speed_ratio),
+            "passes": [{
+                "layer": p.layer, "bead": p.bead, "label": p.label, "reachable": p.reachable,
+                "status": p.status, "turn": p.turn,
+                "tool_z_rotation_deg": number(p.tool_z_rotation_deg),
+                "min_joint_margin_deg": number(p.min_joint_margin_deg),
+                "min_abs_a5_deg": number(p.min_abs_a5_deg),
+                "max_joint_speed_ratio": number(p.max_joint_speed_ratio),
+                "poses": int(len(p.axes_deg)),
+            } for p in self.passes],
+        }
+
+
+# candidate trajectories of one pass -----------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class _Candidates:
+    """Every (tool Z rotation r, branch b) trajectory of one pass and its figures of merit."""
+
+    rotations_deg: np.ndarray     # (R,)
+    axes_deg: np.ndarray          # (R, 8, P, 6)
+    margins_deg: np.ndarray       # (R, 8, P, 6) distance of each axis to its nearer limit
+    speed_ratio: np.ndarray       # (R, 8, P-1, 6) axis speed / maximum on each segment
+    missing: np.ndarray           # (R, 8, P) pose has no solution in this branch
+    min_margin_deg: np.ndarray    # (R, 8)
+    min_abs_a5_deg: np.ndarray    # (R, 8)
+    transfer_s: np.ndarray        # (R, 8) PTP time from the previous configuration
+    valid: np.ndarray             # (R, 8)
+    comfort: np.ndarray           # (R, 8) min(margin / comfort margin, |A5| / singularity limit)
+    comfortable: np.ndarray       # (R, 8) valid and comfort >= 1
+
+    def best(self) -> tuple[int, int]:
+        """(r, b) of the preferred candidate (see the module docstring)."""
+        tier = np.where(self.comfortable, 0, np.where(self.valid, 1, 2)).ravel()
+        rotated = (self.rotations_deg != 0)[:, None].repeat(8, 1).ravel()
+        n_missing = self.missing.sum(-1).ravel()
+        n_bad = ((self.margins_deg.min(-1) < 0).sum(-1)
+                 + (self.speed_ratio.max(-1) > 1).sum(-1)).ravel()
+        margin = np.nan_to_num(self.min_margin_deg.ravel(), nan=-1e9)
+        transfer = np.nan_to_num(self.transfer_s.ravel(), nan=1e9)
+        # keys per tier, most significant first; np.lexsort wants them last-first
+        first = np.select([tier == 0, tier == 1], [rotated, -self.comfort.ravel()], n_missing)
+        second = np.select([tier == 0, tier == 1], [transfer, transfer], n_bad)
+        third = -margin
+        k = int(np.lexsort((third, second, first, tier))[0])
+        return divmod(k, 8)
+
+
+def _forward_fill(values: np.ndarray) -> np.ndarray:
+    """NaN entries along axis -2 replaced by the last value before them (leading NaN stay)."""
+    index = np.where(np.isnan(values), 0, np.arange(values.shape[-2])[:, None])
+    np.maximum.accumulate(index, axis=-2, out=index)
+    return np.take_along_axis(values, index, axis=-2)
+
+
+def _continuous(axes_deg: np.ndarray) -> np.ndarray:
+    """Trajectories (..., P, 6) with 360-deg jumps between neighbouring poses removed."""
+    steps = np.diff(_forward_fill(axes_deg), axis=-2)
+    turns = np.nan_to_num(np.round(steps / 360.0)) * 360.0
+    out = axes_deg.copy()
+    out[..., 1:, :] -= np.cumsum(turns, axis=-2)
+    return out
+
+
+def _ptp_time_s(model: RobotModel, start_deg, end_deg) -> np.ndarray:
+    """Synchronous PTP time (s) at full axis speed, no acceleration: max_j |dq_j| / v_max_j."""
+    return np.fmax.reduce(np.abs(np.asarray(end_deg) - start_deg) / model.max_joint_speed_deg_s, axis=-1)
+
+
+def _segments(weld_pass: WeldPass, air_speed_mm_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Length (mm) and TCP speed (mm/s) of the P-1 segments between the poses of a pass: air
+    speed into and out of the bead, weld speed along it."""
+    positions = np.array([f.translation for f in weld_pass.all_poses])
+    lengths = np.linalg.norm(np.diff(positions, axis=0), axis=1)
+    speeds = np.full(len(lengths), float(weld_pass.weld_speed_mm_s))
+    speeds[[0, -1]] = air_speed_mm_s
+    return lengths, speeds
+
+
+def _about_tool_z(angles_deg: np.ndarray) -> np.ndarray:
+    """(R, 4, 4) rotations about Z by ``angles_deg`` (R,)."""
+    m = np.tile(np.eye(4), (len(angles_deg), 1, 1))
+    m[:, :3, :3] = Rotation.from_euler("z", angles_deg, degrees=True).as_matrix()
+    return m
+
+
+def _candidates(model: RobotModel, program: RobotProgram, weld_pass: WeldPass,
+                rotations_deg: np.ndarray, previous_deg: np.ndarray, settings: dict) -> _Candidates:
+    poses = np.array([f.matrix for f in weld_pass.all_poses])                      # (P, 4, 4)
+    tcp = program.base.matrix @ poses[None] @ _about_tool_z(rotations_deg)[:, None]  # (R, P, 4, 4)
+    flange = tcp @ program.tool.inverse().matrix
+    n_rot, n_pose = len(rotations_deg), len(poses)
+    solved = inverse_many(model, flange.reshape(-1, 4, 4)).reshape(n_rot, n_pose, 8, 6)
+    axes = _continuous(np.moveaxis(solved, 2, 1))                                  # (R, 8, P, 6)
+
+    # per axis, the turn that keeps the whole pass inside the limits, then nearest the previous
+    shifted = axes[..., None] + _TURNS_DEG                                         # (R, 8, P, 6, K)
+    lower, upper = model.lower_deg[:, None], model.upper_deg[:, None]
+    turn_margin = np.fmin.reduce(np.minimum(shifted - lower, upper - shifted), axis=2)  # (R, 8, 6, K)
+    turn_margin = np.nan_to_num(turn_margin, nan=-1e9)
+    start = _forward_fill(axes[..., ::-1, :])[..., -1, :]                          # first solved pose
+    distance = np.nan_to_num(np.abs(start[..., None] + _TURNS_DEG - previous_deg[:, None]), nan=0.0)
+    tier = np.where(turn_margin >= settings["comfort_margin_deg"], 0,
+                    np.where(turn_margin >= settings["limits_margin_deg"], 1, 2))
+    score = tier * 1e9 + np.where(tier < 2, distance, -turn_margin)
+    axes = axes + np.take(_TURNS_DEG, np.argmin(score, axis=-1))[..., None, :]
+
+    missing = np.isnan(axes).any(-1)
+    margins = joint_margins_deg(model, axes)
+    lengths, speeds = _segments(weld_pass, program.air_speed_mm_s)
+    times = lengths / speeds
+    moving = times > 0                       # coincident poses have no travel speed to check
+    ratio = np.abs(np.diff(axes, axis=-2)) / np.where(moving, times, np.inf)[:, None]
+    ratio = np.nan_to_num(ratio / model.max_joint_speed_deg_s, nan=0.0)
+    min_margin = np.fmin.reduce(margins.min(-1), axis=-1)
+    min_a5 = np.fmin.reduce(np.abs(axes[..., 4]), axis=-1)
+    transfer = _ptp_time_s(model, previous_deg, start)
+    valid = (~missing.any(-1) & (np.nan_to_num(min_margin, nan=-1e9) >= settings["limits_margin_deg"])
+             & (ratio.max(axis=(-2, -1), initial=0.0) <= 1.0))
+    comfort = np.nan_to_num(np.minimum(min_margin / settings["comfort_margin_deg"],
+                                       min_a5 / settings["wrist_singularity_deg"]), nan=-1e9)
+    return _Candidates(rotations_deg, axes, margins, ratio, missing, min_margin, min_a5,
+                       transfer, valid, comfort, valid & (comfort >= 1.0))
+
+
+# problems -------------------------------------------------------------------------------------
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """(first, last) index of every run of True in a 1-D mask."""
+    edges = np.diff(np.concatenate([[0], mask.astype(int), [0]]))
+    return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1))
+
+
+def _span(first: int, last: int, n_points: int) -> str:
+    """Pose indices (0 = approach, 1..n = weld points, n+1 = retract) as words."""
+    names = ["approach"] if first == 0 else []
+    p0, p1 = max(first, 1) - 1, min(last, n_points) - 1
+    if p0 <= p1:
+        names.append(f"point {p0}" if p0 == p1 else f"points {p0}-{p1}")
+    if last == n_points + 1:
+        names.append("retract")
+    return ", ".join(names)
+
+
+def _pass_problems(model: RobotModel, weld_pass: WeldPass, cand: _Candidates, r: int, b: int,
+                   status: int | None, limits_margin_deg: float, air_speed_mm_s: float) -> list[str]:
+    where = f"layer {weld_pass.layer} bead {weld_pass.bead}"
+    n_points = len(weld_pass.points)
+    axes, margins = cand.axes_deg[r, b], cand.margins_deg[r, b]
+    speeds = _segments(weld_pass, air_speed_mm_s)[1]
+    lines = []
+    nowhere = cand.missing.all(axis=(0, 1))            # no branch at any rotation solves the pose
+    for first, last in _runs(cand.missing[r, b] & nowhere):
+        lines.append(f"{where} {_span(first, last, n_points)}: out of reach")
+    kept = f"S 'B{status:03b}'" if status is not None else "one configuration"
+    for first, last in _runs(cand.missing[r, b] & ~nowhere):
+        lines.append(f"{where} {_span(first, last, n_points)}: not reachable in {kept}, "
+                     f"which the rest of the pass needs")
+    for j, axis in enumerate(AXES):
+        with np.errstate(invalid="ignore"):
+            close = margins[:, j] < limits_margin_deg
+        for first, last in _runs(close):
+            run = axes[first:last + 1, j]
+            at_upper = np.nanmax(run) - model.upper_deg[j] > model.lower_deg[j] - np.nanmin(run)
+            worst = np.nanmax(run) if at_upper else np.nanmin(run)
+            limit = model.upper_deg[j] if at_upper else model.lower_deg[j]
+            what = (f"{axis} beyond {limit:+g} deg" if margins[first:last + 1, j].min() < 0
+                    else f"{axis} within {limits_margin_deg:g} deg of its limit {limit:+g} deg")
+            lines.append(f"{where} {_span(first, last, n_points)}: {what} (reaches {worst:.1f})")
+        for first, last in _runs(cand.speed_ratio[r, b, :, j] > 1.0):
+            worst = first + int(np.argmax(cand.speed_ratio[r, b, first:last + 1, j]))
+            need = cand.speed_ratio[r, b, worst, j] * model.max_joint_speed_deg_s[j]
+            lines.append(f"{where} {_span(first, last + 1, n_points)}: {axis} needs {need:.0f} deg/s, "
+                         f"over its {model.max_joint_speed_deg_s[j]:g} deg/s, at {speeds[worst]:g} mm/s")
+    return lines
+
+
+# the simulation -------------------------------------------------------------------------------
+def _tool_z_rotations(step_deg: float) -> np.ndarray:
+    """0, +step, -step, +2 step, ... up to 180 deg, nearest first."""
+    n = int(np.floor(180.0 / step_deg + 1e-9))
+    steps = np.arange(1, n + 1) * step_deg
+    both = np.column_stack([steps, -steps]).ravel()
+    return np.concatenate([[0.0], both[np.abs(both) < 180.0 - 1e-9], [180.0] if n * step_deg >= 180 - 1e-9 else []])
+
+
+def _rotated_pass(weld_pass: WeldPass, angle_deg: float, configurations) -> WeldPass:
+    spin = Frame(_about_tool_z(np.array([angle_deg]))[0])
+    approach, *points, retract = (pose @ spin for pose in weld_pass.all_poses)
+    return replace(weld_pass, approach=approach, points=tuple(points), retract=retract,
+                   configurations=configurations)
+
+
+def simulate(model: RobotModel, program: RobotProgram, limits_margin_deg: float = 5.0,
+             comfort_margin_deg: float = 15.0, wrist_singularity_deg: float = 10.0,
+             tool_z_step_deg: float = 15.0) -> Simulation:
+    """Simulate ``program`` on ``model``: one configuration per pass, reach, limits, joint speeds.
+
+    ``limits_margin_deg``: a pose closer than this to a joint limit is a problem.
+    ``comfort_margin_deg``, ``wrist_singularity_deg``: below these (joint margin, |A5|) the pass is
+    still valid but other branches and tool Z rotations are tried. ``tool_z_step_deg``: step of
+    those rotations. Cycle time = arc time (bead length / weld speed) + air moves (each the longer
+    of its straight-line time at ``program.air_speed_mm_s`` and its PTP time at full axis speed,
+    home -> first approach and last retract -> home by PTP time) + arc-on/off and interpass dwells;
+    accelerations are ignored, so it is a lower bound.
+    """
+    settings = dict(limits_margin_deg=limits_margin_deg, comfort_margin_deg=comfort_margin_deg,
+                    wrist_singularity_deg=wrist_singularity_deg)
+    _check_inputs(program, comfort_margin_deg, wrist_singularity_deg, tool_z_step_deg)
+    every_rotation = _tool_z_rotations(tool_z_step_deg)
+    previous = np.asarray(program.home_axes_deg, float)
+    motions, new_passes = [], []
+    for weld_pass in program.passes:
+        cand = _candidates(model, program, weld_pass, np.array([0.0]), previous, settings)
+        r, b = cand.best()
+        if not cand.comfortable[r, b]:
+            cand = _candidates(model, program, weld_pass, every_rotation, previous, settings)
+            r, b = cand.best()
+        axes = cand.axes_deg[r, b]
+        solved = ~cand.missing[r, b]
+        status = turn = None
+        if solved.any():
+            s, t = status_turn(model, axes[solved])
+            status, turn = int(s[0]), int(t[0])
+        reachable = bool(cand.valid[r, b])
+        problems = () if reachable else tuple(
+            _pass_problems(model, weld_pass, cand, r, b, status, limits_margin_deg,
+                           program.air_speed_mm_s))
+        angle = float(cand.rotations_deg[r])
+        motions.append(PassMotion(
+            layer=weld_pass.layer, bead=weld_pass.bead, label=weld_pass.label, axes_deg=axes,
+            reachable=reachable, status=status, turn=turn, tool_z_rotation_deg=angle,
+            min_joint_margin_deg=float(cand.min_margin_deg[r, b]),
+            min_abs_a5_deg=float(cand.min_abs_a5_deg[r, b]),
+            max_joint_speed_ratio=float(cand.speed_ratio[r, b].max(initial=0.0)),
+            problems=problems))
+        if reachable:
+            statuses, turns = status_turn(model, axes)
+            new_passes.append(_rotated_pass(weld_pass, angle, tuple(
+                Configuration(int(s), int(t), tuple(float(v) for v in q))
+                for s, t, q in zip(statuses, turns, axes))))
+            previous = axes[-1]
+        else:
+            new_passes.append(replace(weld_pass, configurations=None))
+
+    arc, air, dwell = _cycle_times(model, program, motions)
+    margins = [m.min_joint_margin_deg for m in motions if np.isfinite(m.min_joint_margin_deg)]
+    return Simulation(
+        model=model.name,
+        reachable=all(m.reachable for m in motions),
+        min_joint_margin_deg=float(min(margins)) if margins else
+        (float("inf") if not motions else float("nan")),
+        limits_margin_deg=float(limits_margin_deg),
+        problems=tuple(line for m in motions for line in m.problems),
+        passes=tuple(motions),
+        program=program.with_passes(new_passes),
+        cycle_time_s=arc + air + dwell, arc_time_s=arc, air_time_s=air, dwell_time_s=dwell,
+        max_joint_speed_ratio=max((m.max_joint_speed_ratio for m in motions), default=0.0),
+    )
+
+
+def _check_inputs(program: RobotProgram, *positive_settings: float) -> None:
+    if min(positive_settings) <= 0:
+        raise RemanuError("simulation: comfort margin, wrist singularity limit and tool Z step "
+                          f"must be positive, got {', '.join(f'{v:g}' for v in positive_settings)}")
+    if not program.air_speed_mm_s > 0:
+        raise RemanuError(f"program {program.name!r}: air speed must be positive, got {program.air_speed_mm_s:g} mm/s")
+    for p in program.passes:
+        if not p.weld_speed_mm_s > 0:
+            raise RemanuError(f"layer {p.layer} bead {p.bead}: weld speed must be positive, "
+                              f"got {p.weld_speed_mm_s:g} mm/s")
+        if not p.points:
+            raise RemanuError(f"layer {p.layer} bead {p.bead}: a pass needs at least one weld point")
+
+
+def _cycle_times(model: RobotModel, program: RobotProgram,
+                 motions: list[PassMotion]) -> tuple[float, float, float]:
+    """(arc, air, dwell) times in s; see :func:`simulate`."""
+    passes = program.passes
+    if not passes:
+        return 0.0, 0.0, 0.0
+    arc = sum(p.length_mm / p.weld_speed_mm_s for p in passes)
+    home = np.asarray(program.home_axes_deg, float)
+
+    def air_move(start_pose, end_pose, start_deg, end_deg):
+        straight = (np.linalg.norm(end_pose.translation - start_pose.translation)
+                    / program.air_speed_mm_s if start_pose is not None else 0.0)
+        joints = _ptp_time_s(model, start_deg, end_deg)
+        return max(straight, float(joints) if np.isfinite(joints) else 0.0)
+
+    air = air_move(None, passes[0].approach, home, motions[0].axes_deg[0])
+    for k, (p, m) in enumerate(zip(passes, motions)):
+        air += air_move(p.approach, p.points[0], m.axes_deg[0], m.axes_deg[1])
+        air += air_move(p.points[-1], p.retract, m.axes_deg[-2], m.axes_deg[-1])
+        if k + 1 < len(passes):
+            air += air_move(p.retract, passes[k + 1].approach, m.axes_deg[-1], motions[k + 1].axes_deg[0])
+    air += air_move(None, passes[-1].retract, motions[-1].axes_deg[-1], home)
+    io = program.weld_io
+    dwell = len(passes) * (io.arc_on_delay_s + io.arc_off_delay_s) + (len(passes) - 1) * program.interpass_dwell_s
+    return float(arc), float(air), float(dwell)
