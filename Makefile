@@ -7,7 +7,7 @@ PY := $(VENV)/bin/python
 APT_PACKAGES := freecad-python3 freecad-common libusb-1.0-0 libgomp1 xvfb xauth
 STAMP := $(VENV)/.installed
 
-.PHONY: setup demo test test-engine test-freecad bench clean
+.PHONY: setup install demo test bench clean
 
 setup: $(STAMP)
 
@@ -22,10 +22,18 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install -q -e '.[test]'
 	@touch $(STAMP)
 
+# Link this checkout into FreeCAD's user Mod folder: the GUI and freecadcmd then find the
+# workbench, and Init.py puts this .venv's packages (numpy, scipy, open3d, ...) on their path.
+FREECAD_MOD := $(HOME)/.local/share/FreeCAD/Mod
+install: setup
+	@mkdir -p $(FREECAD_MOD)
+	@ln -sfn $(CURDIR) $(FREECAD_MOD)/Remanu
+	@echo "Remanu workbench linked: $(FREECAD_MOD)/Remanu -> $(CURDIR)"
+
 demo: setup
 	$(VENV)/bin/remanu demo --out remanu-demo
 
-test: setup
+test: install
 	$(PY) -m pytest -q tests
 
 bench: setup

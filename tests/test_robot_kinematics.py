@@ -74,6 +74,9 @@ def test_inverse_round_trip_on_random_configurations(kr5):
     branches = inverse_many(kr5, flange)
     assert branches.shape == (2000, 8, 6)
     assert np.nanmin(np.abs(wrap_deg(branches - q[:, None])).max(-1), axis=1).max() < 1e-6
+    for k, status in enumerate((2, 0, 3, 1, 6, 4, 7, 5)):        # branch k <-> Status S
+        solved = branches[~np.isnan(branches[:, k]).any(-1), k]
+        assert len(solved) > 500 and set(status_turn(kr5, solved)[0].tolist()) == {status}
 
 
 def test_inverse_lists_branches_then_turn_variants_within_limits(kr5):
@@ -140,8 +143,10 @@ def test_bundled_model_is_self_contained_and_matches_its_sources(kr5):
     opw = yaml.safe_load((folder / "opw_kinematics_kr5.yaml").read_text())
     for key, metres in opw["opw_kinematics_geometric_parameters"].items():
         assert getattr(kr5.opw, key) == pytest.approx(metres * 1000.0)
-    np.testing.assert_allclose(kr5.opw.joint_offsets_deg, np.degrees(opw["opw_kinematics_joint_offsets"]), atol=1e-8)
-    np.testing.assert_array_equal(kr5.opw.joint_sign_corrections, opw["opw_kinematics_joint_sign_corrections"])
+    np.testing.assert_allclose(kr5.opw.joint_offsets_deg, np.degrees(opw["opw_kinematics_joint_offsets"]),
+                               atol=1e-8)
+    np.testing.assert_array_equal(kr5.opw.joint_sign_corrections,
+                                  opw["opw_kinematics_joint_sign_corrections"])
 
     moving = [j for j in kr5.chain if j.kind == "revolute"]
     assert [j.name for j in moving] == [f"joint_a{i}" for i in range(1, 7)]

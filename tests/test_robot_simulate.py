@@ -192,7 +192,8 @@ def test_joint_speed_beyond_the_maximum_is_reported(kr5):
     twist = straight_pass(3, 1, (0, 0, 0), (9, 0, 0), n_points=10, speed_mm_s=20.0, twist_deg_per_point=45.0)
     sim = simulate(kr5, plate_program(kr5, passes=[twist]))
     assert not sim.reachable and sim.max_joint_speed_ratio > 1.0
-    assert any(p.startswith("layer 3 bead 1 points 0-9: A6 needs 9") and p.endswith("over its 721 deg/s, at 20 mm/s")
+    assert any(p.startswith("layer 3 bead 1 points 0-9: A6 needs 9")
+               and p.endswith("over its 721 deg/s, at 20 mm/s")
                for p in sim.problems), sim.problems
     slow = straight_pass(3, 1, (0, 0, 0), (9, 0, 0), n_points=10, speed_mm_s=2.0, twist_deg_per_point=45.0)
     assert simulate(kr5, plate_program(kr5, passes=[slow])).reachable

@@ -119,27 +119,32 @@ def read_markers_csv(path) -> dict[str, np.ndarray]:
 class OutlierTest:
     """When leaving one item (pose, marker) out counts as finding a wrong one.
 
-    The item whose removal lowers the RMS residual most is wrong when the RMS with it is at least
-    ``rms_ratio`` times the RMS without it, and its own residual against the others' solution is
-    at least ``residual_ratio`` times that RMS and at least ``floor_mm``. Tested from
-    ``min_count`` items on (with fewer, the others cannot outvote it).
+    The candidate is the item whose removal lowers the RMS residual most. It is wrong when that
+    RMS drops at least ``rms_ratio`` times, and its own residual against the others' solution is
+    too large to be noise: |e|^2 / (3 sigma^2 k) > F(3, dof) at ``significance`` / n (Bonferroni
+    over the n candidates), sigma^2 the others' residual variance per coordinate, k how much the
+    others' solution inflates the expected residual at that item (an externally studentised
+    residual), and at least ``floor_mm``. Tested from ``min_count`` items on.
     """
 
     min_count: int = 5
-    rms_ratio: float = 3.0
-    residual_ratio: float = 5.0
+    rms_ratio: float = 1.5
+    significance: float = 0.001
     floor_mm: float = 0.05
 
 
 @dataclass(frozen=True)
 class Outlier:
-    """The item left out: its index, its residual against the others' solution (mm), and the RMS
-    residual of the solution with all items and without it (mm)."""
+    """The item left out: its index, its residual against the others' solution (mm), the RMS
+    residual of the solution with all items and without it (mm), and the test statistic with its
+    critical value (F distribution, 3 and dof degrees of freedom)."""
 
     index: int
     residual_mm: float
     rms_with_mm: float
     rms_without_mm: float
+    statistic: float
+    critical: float
 
 
 def _rms(values) -> float:
@@ -147,33 +152,44 @@ def _rms(values) -> float:
     return float(np.sqrt(np.mean(values ** 2))) if values.size else 0.0
 
 
-def find_one_outlier(residuals_mm, fit_without, test: OutlierTest = OutlierTest()) -> Outlier | None:
-    """Leave-one-out search for one wrong item.
+def find_one_outlier(residuals_mm, fit_without, unknowns: int,
+                     test: OutlierTest = OutlierTest()) -> Outlier | None:
+    """Leave-one-out search for one wrong item among items of 3 equations each.
 
-    ``residuals_mm`` (n,): residual of every item under the solution from all of them.
-    ``fit_without(keep)`` solves from the items where the (n,) mask ``keep`` is True and returns
-    the (n,) residuals of all items under that solution, or None when those items cannot
-    determine a solution. A plain residual threshold would miss a wrong item that pulls the
-    solution towards itself; leaving it out shows it.
+    ``residuals_mm`` (n,): residual norms of all items under the solution from all of them;
+    ``unknowns``: parameters of the solution. ``fit_without(keep)`` solves from the items where
+    the (n,) mask ``keep`` is True and returns ((n,) residual norms of all items under that
+    solution, (n,) inflation k_i >= 1 of the expected squared residual of a left-out item i), or
+    None when the kept items cannot determine a solution. A plain residual threshold would miss a
+    wrong item that pulls the solution towards itself; leaving it out shows it.
     """
+    from scipy.stats import f as f_distribution
+
     residuals_mm = np.asarray(residuals_mm, float)
     n = len(residuals_mm)
-    if n < test.min_count:
+    dof = 3 * (n - 1) - unknowns
+    if n < test.min_count or dof < 1:
         return None
     best = None
     for i in range(n):
         keep = np.arange(n) != i
-        residuals_without = fit_without(keep)
-        if residuals_without is None:
+        fitted = fit_without(keep)
+        if fitted is None:
             continue
-        rms_without = _rms(residuals_without[keep])
-        if best is None or rms_without < best.rms_without_mm:
-            best = Outlier(i, float(residuals_without[i]), _rms(residuals_mm), rms_without)
+        rms_without = _rms(fitted[0][keep])
+        if best is None or rms_without < best[1]:
+            best = (i, rms_without, fitted)
     if best is None:
         return None
-    if (best.rms_with_mm >= test.rms_ratio * best.rms_without_mm
-            and best.residual_mm >= max(test.residual_ratio * best.rms_without_mm, test.floor_mm)):
-        return best
+    i, rms_without, (residuals, inflation) = best
+    sigma2 = float(np.sum(np.delete(residuals, i) ** 2)) / dof
+    with np.errstate(divide="ignore"):
+        statistic = float(residuals[i] ** 2 / (3.0 * sigma2 * inflation[i]))
+    critical = float(f_distribution.ppf(1.0 - test.significance / n, 3, dof))
+    outlier = Outlier(i, float(residuals[i]), _rms(residuals_mm), rms_without, statistic, critical)
+    if (outlier.rms_with_mm >= test.rms_ratio * rms_without and statistic > critical
+            and outlier.residual_mm >= test.floor_mm):
+        return outlier
     return None
 
 
@@ -232,29 +248,33 @@ def _refuse_degenerate_pivot(conditioning: PivotConditioning, n: int, min_tilt_d
     if tilt[-1] < min_tilt_deg:
         raise DegenerateInputError(
             f"the {n} flange poses all have nearly the same orientation (they vary by "
-            f"{tilt[-1]:.3g} deg): the TCP cannot be found; touch the tip with the torch tilted "
+            f"{tilt[-1]:.3f} deg): the TCP cannot be found; touch the tip with the torch tilted "
             "20 to 45 deg in different directions")
     if tilt[0] < min_tilt_deg:
         raise DegenerateInputError(
-            f"the flange poses rotate only about the {conditioning.weak_axis_name} (it stays "
-            f"within {tilt[0]:.3g} deg), so the TCP along it is undetermined; add poses with the "
+            f"the flange poses rotate only about the {conditioning.weak_axis_name} (its "
+            f"direction varies by {tilt[0]:.3f} deg), so the TCP along it is undetermined; add poses with the "
             "torch tilted about another axis")
+
+
+def _pivot_system(rotations: np.ndarray) -> np.ndarray:
+    """(n, 3, 6) blocks [R_i  -I] of the pivot equations [R_i  -I][t; q] = -p_i."""
+    return np.concatenate([rotations, np.broadcast_to(-np.eye(3), (len(rotations), 3, 3))], axis=2)
 
 
 @dataclass(frozen=True)
 class _PivotSolution:
-    tip_offset: np.ndarray      # t (3,), flange frame, mm
-    tip_in_base: np.ndarray     # q (3,), base frame, mm
+    tip_offset: np.ndarray       # t (3,), flange frame, mm
+    tip_in_base: np.ndarray      # q (3,), base frame, mm
     singular_values: np.ndarray  # (6,) of the stacked system [R_i  -I]
+    unit_covariance: np.ndarray  # (6, 6) (A^T A)^-1: covariance of [t; q] per unit noise variance
 
 
 def _solve_pivot(rotations: np.ndarray, positions: np.ndarray) -> _PivotSolution:
     """Least squares of [R_i  -I][t; q] = -p_i over all poses, by SVD of the (3n, 6) system."""
-    n = len(rotations)
-    stacked = np.concatenate([rotations, np.broadcast_to(-np.eye(3), (n, 3, 3))], axis=2)
-    u, s, vt = np.linalg.svd(stacked.reshape(3 * n, 6), full_matrices=False)
+    u, s, vt = np.linalg.svd(_pivot_system(rotations).reshape(-1, 6), full_matrices=False)
     x = vt.T @ ((u.T @ -positions.reshape(-1)) / s)
-    return _PivotSolution(x[:3], x[3:], s)
+    return _PivotSolution(x[:3], x[3:], s, (vt.T / s ** 2) @ vt)
 
 
 def _pivot_residuals(rotations, positions, tip_offset, tip_in_base) -> np.ndarray:
@@ -434,14 +454,18 @@ def calibrate_tcp(flange_poses, plane_pose: Frame | None = None, plane_normal=No
     positions = np.stack([f.translation for f in flange_poses])
     _refuse_degenerate_pivot(pivot_conditioning(rotations), n, min_tilt_deg)
 
+    blocks = _pivot_system(rotations)
+
     def residuals_without(keep):
         if pivot_conditioning(rotations[keep]).tilt_deg[0] < min_tilt_deg:
             return None
         s = _solve_pivot(rotations[keep], positions[keep])
-        return _pivot_residuals(rotations, positions, s.tip_offset, s.tip_in_base)
+        # a left-out pose's residual has covariance sigma^2 (I + A_i C A_i^T)
+        inflation = 1.0 + np.einsum("nij,jk,nik->n", blocks, s.unit_covariance, blocks) / 3.0
+        return _pivot_residuals(rotations, positions, s.tip_offset, s.tip_in_base), inflation
 
     used = np.ones(n, bool)
-    bad_pose = find_one_outlier(residuals_without(used), residuals_without, outlier_test)
+    bad_pose = find_one_outlier(residuals_without(used)[0], residuals_without, 6, outlier_test)
     if bad_pose is not None:
         used[bad_pose.index] = False
     conditioning = pivot_conditioning(rotations[used])
@@ -664,6 +688,10 @@ def calibrate_frame(scanner_markers, robot_markers, target=None, *, fle_mm: floa
                                    f"the robot file, got {len(ids)}" + (f" ({unmatched})" if unmatched else ""))
     p = np.stack([scanner[i] for i in ids])
     q = np.stack([robot[i] for i in ids])
+    size_ratio = np.sqrt(np.sum((q - q.mean(axis=0)) ** 2) / max(np.sum((p - p.mean(axis=0)) ** 2), 1e-300))
+    if not 0.5 < size_ratio < 2.0:
+        raise DegenerateInputError(f"the robot markers spread {size_ratio:.4g} times as far as the "
+                                   "scanner markers: are the two files in different units? give both in mm")
     _refuse_degenerate_markers(ids, p, "scanner file", min_spread_mm)
     _refuse_degenerate_markers(ids, q, "robot file", min_spread_mm)
 
@@ -674,18 +702,18 @@ def calibrate_frame(scanner_markers, robot_markers, target=None, *, fle_mm: floa
         singular = np.linalg.svd(p[keep] - p[keep].mean(axis=0), compute_uv=False)
         if np.sqrt(np.sum(singular[1:] ** 2) / keep.sum()) < min_spread_mm:
             return None
-        return residuals_of(fit_rigid_transform(p[keep], q[keep]))
+        # a left-out marker's residual: its own FLE plus the others' TRE there
+        inflation = 1.0 + expected_tre(p[keep], p, 1.0) ** 2
+        return residuals_of(fit_rigid_transform(p[keep], q[keep])), inflation
 
     inliers = np.ones(len(ids), bool)
-    outlier = find_one_outlier(residuals_without(inliers), residuals_without, outlier_test)
+    outlier = find_one_outlier(residuals_of(fit_rigid_transform(p, q)), residuals_without, 6,
+                               outlier_test)
     if outlier is not None:
         inliers[outlier.index] = False
     frame = fit_rigid_transform(p[inliers], q[inliers])
     residuals = residuals_of(frame)
     scale = similarity_scale(p[inliers], q[inliers])
-    if not 0.5 < scale < 2.0:
-        raise DegenerateInputError(f"the robot markers are {scale:.4g} times as far apart as the "
-                                   "scanner markers: are the two files in different units? give both in mm")
     notes = []
     if abs(scale - 1.0) > 0.01:
         notes.append(f"the robot markers are {scale:.4f} times as far apart as the scanner markers: "

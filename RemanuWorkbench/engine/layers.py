@@ -1,10 +1,19 @@
 """Layers: a defect (depth over the nominal surface) -> deposition layers parallel to the nominal.
 
-In: a :class:`DeviationMap`, one :class:`Defect`, the layer height and the overbuild allowance.
-Out: :class:`Layer` objects, bottom first. Layer k of a defect of max depth D spans the slab
-w in [-D + k*h, -D + (k+1)*h] (part frame, w = 0 on the nominal); its region is where the scanned
-surface lies below the slab's top, i.e. where the missing material reaches into the slab.
-The count is ceil((D + overbuild) / h), so the last layer ends at or above the overbuild.
+In: a :class:`DeviationMap`, one :class:`Defect`, the layer height h and the overbuild allowance.
+Out: :class:`Layer` objects, bottom first (part frame: w = 0 on the nominal, negative below it).
+
+A defect of max depth D gets count = ceil((D + overbuild) / h) layers, so that the last one ends
+at the overbuild. Their heights (``heights``): ``"even"`` (default) shares D + overbuild equally,
+each layer (D + overbuild)/count ≤ h, so the last one is adapted to the remaining depth without
+being left thin; ``"remainder"`` keeps h and gives the last layer what remains; ``"full"`` keeps h
+for all (the top may then stand up to h above the overbuild). Layer k spans the slab
+[base_k, base_k + height_k] from base_0 = −D; its region is where the scanned surface lies below
+the slab's top, i.e. where the missing material reaches into the slab. A region may be several
+disjoint islands (a MultiPolygon).
+
+Each layer keeps a reference to its map and defect, so the bead planner can plan against the
+scanned surface itself rather than the 1 mm outline.
 """
 from __future__ import annotations
 
@@ -17,11 +26,14 @@ from shapely.ops import unary_union
 
 from .errors import RemanuError
 
+HEIGHT_RULES = ("even", "remainder", "full")
+
 
 @dataclass(frozen=True, eq=False)
 class Layer:
     """One deposition layer. ``base_mm``: the slab's bottom (part frame w, mm; negative below the
-    nominal); ``region``: a shapely (Multi)Polygon in part-frame u, v (mm)."""
+    nominal); ``region``: a shapely (Multi)Polygon in part-frame u, v (mm); ``dmap``/``source``:
+    the deviation map and defect it was sliced from (None for a layer built by hand)."""
 
     index: int          # 1-based over the whole job
     defect: int
@@ -29,27 +41,59 @@ class Layer:
     base_mm: float
     height_mm: float
     region: object
+    dmap: object = None
+    source: object = None
 
     @property
     def top_mm(self) -> float:
         return self.base_mm + self.height_mm
 
+    @property
+    def islands(self) -> list:
+        """The region's disjoint polygons, largest first."""
+        parts = list(getattr(self.region, "geoms", [self.region]))
+        return sorted((p for p in parts if not p.is_empty), key=lambda p: -p.area)
+
+
+def layer_count(depth_mm: float, layer_height_mm: float, overbuild_mm: float = 0.0) -> int:
+    """ceil((D + overbuild) / h), at least 1."""
+    return max(1, math.ceil((depth_mm + overbuild_mm) / layer_height_mm - 1e-9))
+
+
+def layer_heights(depth_mm: float, layer_height_mm: float, overbuild_mm: float = 0.0,
+                  rule: str = "even") -> np.ndarray:
+    """The heights (mm) of the layers of a defect ``depth_mm`` deep, bottom first (see module
+    docstring for the rules)."""
+    if rule not in HEIGHT_RULES:
+        raise RemanuError(f"layer heights: unknown rule {rule!r} (known: {', '.join(HEIGHT_RULES)})")
+    count = layer_count(depth_mm, layer_height_mm, overbuild_mm)
+    total = depth_mm + overbuild_mm
+    if rule == "even":
+        return np.full(count, total / count)
+    heights = np.full(count, layer_height_mm)
+    if rule == "remainder":
+        heights[-1] = total - (count - 1) * layer_height_mm
+    return heights
+
 
 def slice_defect(dmap, defect, layer_height_mm: float, overbuild_mm: float = 0.0,
-                 first_index: int = 1) -> list[Layer]:
+                 first_index: int = 1, heights: str = "even") -> list[Layer]:
+    """The layers of ``defect`` (bottom first, indexed from ``first_index``); ``heights`` is one
+    of :data:`HEIGHT_RULES`. Layers whose slab the scan does not reach are left out."""
     if layer_height_mm <= 0:
         raise RemanuError(f"layer height must be positive, got {layer_height_mm}")
     depth = defect.max_depth_mm
-    count = max(1, math.ceil((depth + overbuild_mm) / layer_height_mm - 1e-9))
+    slab = layer_heights(depth, layer_height_mm, overbuild_mm, heights)
+    bases = -depth + np.r_[0.0, np.cumsum(slab)[:-1]]
     layers = []
-    for level in range(count):
-        base = -depth + level * layer_height_mm
-        inside = defect.core & (defect.depth > depth - (level + 1) * layer_height_mm)
+    for level, (base, height) in enumerate(zip(bases, slab)):
+        inside = defect.core & (-defect.depth < base + height)
         region = cells_to_region(dmap, defect.rows[inside], defect.cols[inside])
         if region.is_empty:
             continue
         layers.append(Layer(index=first_index + len(layers), defect=defect.id, level=level,
-                            base_mm=base, height_mm=layer_height_mm, region=region))
+                            base_mm=float(base), height_mm=float(height), region=region,
+                            dmap=dmap, source=defect))
     return layers
 
 

@@ -13,10 +13,15 @@ import numpy as np
 
 
 def _pyplot():
+    import warnings
+
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    with warnings.catch_warnings():
+        # Debian's system mpl_toolkits sits beside the venv's matplotlib; we draw no 3D axes.
+        warnings.filterwarnings("ignore", message="Unable to import Axes3D")
+        import matplotlib.pyplot as plt
 
     return plt
 
@@ -110,6 +115,8 @@ def write_report(the_plan, out: Path) -> list[str]:
     sim = the_plan.simulation.to_json() if the_plan.simulation is not None else {}
     figures = "".join(f'<p><img src="{f}" style="max-width:100%"></p>' for f in files)
     nominal = the_plan.inspection.nominal
+    margin = sim.get("min_joint_margin_deg")
+    margin_text = "n/a" if margin is None else f"{margin:.1f}°"
     status = "safe to run: KRL program written" if the_plan.safe else "NOT safe to run: no KRL program written"
     text = f"""<!DOCTYPE html>
 <html><head><meta charset="utf-8"><title>Remanu repair report: {esc(Path(the_plan.spec.scan).name)}</title>
@@ -126,7 +133,7 @@ arc time {totals['arc_time_s']:.0f} s, cycle time {totals['cycle_time_s']:.0f} s
 deposit {totals['deposit_volume_mm3']:.0f} mm³ for {totals['defect_volume_mm3']:.0f} mm³ missing.</p>
 <h2>Prediction</h2><p>flatness {pred['flatness_mm']:.3f} mm, minimum overbuild {pred['min_overbuild_mm']:.3f} mm,
 underfill {pred['underfill_area_mm2']:.1f} mm².</p>
-<h2>Robot</h2><p>reachable: {sim.get('reachable')}, minimum joint margin {sim.get('min_joint_margin_deg', float('nan')):.1f}°;
+<h2>Robot</h2><p>reachable: {sim.get('reachable')}, minimum joint margin {margin_text};
 placement: {esc(the_plan.placement)}.</p>
 <h2>Problems</h2><ul>{problems}</ul>
 <h2>Figures</h2>{figures}

@@ -1,13 +1,27 @@
-"""Passes inside each layer: layers -> beads (straight raster passes) -> robot weld passes.
+"""Passes inside each layer: layers -> beads (straight passes) -> robot weld passes.
 
-In: :class:`Layer` regions (part-frame u, v), the process (centre spacing, bead width, minimum
-bead length). Out: :class:`Bead` centre lines in the part frame, and :class:`WeldPass` objects
-(engine/program.py) with TCP poses in the program's base frame.
+In: a defect's :class:`Layer` objects (bottom first; part frame u, v, w mm) and the process (bead
+model, minimum bead length, run-on/off). Out: :class:`Bead` centre lines in the part frame, in
+welding order, and :class:`WeldPass` objects (engine/program.py) with TCP poses in the program's
+base frame.
 
-Raster: passes run along the defect's long axis (the principal axis of its deepest layer, kept for
-all its layers), ``round(width / spacing)`` of them, centred across the region so that the deposit
-per layer equals the missing cross-section; each pass is clipped by the region widened by half a
-bead width, so the bead ends cover the region's rounded ends. Zigzag order.
+Planning is closed-loop over the deposition model of beads.py: the layers are planned bottom
+first against the surface predicted after the layers below them (the scanned surface for the
+first), so what one layer leaves over or short is made up by the next, and the last layer is
+matched to what really remains. For a layer, the metal missing up to its top is split into
+islands (connected parts, planned one after the other); in each island the passes run along the
+raster direction, and
+
+* their count is the island's missing cross-section (mm² per mm of pass) over the bead area A,
+* their lateral places split that cross-section into equal shares, so a pass against a wall sits
+  where its share of the corner lies (the outer passes may be pulled towards the walls: see
+  ``edge_share``), and the spacing follows the missing cross-section (narrower where deeper),
+* each pass runs where its strip still misses at least half a bead's cross-section, so it ends at
+  an end wall or where a rounded end tapers off, and is never shorter than the minimum length.
+
+A few variants per layer (one pass fewer or more, outer passes pulled to the walls) are laid on
+the predicted surface and the one that leaves the layer's top closest to flat is kept; for the
+last layer the choice is the one with no underfill and the lowest flatness.
 """
 from __future__ import annotations
 
@@ -15,22 +29,31 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from shapely import affinity
-from shapely.geometry import box
+from scipy import ndimage
+from shapely import contains_xy
+from shapely.ops import unary_union
 
+from . import beads as bead_model
+from .errors import RemanuError
 from .frames import Frame
 from .program import WeldPass
+
+PATTERNS = ("zigzag", "one_way")
+ALTERNATIONS = ("reverse", "cross", "none")
 
 
 @dataclass(frozen=True, eq=False)
 class Bead:
-    """A straight bead centre line in the part frame: ``start``/``end`` (u, v, w) mm."""
+    """A straight bead centre line in the part frame: ``start``/``end`` (u, v, w) mm.
+    ``area_mm2``: metal per mm of travel when it differs from the process's bead (the travel
+    speed is scaled to lay it), else None."""
 
     layer: int
     defect: int
     index: int          # 1-based within its layer
     start: np.ndarray
     end: np.ndarray
+    area_mm2: float | None = None
 
     @property
     def length_mm(self) -> float:
@@ -51,51 +74,267 @@ def long_axis_angle(region) -> float:
     return math.degrees(math.atan2(longest[1], longest[0])) % 180.0
 
 
-def raster_beads(layer, spacing_mm: float, bead_width_mm: float, angle_deg: float,
-                 min_length_mm: float = 5.0, reverse_start: bool = False) -> list[Bead]:
-    """Straight passes at ``angle_deg`` across ``layer.region``; see the module docstring."""
-    centre = layer.region.centroid
-    # Work in a frame rotated so that the passes run along +x.
-    local = affinity.rotate(layer.region, -angle_deg, origin=centre)
-    minx, miny, maxx, maxy = local.bounds
-    count = max(1, int(round((maxy - miny) / spacing_mm)))
-    mid = (miny + maxy) / 2.0
-    offsets = mid + (np.arange(count) - (count - 1) / 2.0) * spacing_mm
-    if reverse_start:
-        offsets = offsets[::-1]
-    theta = math.radians(angle_deg)
-    rot = np.array([[math.cos(theta), -math.sin(theta)], [math.sin(theta), math.cos(theta)]])
-    c = np.array([centre.x, centre.y])
-    beads = []
-    forward = True
-    for y in offsets:
-        # The bead fills the strip of one spacing around its centre line: it runs over the
-        # extent of each part of the region inside that strip.
-        strip = local.intersection(box(minx - 1.0, y - spacing_mm / 2, maxx + 1.0, y + spacing_mm / 2))
-        pieces = [g for g in getattr(strip, "geoms", [strip]) if g.area > 0]
-        spans = sorted((g.bounds[0], g.bounds[2]) for g in pieces)
-        spans = [(x0, x1) for x0, x1 in _merge(spans) if x1 - x0 >= min_length_mm]
-        for x0, x1 in (spans if forward else spans[::-1]):
-            a, b = (x0, x1) if forward else (x1, x0)
-            p0 = rot @ (np.array([a, y]) - c) + c
-            p1 = rot @ (np.array([b, y]) - c) + c
-            beads.append(Bead(layer=layer.index, defect=layer.defect, index=len(beads) + 1,
-                              start=np.array([p0[0], p0[1], layer.base_mm]),
-                              end=np.array([p1[0], p1[1], layer.base_mm])))
-        forward = not forward
+def principal_angle(grid) -> float:
+    """Angle (deg, from part u, in [0, 180)) of the long axis of a defect's footprint: the
+    principal axis of its cells weighted by their depth."""
+    uu, vv = np.meshgrid(grid.u, grid.v)
+    weight = np.clip(-grid.scanned[grid.inside], 1e-6, None)
+    uv = np.column_stack([uu[grid.inside], vv[grid.inside]])
+    centred = uv - np.average(uv, axis=0, weights=weight)
+    cov = (centred * weight[:, None]).T @ centred
+    _, vectors = np.linalg.eigh(cov)
+    major = vectors[:, -1]
+    return math.degrees(math.atan2(major[1], major[0])) % 180.0
+
+
+# ------------------------------------------------------------------------ the layer surface
+
+def layer_surface(layers, margin_mm: float, cell_mm: float = 0.2) -> bead_model.SurfaceGrid:
+    """The surface the layers were sliced from, on the deposition model's grid: the scanned
+    surface when the layers carry their map and defect (the same grid the prediction uses),
+    else the terraced floor the layers describe (each point at the base of the lowest layer
+    whose region holds it, 0 outside them)."""
+    first = layers[0]
+    if first.dmap is not None and first.source is not None:
+        return bead_model.surface_grid(first.dmap, first.source, margin_mm, cell_mm)
+    footprint = unary_union([layer.region for layer in layers])
+    lo_u, lo_v, hi_u, hi_v = footprint.bounds
+    u = np.arange(lo_u - margin_mm, hi_u + margin_mm, cell_mm) + cell_mm / 2
+    v = np.arange(lo_v - margin_mm, hi_v + margin_mm, cell_mm) + cell_mm / 2
+    uu, vv = np.meshgrid(u, v)
+    floor = np.zeros(uu.shape)
+    for layer in layers:
+        floor = np.where(contains_xy(layer.region, uu, vv), np.minimum(floor, layer.base_mm), floor)
+    return bead_model.SurfaceGrid(u=u, v=v, scanned=floor, inside=contains_xy(footprint, uu, vv), cell_mm=cell_mm)
+
+
+@dataclass(frozen=True, eq=False)
+class _PassFrame:
+    """Grid cell centres in the raster frame: ``s`` along the passes, ``x`` across (mm), about
+    ``origin`` (u, v) with pass direction ``along`` and ``across`` = along turned +90°."""
+
+    origin: np.ndarray
+    along: np.ndarray
+    across: np.ndarray
+    s: np.ndarray
+    x: np.ndarray
+
+    @classmethod
+    def of(cls, grid, origin, angle_deg: float) -> "_PassFrame":
+        theta = math.radians(angle_deg)
+        along = np.array([math.cos(theta), math.sin(theta)])
+        across = np.array([-along[1], along[0]])
+        rel = grid.points - origin
+        return cls(np.asarray(origin, float), along, across, rel @ along, rel @ across)
+
+    def to_uv(self, s, x) -> np.ndarray:
+        return self.origin + np.outer(s, self.along) + np.outer(x, self.across)
+
+
+# ------------------------------------------------------------------------ one layer's passes
+
+@dataclass(frozen=True)
+class RasterChoice:
+    """A variant of a layer's raster: ``extra_passes`` added to the matched count (−1, 0, +1),
+    ``edge_share`` the share of a pass's cross-section left outside the outer passes (0.5 puts
+    each pass in the middle of its share; less pulls the outer passes towards the walls);
+    ``end_share`` the share of a bead's cross-section its strip must still miss for the pass to
+    run there (0.5 ends it where half a bead would fill what is left; 0 runs it over the whole
+    strip, as the last layer must to leave nothing below the nominal)."""
+
+    extra_passes: int = 0
+    edge_share: float = 0.5
+    end_share: float = 0.5
+
+
+def _runs(mask: np.ndarray, max_gap: int) -> list[tuple[int, int]]:
+    """(first, last + 1) of the runs of True in ``mask``, runs less than ``max_gap`` apart merged."""
+    edges = np.diff(np.r_[0, mask.astype(np.int8), 0])
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    runs: list[tuple[int, int]] = []
+    for a, b in zip(starts, ends):
+        if runs and a - runs[-1][1] < max_gap:
+            runs[-1] = (runs[-1][0], b)
+        else:
+            runs.append((a, b))
+    return runs
+
+
+def raster_island(s, x, missing, cell_mm: float, bead: bead_model.BeadShape, choice: RasterChoice,
+                  min_length_mm: float, pool_length_mm: float) -> list[tuple[float, float, float]]:
+    """Passes over one island, as (x, s_start, s_end) mm in the raster frame, ordered across.
+    ``s``, ``x`` (k,) are the island's cells in the raster frame and ``missing`` (k,) the metal
+    each misses up to the layer's top (mm). See the module docstring for the rules."""
+    area = bead.area_mm2
+    x_lo, s_lo = x.min() - cell_mm / 2, s.min() - cell_mm / 2
+    xb = ((x - x_lo) / cell_mm).astype(np.int64)
+    sb = ((s - s_lo) / cell_mm).astype(np.int64)
+    n_x, n_s = xb.max() + 1, sb.max() + 1
+    volume = np.bincount(xb, weights=missing, minlength=n_x) * cell_mm ** 2
+    s_min = np.full(n_x, np.inf)
+    s_max = np.full(n_x, -np.inf)
+    np.minimum.at(s_min, xb, s)
+    np.maximum.at(s_max, xb, s)
+    extent = np.where(np.isfinite(s_min), s_max - s_min + cell_mm, 1.0)
+    section = volume / extent                   # mm² per mm of pass, per lateral bin
+    total = float(section.sum())
+    count = max(1, int(round(total / area)) + choice.extra_passes)
+    shares = np.r_[0.0, np.cumsum(section)] / total
+    x_edges = x_lo + np.arange(n_x + 1) * cell_mm
+    a = choice.edge_share
+    quantiles = np.array([0.5]) if count == 1 else (np.arange(count) + a) / (count - 1 + 2 * a)
+    centres = np.interp(quantiles, shares, x_edges)
+    bounds = np.r_[x_edges[0], (centres[1:] + centres[:-1]) / 2, x_edges[-1] + cell_mm]
+    s_edges = s_lo + np.arange(n_s + 1) * cell_mm
+    max_gap = max(1, int(round(pool_length_mm / 2 / cell_mm)))
+    passes = []
+    for centre, lo, hi in zip(centres, bounds[:-1], bounds[1:]):
+        strip = (x >= lo) & (x < hi)
+        if not strip.any():
+            continue
+        per_mm = np.bincount(sb[strip], weights=missing[strip], minlength=n_s) * cell_mm
+        positive = per_mm[per_mm > 0]
+        threshold = choice.end_share * min(area, float(np.percentile(positive, 75)))
+        for first, last in _runs(per_mm > threshold, max_gap):
+            a0, a1 = s_edges[first], s_edges[last]
+            if a1 - a0 < min_length_mm:
+                mid = (a0 + a1) / 2
+                a0, a1 = mid - min_length_mm / 2, mid + min_length_mm / 2
+            passes.append((float(centre), float(a0), float(a1)))
+    return passes
+
+
+def order_passes(passes, reverse: bool, pattern: str) -> list[tuple[float, float, float]]:
+    """Welding order of an island's passes (x, s_start, s_end): across the island from one side
+    (the other when ``reverse``), every other pass run backwards for ``zigzag`` (the torch
+    starts where the last one ended), all the same way for ``one_way``."""
+    by_x = sorted(passes, key=lambda p: (p[0], p[1]), reverse=reverse)
+    ordered, forward, last_x = [], True, None
+    for x, a, b in by_x:
+        if last_x is not None and x != last_x and pattern == "zigzag":
+            forward = not forward
+        last_x = x
+        ordered.append((x, a, b) if forward else (x, b, a))
+    return ordered
+
+
+def _islands(missing: np.ndarray, cell_mm: float, min_volume_mm3: float) -> list[np.ndarray]:
+    """Flat cell indices of each connected part (8-neighbourhood) of ``missing > 0``, the parts
+    holding less than ``min_volume_mm3`` left out, largest first."""
+    labels, count = ndimage.label(missing > 0, structure=np.ones((3, 3)))
+    if count == 0:
+        return []
+    flat = labels.ravel()
+    volume = np.bincount(flat, weights=missing.ravel(), minlength=count + 1) * cell_mm ** 2
+    order = np.argsort(-volume[1:]) + 1
+    by_label = np.argsort(flat, kind="stable")
+    starts = np.searchsorted(flat[by_label], np.arange(count + 2))
+    return [by_label[starts[k]:starts[k + 1]] for k in order if volume[k] >= min_volume_mm3]
+
+
+def plan_layer(surface, grid, frame: _PassFrame, target_mm: float, bead, choice: RasterChoice,
+               min_length_mm: float, pool_length_mm: float, reverse: bool = False,
+               pattern: str = "zigzag", noise_mm: float = 0.05) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Passes that raise ``surface`` to ``target_mm`` over the defect's footprint, as (start,
+    end) (u, v) mm in welding order. Cells short by less than ``noise_mm`` are not counted."""
+    missing = np.where(grid.inside, target_mm - surface, 0.0)
+    missing = np.where(missing > noise_mm, missing, 0.0)
+    islands = _islands(missing, grid.cell_mm, min_volume_mm3=0.05 * bead.area_mm2 * min_length_mm)
+    flat_missing = missing.ravel()
+    segments, here = [], None
+    for cells in _nearest_first(islands, frame, here):
+        passes = raster_island(frame.s[cells], frame.x[cells], flat_missing[cells], grid.cell_mm, bead,
+                               choice, min_length_mm, pool_length_mm)
+        for x, a, b in order_passes(passes, reverse, pattern):
+            start, end = frame.to_uv([a, b], [x, x])
+            segments.append((start, end))
+    return segments
+
+
+def _nearest_first(islands, frame: _PassFrame, here):
+    """Islands in the order that keeps air moves short: the nearest centroid next."""
+    left = list(islands)
+    position = np.zeros(2) if here is None else here
+    while left:
+        centres = np.array([[frame.s[c].mean(), frame.x[c].mean()] for c in left])
+        k = int(np.argmin(np.linalg.norm(centres - position, axis=1))) if here is not None else 0
+        here = centres[k]
+        position = here
+        yield left.pop(k)
+
+
+def _layer_score(before, after, grid, target_mm: float, last: bool):
+    """How well a laid layer did: for the last layer (underfilled cells, flatness, metal); for
+    the others the RMS distance of the layer's new top from its target over where it added."""
+    inside = grid.inside
+    if last:
+        under = int(np.count_nonzero(after[inside] < 0.0))
+        flat = bead_model.flatness(grid.u, grid.v, after, inside)
+        return (under, round(flat, 3), float((after - before).sum()))
+    region = inside & (before < target_mm)
+    dev = after[region] - target_mm
+    return (0, float(np.sqrt(np.mean(dev * dev))) if dev.size else 0.0, float((after - before).sum()))
+
+
+def plan_beads(layers, process, pattern: str = "zigzag", angle_deg: float | None = None,
+               alternate: str = "reverse", choices=None, cell_mm: float = 0.2) -> list[Bead]:
+    """Beads for one defect's layers, bottom layer first, planned closed-loop (module docstring).
+
+    ``pattern``: ``zigzag`` or ``one_way`` passes; ``angle_deg``: raster direction (deg from part
+    u), default the long axis of the deepest layer; ``alternate`` between layers: ``reverse``
+    (start each layer from the other side), ``cross`` (also turn the raster 90°) or ``none``;
+    ``choices``: the :class:`RasterChoice` variants tried per layer."""
+    if not layers:
+        return []
+    if pattern not in PATTERNS:
+        raise RemanuError(f"pass pattern {pattern!r} unknown (known: {', '.join(PATTERNS)})")
+    if alternate not in ALTERNATIONS:
+        raise RemanuError(f"layer alternation {alternate!r} unknown (known: {', '.join(ALTERNATIONS)})")
+    bead = bead_model.process_bead(process)
+    pool = bead_model.pool_length(process, bead)
+    grid = layer_surface(layers, bead.width_mm, cell_mm)
+    if not grid.inside.any():
+        return []
+    base_angle = principal_angle(grid) if angle_deg is None else angle_deg
+    uu, vv = np.meshgrid(grid.u, grid.v)
+    origin = np.array([uu[grid.inside].mean(), vv[grid.inside].mean()])
+    frames = {a: _PassFrame.of(grid, origin, a) for a in {base_angle, (base_angle + 90.0) % 180.0}}
+    fill_choices = choices or [RasterChoice(e, s) for e in (0, -1, 1) for s in (0.5, 0.3)]
+    cover_choices = choices or [RasterChoice(e, s, 0.0) for e in (0, 1, -1) for s in (0.5, 0.35, 0.2, 0.05)]
+    run_on, run_off = process.run_on_mm, process.run_off_mm
+    surface = grid.scanned.copy()
+    beads: list[Bead] = []
+    for k, layer in enumerate(layers):
+        angle = (base_angle + 90.0 * (k % 2)) % 180.0 if alternate == "cross" else base_angle
+        reverse = alternate != "none" and k % 2 == 1
+        last = k == len(layers) - 1
+        best = None
+        for choice in (cover_choices if last else fill_choices):
+            segments = plan_layer(surface, grid, frames[angle], layer.top_mm, bead, choice,
+                                  process.min_bead_length_mm, pool, reverse, pattern)
+            if not segments:
+                continue
+            trial = surface.copy()
+            bead_model.lay_beads(trial, grid, [_Segment(a, b) for a, b in segments], bead, pool, run_on, run_off)
+            score = _layer_score(surface, trial, grid, layer.top_mm, last)
+            if best is None or score < best[0]:
+                best = (score, segments, trial)
+        if best is None:
+            continue
+        _, segments, surface = best
+        for a, b in segments:
+            beads.append(Bead(layer=layer.index, defect=layer.defect, index=sum(1 for x in beads if x.layer == layer.index) + 1,
+                              start=np.array([a[0], a[1], layer.base_mm]), end=np.array([b[0], b[1], layer.base_mm])))
     return beads
 
 
-def _merge(spans):
-    """Merge overlapping (x0, x1) intervals, sorted by x0."""
-    merged = []
-    for x0, x1 in spans:
-        if merged and x0 <= merged[-1][1]:
-            merged[-1] = (merged[-1][0], max(merged[-1][1], x1))
-        else:
-            merged.append((x0, x1))
-    return merged
+@dataclass(frozen=True)
+class _Segment:
+    start: np.ndarray
+    end: np.ndarray
 
+
+# ------------------------------------------------------------------------------ robot passes
 
 def torch_pose(point: np.ndarray, travel: np.ndarray, normal: np.ndarray,
                travel_angle_deg: float = 0.0, work_angle_deg: float = 0.0) -> Frame:
@@ -114,9 +353,12 @@ def torch_pose(point: np.ndarray, travel: np.ndarray, normal: np.ndarray,
 
 def weld_passes(beads: list[Bead], part_to_program: Frame, process, max_step_mm: float = 10.0) -> list[WeldPass]:
     """Robot weld passes for the beads: TCP poses in the program's base frame
-    (``part_to_program`` maps part coordinates to it). Points at most ``max_step_mm`` apart."""
+    (``part_to_program`` maps part coordinates to it). Points at most ``max_step_mm`` apart;
+    the arc runs ``run_on_mm`` before each bead and ``run_off_mm`` past it; a bead with its own
+    ``area_mm2`` is welded at the travel speed that lays it (same wire feed)."""
     normal = part_to_program.apply_vector([0.0, 0.0, 1.0])
     up = normal * process.approach_height_mm
+    nominal_area = bead_model.process_bead(process).area_mm2
     passes = []
     for bead in beads:
         a = part_to_program.apply(bead.start)
@@ -127,22 +369,9 @@ def weld_passes(beads: list[Bead], part_to_program: Frame, process, max_step_mm:
         n = max(1, math.ceil(np.linalg.norm(b - a) / max_step_mm))
         pose = lambda p: torch_pose(p, travel, normal, process.travel_angle_deg, process.work_angle_deg)
         points = tuple(pose(a + (b - a) * t) for t in np.linspace(0.0, 1.0, n + 1))
+        speed = process.travel_speed_mm_s * (1.0 if bead.area_mm2 is None else nominal_area / bead.area_mm2)
         passes.append(WeldPass(layer=bead.layer, bead=bead.index, defect=bead.defect,
                                approach=pose(a + up), points=points, retract=pose(b + up),
-                               weld_speed_mm_s=process.travel_speed_mm_s,
+                               weld_speed_mm_s=speed,
                                label=f"defect {bead.defect} layer {bead.layer} bead {bead.index}"))
     return passes
-
-
-def plan_beads(layers, process) -> list[Bead]:
-    """Beads for a defect's layers, bottom layer first: raster along the defect's long axis
-    (taken from its deepest layer), the cross order alternating between layers so that the
-    slight rise of each pass onto its neighbour's flank does not stack."""
-    if not layers:
-        return []
-    angle = long_axis_angle(layers[0].region)
-    beads = []
-    for layer in layers:
-        beads += raster_beads(layer, process.centre_spacing_mm, process.bead_width_mm, angle,
-                              process.min_bead_length_mm, reverse_start=layer.level % 2 == 1)
-    return beads

@@ -1247,7 +1247,7 @@ def _canonical(tokens: list[Token]) -> str:
         if previous is not None and (
                 (previous.kind in wordy and tok.kind in wordy)
                 or (previous.word in KEYWORDS and tok.text not in (")", ",", "]"))
-                or (tok.word in KEYWORDS and previous.text not in ("(", "[", "{"))):
+                or (tok.word in KEYWORDS and previous.text in (")", "]", "}"))):
             parts.append(" ")
         parts.append(tok.text)
         previous = tok

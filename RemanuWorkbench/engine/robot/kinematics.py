@@ -50,7 +50,7 @@ def _rotations_about(axis: np.ndarray, angles_rad: np.ndarray) -> np.ndarray:
 def _elementary(axis: str, angles_rad: np.ndarray) -> np.ndarray:
     """(..., 3, 3) rotations about the coordinate axis "x", "y" or "z"."""
     a = np.asarray(angles_rad, float)
-    return Rotation.from_euler(axis, a.ravel()).as_matrix().reshape(*a.shape, 3, 3)
+    return Rotation.from_euler(axis, a.reshape(-1, 1)).as_matrix().reshape(*a.shape, 3, 3)
 
 
 def pose_errors(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -151,15 +151,15 @@ def _opw_solutions(model: RobotModel, flange: np.ndarray) -> np.ndarray:
     theta3 = np.stack([elbow_front - phi, -elbow_front - phi, elbow_back - phi, -elbow_back - phi], -1)
 
     # wrist: R36 = (Rz(theta1) Ry(theta2 + theta3))^T R06 = Rz(theta4) Ry(theta5) Rz(theta6)
-    r03 = _elementary("z", theta1) @ _elementary("y", theta2 + theta3)                          # (n, 4, 3, 3)
+    r03 = _elementary("z", theta1) @ _elementary("y", theta2 + theta3)             # (n, 4, 3, 3)
     r36 = np.swapaxes(r03, -1, -2) @ rotation[:, None]
     sin5 = np.hypot(r36[..., 0, 2], r36[..., 1, 2])
     theta4 = np.where(sin5 > _WRIST_SINGULAR_SIN, np.arctan2(r36[..., 1, 2], r36[..., 0, 2]), 0.0)
     theta5 = np.arctan2(sin5, r36[..., 2, 2])
-    theta4 = np.concatenate([theta4, theta4 + np.pi], -1)              # (n, 8): wrist not flipped, flipped
+    theta4 = np.concatenate([theta4, theta4 + np.pi], -1)       # (n, 8): wrist as is, then flipped
     theta5 = np.concatenate([theta5, -theta5], -1)
     r36 = np.concatenate([r36, r36], 1)
-    rest = np.swapaxes(_elementary("z", theta4) @ _elementary("y", theta5), -1, -2) @ r36       # = Rz(theta6)
+    rest = np.swapaxes(_elementary("z", theta4) @ _elementary("y", theta5), -1, -2) @ r36  # Rz(theta6)
     theta6 = np.arctan2(rest[..., 1, 0], rest[..., 0, 0])
 
     theta = np.stack([np.concatenate([theta1, theta1], -1), np.concatenate([theta2, theta2], -1),
@@ -172,8 +172,9 @@ def inverse_many(model: RobotModel, flange_poses, tol_mm: float = 1e-6,
                  tol_deg: float = 1e-6) -> np.ndarray:
     """All closed-form solutions (n, 8, 6) in degrees for n flange poses in robot base coordinates.
 
-    Solution k is OPW branch k: k % 4 = arm (0, 1: shoulder front, elbow above / below the
-    stretched arm; 2, 3: shoulder back), k // 4 = wrist flipped. Angles are in [-180, 180), limits
+    Solution k is OPW branch k: k % 4 = arm (0, 1: wrist centre in front of the A1 axis, A3
+    beyond / short of the stretched arm; 2, 3: overhead), k // 4 = wrist flipped (A5 sign); for
+    the KR5 arc branch k has Status S = (2, 0, 3, 1, 6, 4, 7, 5)[k]. Angles are in [-180, 180), limits
     not applied; a branch without a real solution, or whose URDF forward kinematics misses the pose
     by more than ``tol_mm`` / ``tol_deg``, is NaN.
     """
@@ -194,8 +195,8 @@ def turn_variants(model: RobotModel, axes_deg) -> list[np.ndarray]:
         others = q[j] + shifts[shifts != 0]
         inside = others[(others >= model.lower_deg[j]) & (others <= model.upper_deg[j])]
         choices.append([q[j], *inside])
-    copies = [np.array(c) for c in itertools.product(*choices)]
-    return [q] + [c for c in copies[1:] if joint_margin_deg(model, c) >= 0]
+    copies = np.array(list(itertools.product(*choices)))[1:]     # the first is q itself
+    return [q, *copies[joint_margin_deg(model, copies) >= 0]] if len(copies) else [q]
 
 
 def inverse(model: RobotModel, flange: Frame, turns: bool = True) -> list[np.ndarray]:
@@ -207,14 +208,13 @@ def inverse(model: RobotModel, flange: Frame, turns: bool = True) -> list[np.nda
     solutions (stretched arm, singular wrist) are listed once. Filter with :func:`within_limits`.
     """
     found = inverse_many(model, flange)[0]
-    unique: list[np.ndarray] = []
-    for q in found[~np.isnan(found).any(axis=1)]:
-        if not any(np.allclose(q, u, atol=1e-9) for u in unique):
-            unique.append(q)
+    found = found[~np.isnan(found).any(axis=1)]
+    apart = np.abs(found[:, None] - found[None]).max(axis=-1) > 1e-9
+    unique = [q for i, q in enumerate(found) if apart[i, :i].all()]
     if not turns:
         return unique
-    variants = [v for q in unique for v in turn_variants(model, q)]
-    return unique + [v for v in variants if not any(np.array_equal(v, u) for u in unique)]
+    # copies shifted by 360 deg cannot equal another solution: those all lie in [-180, 180)
+    return unique + [v for q in unique for v in turn_variants(model, q)[1:]]
 
 
 def inverse_tcp(model: RobotModel, tcp: Frame, tool: Frame, turns: bool = True) -> list[np.ndarray]:

@@ -268,8 +268,9 @@ def parse_urdf_chain(urdf_path, root_link="base_link", flange_link="flange") -> 
     chain.reverse()
     moving = [j for j in chain if j.kind in ("revolute", "continuous")]
     if len(moving) != 6 or any(j.kind == "prismatic" for j in chain):
+        names = ", ".join(j.name for j in moving)
         raise InputFileError(urdf_path, f"expected six revolute joints from {root_link!r} to "
-                                        f"{flange_link!r}, found {len(moving)} ({', '.join(j.name for j in moving)})")
+                                        f"{flange_link!r}, found {len(moving)} ({names})")
     return tuple(chain)
 
 
@@ -286,7 +287,8 @@ def _urdf_joint(element, urdf_path: Path) -> UrdfJoint:
         except ValueError:
             v = np.array([])
         if v.shape != (3,):
-            raise InputFileError(urdf_path, f"joint {name!r}: <{tag} {attribute}> needs three numbers, got {text!r}")
+            raise InputFileError(urdf_path, f"joint {name!r}: <{tag} {attribute}> needs three numbers, "
+                                            f"got {text!r}")
         return v
 
     def link(tag):

@@ -177,7 +177,7 @@ def _segments(weld_pass: WeldPass, air_speed_mm_s: float) -> tuple[np.ndarray, n
 def _about_tool_z(angles_deg: np.ndarray) -> np.ndarray:
     """(R, 4, 4) rotations about Z by ``angles_deg`` (R,)."""
     m = np.tile(np.eye(4), (len(angles_deg), 1, 1))
-    m[:, :3, :3] = Rotation.from_euler("z", angles_deg, degrees=True).as_matrix()
+    m[:, :3, :3] = Rotation.from_euler("z", np.reshape(angles_deg, (-1, 1)), degrees=True).as_matrix()
     return m
 
 
@@ -277,7 +277,8 @@ def _tool_z_rotations(step_deg: float) -> np.ndarray:
     n = int(np.floor(180.0 / step_deg + 1e-9))
     steps = np.arange(1, n + 1) * step_deg
     both = np.column_stack([steps, -steps]).ravel()
-    return np.concatenate([[0.0], both[np.abs(both) < 180.0 - 1e-9], [180.0] if n * step_deg >= 180 - 1e-9 else []])
+    half_turn = [180.0] if n * step_deg >= 180.0 - 1e-9 else []
+    return np.concatenate([[0.0], both[np.abs(both) < 180.0 - 1e-9], half_turn])
 
 
 def _rotated_pass(weld_pass: WeldPass, angle_deg: float, configurations) -> WeldPass:
@@ -360,7 +361,8 @@ def _check_inputs(program: RobotProgram, *positive_settings: float) -> None:
         raise RemanuError("simulation: comfort margin, wrist singularity limit and tool Z step "
                           f"must be positive, got {', '.join(f'{v:g}' for v in positive_settings)}")
     if not program.air_speed_mm_s > 0:
-        raise RemanuError(f"program {program.name!r}: air speed must be positive, got {program.air_speed_mm_s:g} mm/s")
+        raise RemanuError(f"program {program.name!r}: air speed must be positive, "
+                          f"got {program.air_speed_mm_s:g} mm/s")
     for p in program.passes:
         if not p.weld_speed_mm_s > 0:
             raise RemanuError(f"layer {p.layer} bead {p.bead}: weld speed must be positive, "
@@ -392,5 +394,6 @@ def _cycle_times(model: RobotModel, program: RobotProgram,
             air += air_move(p.retract, passes[k + 1].approach, m.axes_deg[-1], motions[k + 1].axes_deg[0])
     air += air_move(None, passes[-1].retract, motions[-1].axes_deg[-1], home)
     io = program.weld_io
-    dwell = len(passes) * (io.arc_on_delay_s + io.arc_off_delay_s) + (len(passes) - 1) * program.interpass_dwell_s
+    dwell = (len(passes) * (io.arc_on_delay_s + io.arc_off_delay_s)
+             + (len(passes) - 1) * program.interpass_dwell_s)
     return float(arc), float(air), float(dwell)
