@@ -216,6 +216,11 @@ def test_calibration_record_round_trip_and_update(tmp_path):
     assert record["frame_calibration"]["rms_mm"] == pytest.approx(frame.rms_mm)
     assert record["tcp_calibration"]["residuals_mm"] == pytest.approx(tcp.residuals_mm.tolist())
     assert sorted(p.name for p in tmp_path.iterdir()) == ["cell.json"]  # no temporary left
+    given_tool, given_base = Frame.from_kuka(1, 2, 300, 0, 90, 0), Frame.from_kuka(800, 0, 50, 90, 0, 180)
+    calibration.write_calibration_record(path, tcp=given_tool, frame=given_base, update=False)
+    tool, base = calibration.read_calibration_record(path)
+    assert tool.is_close(given_tool, tol_mm=1e-9, tol_deg=1e-9) and base.is_close(given_base)
+    assert "tcp_calibration" not in json.loads(path.read_text())
     (tmp_path / "broken.json").write_text("{\"tool\": {\"x\": 1}}")
     with pytest.raises(InputFileError):
         calibration.read_calibration_record(tmp_path / "broken.json")

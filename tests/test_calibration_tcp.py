@@ -158,9 +158,19 @@ def test_poses_rotating_about_one_flange_axis_are_refused(axis, name):
 
 def test_weak_tilt_is_named_in_words():
     rng = np.random.default_rng(5)
-    result = calibration.calibrate_tcp(pivot_poses(rng, 6, tilt_deg=4.0, noise_mm=0.03, noise_deg=0.01))
+    poses = pivot_poses(rng, 6, tilt_deg=4.0, noise_mm=0.03, noise_deg=0.01)
+    result = calibration.calibrate_tcp(poses)
     assert result.conditioning.tilt_deg[0] < 10.0 and result.condition_number > 10
     assert any("tilt the torch more" in note for note in result.notes)
+    # the weak direction is the tip-offset part of the stacked system's last singular vector
+    stacked = np.concatenate([np.stack([f.rotation for f in poses]),
+                              np.broadcast_to(-np.eye(3), (6, 3, 3))], axis=2).reshape(-1, 6)
+    _, singular, vt = np.linalg.svd(stacked)
+    assert abs(vt[-1, :3] @ result.conditioning.weak_axis) / np.linalg.norm(vt[-1, :3]) > 0.999
+    assert result.condition_number == pytest.approx(singular[0] / singular[-1])
+    # torch along flange Z, tilted 4 deg: the offset along Z is the weak one, and it is said so
+    assert result.conditioning.weak_axis_name == "flange Z axis"
+    assert "weakest direction is the flange Z axis" in result.conditioning_words()
 
 
 # --- orientation ---------------------------------------------------------------------------------
@@ -248,6 +258,19 @@ def test_cli_calibrate_tcp_with_plane_pose_and_text(tmp_path, capsys):
     assert main(["calibrate", "tcp", str(path), "--tool-number", "2"]) == 0
     out = capsys.readouterr().out
     assert "TOOL_DATA[2]={X 12.0000,Y -3.5000,Z 310.0000," in out
+
+
+def test_cli_calibrate_tcp_with_a_tilted_plane(tmp_path, capsys):
+    path = write_poses(tmp_path / "poses.csv", pivot_poses(np.random.default_rng(8), 5))
+    assert main(["calibrate", "tcp", str(path), "--plane-pose", "700,0,500,0,10,180",
+                 "--plane-normal", "0,-0.17364818,0.98480775", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert "not measured" in data["orientation"]
+    tool = np.array(data["tool_matrix"])[:3, :3]
+    np.testing.assert_allclose(kuka_abc_to_matrix(0, 10, 180) @ tool[:, 2], [0, 0.17364818, -0.98480775],
+                               atol=1e-8)
+    assert main(["calibrate", "tcp", str(path), "--plane-normal", "0,0,1"]) == 2
+    assert "plane pose" in capsys.readouterr().err
 
 
 def test_cli_degenerate_poses_exit_2_with_one_line(tmp_path, capsys):

@@ -159,3 +159,22 @@ def test_bad_options_exit_2(tmp_path, capsys):
     assert "--tool" in capsys.readouterr().err
     assert main(["plan", str(path), "--process", "no-such-preset"]) == 2
     assert "no-such-preset" in capsys.readouterr().err
+
+
+def test_run_job_file_with_relative_paths(tmp_path):
+    path, _ = _scan_file(tmp_path, ".xyz", seed=12)
+    job = tmp_path / "job.toml"
+    job.write_text(f'scan = "{path.name}"\nnominal = "plane"\nthreshold = 0.2\nname = "PLATE_B"\nout = "result"\n')
+    status = main(["run", str(job)])
+    assert status in (0, 3)
+    s = json.loads((tmp_path / "result" / "summary.json").read_text())
+    assert len(s["defects"]) == 2
+    assert ("PLATE_B.src" in s["files"]) == (status == 0)
+
+
+def test_run_job_file_errors_name_the_file(tmp_path, capsys):
+    job = tmp_path / "job.toml"
+    job.write_text('scna = "x.ply"\n')
+    assert main(["run", str(job)]) == 2
+    err = capsys.readouterr().err
+    assert str(job) in err and "scna" in err

@@ -170,11 +170,45 @@ ENDDAT
     assert program.declarations["FP1"].value["IPO_FRAME"] == "#BASE"
 
 
+def test_parameters_and_array_targets(tmp_path):
+    src = """\
+DEF CELL( )
+  DECL INT K
+  K=2
+  MOVE_TO(XP1)
+  LIN TABLE[1]
+  LIN TABLE[K]
+  LIN TABLE[3]
+END
+
+DEF MOVE_TO(GOAL:IN)
+  DECL E6POS GOAL
+  PTP GOAL
+END
+"""
+    dat = f"""\
+DEFDAT CELL
+DECL E6POS XP1={{X 800.0,Y 0.0,Z 400.0,A 0.0,B 90.0,C 0.0,{E6POS_TAIL}}}
+DECL E6POS TABLE[3]
+TABLE[1]={{X 5.0,Y 6.0,Z 7.0,A 0.0,B 0.0,C 0.0,{E6POS_TAIL}}}
+DECL INT COUNTER
+ENDDAT
+"""
+    report = krl_check.check_file(write_program(tmp_path, src, dat))
+    assert report.ok, report.errors
+    first, by_variable, third = (m for m in report.program.motions if m.target.startswith("TABLE"))
+    assert first.frame.is_close(Frame.from_kuka(5, 6, 7, 0, 0, 0)) and first.target == "TABLE[1]"
+    assert by_variable.values is None and third.values is None and third.target_type == "E6POS"
+    bad = krl_check.check_file(write_program(tmp_path / "bad", src.replace("LIN TABLE[3]", "LIN COUNTER[3]"), dat))
+    assert bad.errors == [f"{tmp_path / 'bad' / 'CELL.src'}:7:7: motion target COUNTER[3] is INT, "
+                          f"not a position (FRAME, POS, E6POS, AXIS or E6AXIS)"]
+
+
 def test_expressions_follow_kukas_operator_priorities():
-    src = krl_check.parse_src_text("DEF P( )\nDECL REAL R\nR=1+2*3\nR=(1+2)*3\nR=-2*3+10/4\nR=7/2\nEND\n", "P.src")
+    src = krl_check.parse_src_text("DEF P( )\nDECL REAL R\nR=1+2*3\nR=(1+2)*3\nR=-2*3+10/4\nR=-2*3+10.0/4\nR=7/2\nEND\n", "P.src")
     assert src.errors == []
     values = [krl_check.constant_value(value) for _, value, _ in src.assignments]
-    assert values == [7, 9, -6 + 2.5, 3]
+    assert values == [7, 9, -6 + 2, -6 + 2.5, 3]     # INT / INT is an INT in KRL
     # comparisons bind loosest: "A AND B == C" is "(A AND B) == C"
     (_, value, _), = krl_check.parse_src_text("DEF P( )\nX=A AND B==C\nEND\n").assignments
     assert value.kind == "binary" and value.value == "==" and value.args[0].value == "AND"
@@ -189,9 +223,9 @@ CASES = [
      "IF without ENDIF (reached 'END' at 13:1)"),
     ("bad number", None, ("X 810.0,", "X 810.0.5,"), "dat", "810.0.5", "bad number '810.0.5'"),
     ("bad exponent", None, ("Z 400.0,A 20.0", "Z 4E,A 20.0"), "dat", "4E", "bad number '4E'"),
-    ("name too long", ("PTP XP1", "PTP XP1_WITH_A_NAME_TOO_LONG"),
-     ("E6POS XP1=", "E6POS XP1_WITH_A_NAME_TOO_LONG="), "dat", "XP1_WITH",
-     "has 26 characters; KRL allows at most 24"),
+    ("name too long", ("PTP XP1", "PTP XP1_WITH_A_NAME_MUCH_TOO_LONG"),
+     ("E6POS XP1=", "E6POS XP1_WITH_A_NAME_MUCH_TOO_LONG="), "dat", "XP1_WITH",
+     "has 29 characters; KRL allows at most 24"),
     ("DEF name", ("DEF CELL( )", "DEF CELL2( )"), None, "src", "CELL2",
      "DEF CELL2 does not match the file name CELL.src"),
     ("DEFDAT name", None, ("DEFDAT CELL", "DEFDAT CELL2"), "dat", "CELL2",
@@ -200,7 +234,7 @@ CASES = [
      "DECL REAL", "declaration after the first statement"),
     ("initial value in the .src", ("DECL INT I", "DECL INT I=3"), None, "src", "=3",
      "a .src declaration cannot give an initial value"),
-    ("incomplete E6POS", None, ("C 0.0,E1 0.0,E2 0.0,E3 0.0,E4 0.0,E5 0.0,E6 0.0}}\nDECL POS",
+    ("incomplete E6POS", None, ("C 0.0,E1 0.0,E2 0.0,E3 0.0,E4 0.0,E5 0.0,E6 0.0}\nDECL POS",
                                 "C 0.0,E1 0.0,E2 0.0,E3 0.0,E4 0.0,E5 0.0}\nDECL POS"), "dat", "XP2",
      "XP2: E6POS value lacks E6"),
     ("S without T", None, (",S 6,T 'H2A'", ",S 6"), "dat", "XP3", "gives S or T alone"),
@@ -227,7 +261,7 @@ CASES = [
      "INT 99999999999 is out of range"),
     ("REAL out of range", None, ("X 810.0", "X 1.0E99"), "dat", "1.0E99", "is not finite or out of range"),
     ("negative wait", ("LIN XP3\n", "LIN XP3\nWAIT SEC -1.5\n"), None, "src", "-1.5", "a wait cannot be negative"),
-    ("duplicate declaration", None, ("DECL POS XP3", "DECL POS XP2"), "dat", "POS |XP2", "already declared"),
+    ("duplicate declaration", None, ("DECL POS XP3", "DECL POS XP2"), "dat", "DECL POS |XP2", "already declared"),
     ("GLOBAL outside PUBLIC", None, ("DEFDAT CELL PUBLIC", "DEFDAT CELL\nDECL GLOBAL INT N=1"), "dat",
      "DECL GLOBAL", "GLOBAL declarations need DEFDAT ... PUBLIC"),
     ("statement in the .dat", None, ("ENDDAT", "PTP XP1\nENDDAT"), "dat", "PTP XP1",
@@ -241,7 +275,7 @@ def _case_params():
         yield pytest.param(*case[1:], id=case[0])
 
 
-@pytest.mark.parametrize("src_edit, dat_edit, where, marker, message", _case_params())
+@pytest.mark.parametrize("src_edit, dat_edit, where, marker, message", list(_case_params()))
 def test_broken_programs_are_reported_at_the_right_place(tmp_path, src_edit, dat_edit, where, marker, message):
     src, dat = SRC, DAT
     if src_edit:

@@ -2,7 +2,6 @@
 compared with the planned TCP poses (0.001 mm, 0.001 deg, rotation matrices compared)."""
 import os
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -258,6 +257,30 @@ def test_arctech_mode_wraps_the_first_and_last_weld_moves(tmp_path):
     assert "$OUT[1]=TRUE" in [s.text for s in digital.program.statements]
 
 
+@pytest.mark.parametrize("frames", ["bas", "explicit"])
+@pytest.mark.parametrize("tool_direction", ["Z", "X"])
+@pytest.mark.parametrize("arc_mode", ["digital", "arctech"])
+@pytest.mark.parametrize("home", ["program", "controller"])
+def test_every_option_combination_checks_and_keeps_the_poses(tmp_path, frames, tool_direction, arc_mode, home):
+    program = repair_program()
+    options = krl.KrlOptions(frames=frames, tool_direction=tool_direction, arc_mode=arc_mode, home=home)
+    _, report = write_and_check(program, tmp_path, options)
+    rotation = X_TOOL_DIRECTION if tool_direction == "X" else Frame.identity()
+    assert_motions_match(report, program, rotation)
+
+
+@pytest.mark.parametrize("arc_mode", ["digital", "arctech"])
+def test_a_single_point_pass_is_a_spot(tmp_path, arc_mode):
+    program = repair_program(passes=(weld_pass(1, 1, 1), weld_pass(1, 2, 2)))
+    _, report = write_and_check(program, tmp_path, krl.KrlOptions(arc_mode=arc_mode))
+    kinds = [m.kind for m in report.motions()]
+    if arc_mode == "digital":
+        assert kinds == ["PTP", "PTP", "LIN", "LIN", "PTP", "LIN", "LIN", "LIN", "PTP"]
+        assert_motions_match(report, program)
+    else:   # ArcTech switches off with a move: the spot's arc-off move repeats the start point
+        assert [m.target for m in report.motions()][1:4] == ["XP1", "XP2", "XP2"]
+
+
 def test_a_label_cannot_change_the_program(tmp_path):
     hostile = "groove\nEND\r\nDEF X()\n; $OUT[1]=TRUE\rHALT ;ENDFOLD\x00\u2028PTP XHOME"
     plain = replace(repair_program(), passes=tuple(replace(wp, label="groove") for wp in repair_program().passes),
@@ -342,6 +365,9 @@ def test_long_programs_split_into_modules_called_from_the_main(tmp_path):
     assert dwells == 5
     # 6 passes x 8 poses + 2 home moves; 48 points + the home
     assert report.lines() == ["OK REPAIR.src: 50 moves (8 PTP, 42 LIN, 0 CIRC), 49 points, 3 modules called"]
+    main_src, main_dat = krl.render_program(program, krl.KrlOptions(max_points_per_module=20))
+    assert main_src == paths[0].read_bytes().decode("ascii") and main_dat == paths[1].read_bytes().decode("ascii")
+    assert "REPAIR_3( )" in main_src and "DECL E6POS" not in main_dat
 
 
 def test_a_pass_longer_than_a_module_is_refused(tmp_path):

@@ -281,28 +281,26 @@ def deposit(surface: np.ndarray, grid: SurfaceGrid, start, end, bead: BeadShape,
     flat = surface.reshape(-1)
     height = flat[flat_index].copy()
     area_cells = bead.area_mm2 / (cell * cell)      # cell-heights of metal per mm of travel
-    step = step_mm or max(cell, min(1.0, pool_length_mm / 8.0))
+    step = step_mm or max(cell, min(1.0, pool_length_mm / 4))
     stops = np.linspace(0.0, length, max(1, int(math.ceil(length / step))) + 1)[1:] if length > 0 else np.array([0.0])
+    fronts = np.searchsorted(s, stops + half, side="right")
+    fronts[-1] = len(s)                             # the last pool takes the bead's end cells
+    backs = np.searchsorted(s, stops - pool_length_mm, side="right")
+    next_backs = np.minimum(np.r_[backs[1:], len(s)], fronts)
+    delivered = area_cells * np.maximum(stops, half)
     frozen_end = 0                                  # cells [0, frozen_end) have frozen
     frozen_volume = 0.0                             # cell-heights frozen so far above the old surface
     old = height.copy()
-    for k, arc in enumerate(stops):
-        front = np.searchsorted(s, arc + half, side="right")
-        back = np.searchsorted(s, arc - pool_length_mm, side="right")
-        if k == len(stops) - 1:
-            front = len(s)
+    for front, back, next_back, metal in zip(fronts, backs, next_backs, delivered):
         back = min(max(back, frozen_end), front)
         if front == back:
             continue
-        liquid = area_cells * max(arc, half) - frozen_volume
         pool = slice(back, front)
-        level = _fill_level(old[pool] - crown[pool], liquid)
+        level = _fill_level(old[pool] - crown[pool], metal - frozen_volume)
         height[pool] = np.maximum(old[pool], level + crown[pool])
-        if k < len(stops) - 1:
-            next_back = min(np.searchsorted(s, stops[k + 1] - pool_length_mm, side="right"), front)
-            if next_back > back:
-                frozen_volume += float((height[back:next_back] - old[back:next_back]).sum())
-                frozen_end = next_back
+        if next_back > back:
+            frozen_volume += float((height[back:next_back] - old[back:next_back]).sum())
+            frozen_end = next_back
     flat[flat_index] = height
     return bead.area_mm2 * max(length, half)
 
@@ -312,9 +310,10 @@ def _fill_level(floor: np.ndarray, volume: float) -> float:
     if volume <= 0:
         return float(floor.min()) if len(floor) else 0.0
     g = np.sort(floor)
-    filled_below = np.arange(1, len(g) + 1) * g - np.cumsum(g)   # volume when the level is g[j]
+    below = np.cumsum(g)
+    filled_below = np.arange(1, len(g) + 1) * g - below          # volume when the level is g[j]
     j = int(np.searchsorted(filled_below, volume, side="left"))  # the level lies above g[j-1]
-    return float((volume + g[:j].sum()) / j)
+    return float((volume + below[j - 1]) / j)
 
 
 @dataclass(frozen=True, eq=False)

@@ -25,8 +25,8 @@ from scipy.spatial.transform import Rotation
 
 from .errors import DegenerateInputError, InputFileError, RemanuError
 from .frames import Frame
-from .markers import (BallCriteria, Marker, find_markers, find_markers_in_file, fit_sphere,  # noqa: F401
-                      markers_summary_lines, markers_to_json)
+from .markers import (BallCriteria, Marker, find_markers, find_markers_in_file,  # noqa: F401
+                      fit_sphere, markers_summary_lines, markers_to_json)
 
 #: R_0T of the paper's orientation step: the torch perpendicular to a plane parallel to base XY,
 #: tool Z pointing down (a 180 deg turn about base X).
@@ -34,7 +34,8 @@ TOOL_DOWN_IN_BASE = np.diag([1.0, -1.0, -1.0])
 
 #: Rotation from the tool frame (Z along the torch) to a KUKA tool frame whose working direction
 #: is X (the controller's default tool direction): its X is the torch axis, its Y is kept.
-_TOOL_DIRECTION_ROTATION = {"z": np.eye(3), "x": Rotation.from_euler("y", -90, degrees=True).as_matrix()}
+_TOOL_DIRECTION_ROTATION = {"z": np.eye(3),
+                            "x": Rotation.from_euler("y", -90, degrees=True).as_matrix()}
 
 
 # --- input files ---------------------------------------------------------------------------------
@@ -253,8 +254,8 @@ def _refuse_degenerate_pivot(conditioning: PivotConditioning, n: int, min_tilt_d
     if tilt[0] < min_tilt_deg:
         raise DegenerateInputError(
             f"the flange poses rotate only about the {conditioning.weak_axis_name} (its "
-            f"direction varies by {tilt[0]:.3f} deg), so the TCP along it is undetermined; add poses with the "
-            "torch tilted about another axis")
+            f"direction varies by {tilt[0]:.3f} deg), so the TCP along it is undetermined; add "
+            "poses with the torch tilted about another axis")
 
 
 def _pivot_system(rotations: np.ndarray) -> np.ndarray:
@@ -378,20 +379,22 @@ class TcpCalibration:
     def summary_lines(self, tool_number: int = 1, tool_direction: str = "z") -> list[str]:
         x, y, z, a, b, c = self.tool.to_kuka()
         used = int(self.used.sum())
-        lines = [f"TCP from {self.poses} flange poses" + (f" ({used} used)" if used < self.poses else ""),
+        lines = [f"TCP from {self.poses} flange poses"
+                 + (f" ({used} used)" if used < self.poses else ""),
                  f"  TCP in the flange frame: X {x:.4f}  Y {y:.4f}  Z {z:.4f} mm",
                  (f"  tool orientation in the flange frame: A {a:.4f}  B {b:.4f}  C {c:.4f} deg "
                   f"({self.orientation})") if self.orientation_known else
                  "  tool orientation: not calibrated (give --plane-pose); A, B, C kept 0",
                  "  tip in base: X {:.4f}  Y {:.4f}  Z {:.4f} mm".format(*self.tip_in_base),
-                 f"  residuals: RMS {self.rms_mm:.4f} mm, max {self.max_residual_mm:.4f} mm; per pose: "
-                 + " ".join(f"{r:.4f}" for r in self.residuals_mm),
+                 f"  residuals: RMS {self.rms_mm:.4f} mm, max {self.max_residual_mm:.4f} mm; "
+                 "per pose: " + " ".join(f"{r:.4f}" for r in self.residuals_mm),
                  "  " + self.conditioning_words()]
         if self.bad_pose is not None:
-            lines.append(f"  pose {self.suspect_pose} looks bad (recorded without touching the tip?): "
-                         f"{self.bad_pose.residual_mm:.3f} mm from the others' tip; RMS "
-                         f"{self.bad_pose.rms_with_mm:.3f} mm with it, {self.bad_pose.rms_without_mm:.4f} mm "
-                         "without: solved without it")
+            bad = self.bad_pose
+            lines.append(f"  pose {self.suspect_pose} looks bad (recorded without touching the "
+                         f"tip?): {bad.residual_mm:.3f} mm from the others' tip; RMS "
+                         f"{bad.rms_with_mm:.3f} mm with it, {bad.rms_without_mm:.4f} mm without: "
+                         "solved without it")
         lines += [f"  note: {note}" for note in self.notes]
         kx, ky, kz, ka, kb, kc = self.tool_data(tool_direction).to_kuka()
         lines.append(f"TOOL_DATA[{tool_number}]={{X {kx:.4f},Y {ky:.4f},Z {kz:.4f},"
@@ -409,18 +412,21 @@ def tool_orientation(plane_pose: Frame, plane_normal=None) -> tuple[np.ndarray, 
     plane, so R_0T is the rotation with that Z closest to the parallel case (the smallest turn
     taking -Z to -normal, applied to diag(1, -1, -1)). Returns R_6T and a description.
     """
+    parallel = (plane_pose.rotation.T @ TOOL_DOWN_IN_BASE,
+                "torch perpendicular to a plane parallel to base XY")
     if plane_normal is None:
-        return plane_pose.rotation.T @ TOOL_DOWN_IN_BASE, "torch perpendicular to a plane parallel to base XY"
+        return parallel
     normal = np.asarray(plane_normal, float).reshape(3)
     length = np.linalg.norm(normal)
     if not np.isfinite(length) or length < 1e-9:
-        raise RemanuError(f"the reference plane normal must be a non-zero vector, got {normal.tolist()}")
+        raise RemanuError("the reference plane normal must be a non-zero vector, "
+                          f"got {normal.tolist()}")
     normal = normal / length
     down = TOOL_DOWN_IN_BASE[:, 2]
     axis = np.cross(down, -normal)
     angle = np.arctan2(np.linalg.norm(axis), np.dot(down, -normal))
     if angle < 1e-12:
-        return plane_pose.rotation.T @ TOOL_DOWN_IN_BASE, "torch perpendicular to a plane parallel to base XY"
+        return parallel
     if np.pi - angle < 1e-9:  # tool Z up: any axis in base XY is as close; turn about base X
         axis = np.array([1.0, 0.0, 0.0])
     turn = Rotation.from_rotvec(axis / np.linalg.norm(axis) * angle).as_matrix()
@@ -431,7 +437,8 @@ def tool_orientation(plane_pose: Frame, plane_normal=None) -> tuple[np.ndarray, 
 
 
 def calibrate_tcp(flange_poses, plane_pose: Frame | None = None, plane_normal=None, *,
-                  min_tilt_deg: float = 1.0, outlier_test: OutlierTest = OutlierTest()) -> TcpCalibration:
+                  min_tilt_deg: float = 1.0,
+                  outlier_test: OutlierTest = OutlierTest()) -> TcpCalibration:
     """The torch TCP from >= 3 flange poses (base frame) touching one fixed tip.
 
     Position: t (flange frame) and the apex q (base frame) together in least squares,
@@ -479,8 +486,9 @@ def calibrate_tcp(flange_poses, plane_pose: Frame | None = None, plane_normal=No
     covariance = (conditioning.axes.T / information) @ conditioning.axes * sigma2
     notes = []
     if conditioning.tilt_deg[0] < 10.0:
-        notes.append(f"the poses tilt the {conditioning.weak_axis_name} by {conditioning.tilt_deg[0]:.1f} deg "
-                     "only; tilt the torch more about other axes for an accurate TCP")
+        notes.append(f"the poses tilt the {conditioning.weak_axis_name} by "
+                     f"{conditioning.tilt_deg[0]:.1f} deg only; tilt the torch more about other "
+                     "axes for an accurate TCP")
 
     rotation, orientation = np.eye(3), None
     if plane_pose is not None:
@@ -557,7 +565,8 @@ def expected_tre(fiducials: np.ndarray, targets, fle_mm: float) -> np.ndarray | 
 
 def _refuse_degenerate_markers(ids, points: np.ndarray, where: str, min_spread_mm: float) -> None:
     """Coincident or collinear markers cannot fix the rotation: one actionable line."""
-    gaps = np.linalg.norm(points[:, None] - points[None], axis=2) + np.diag(np.full(len(points), np.inf))
+    gaps = np.linalg.norm(points[:, None] - points[None], axis=2)
+    gaps[np.diag_indices(len(points))] = np.inf
     i, j = np.unravel_index(np.argmin(gaps), gaps.shape)
     if gaps[i, j] < min_spread_mm:
         raise DegenerateInputError(f"markers {ids[i]} and {ids[j]} coincide in the {where} "
@@ -633,7 +642,8 @@ class FrameCalibration:
             "outlier_residual_mm": None if self.outlier is None else self.outlier.residual_mm,
             "rms_with_outlier_mm": None if self.outlier is None else self.outlier.rms_with_mm,
             "scale": self.scale,
-            "unmatched": {"scanner_only": list(self.scanner_only), "robot_only": list(self.robot_only)},
+            "unmatched": {"scanner_only": list(self.scanner_only),
+                          "robot_only": list(self.robot_only)},
             "notes": list(self.notes),
         }
 
@@ -643,23 +653,26 @@ class FrameCalibration:
         lines = [f"scanner -> robot base from {len(used)} markers ({', '.join(used)})",
                  f"  origin of the scanner frame in base: X {x:.4f}  Y {y:.4f}  Z {z:.4f} mm; "
                  f"A {a:.4f}  B {b:.4f}  C {c:.4f} deg",
-                 "  residuals (mm): " + "  ".join(f"{i} {r:.4f}" for i, r in zip(self.ids, self.residuals_mm)),
+                 "  residuals (mm): "
+                 + "  ".join(f"{i} {r:.4f}" for i, r in zip(self.ids, self.residuals_mm)),
                  f"  FRE {self.rms_mm:.4f} mm RMS; FLE {self.fle_mm:.4f} mm "
                  f"({'given' if self.fle_given else 'estimated from the FRE'})",
-                 f"  expected error at {self.tre_at_what} ({', '.join(f'{v:.1f}' for v in self.tre_target)} "
-                 f"in the scanner frame): TRE {self.tre_mm:.4f} mm RMS (Fitzpatrick, West & Maurer 1998)"]
+                 f"  expected error at {self.tre_at_what} "
+                 f"({', '.join(f'{v:.1f}' for v in self.tre_target)} in the scanner frame): "
+                 f"TRE {self.tre_mm:.4f} mm RMS (Fitzpatrick, West & Maurer 1998)"]
         if self.outlier is not None:
-            lines.append(f"  marker {self.ids[self.outlier.index]} looks wrong: "
-                         f"{self.outlier.residual_mm:.3f} mm off the others' transform; RMS "
-                         f"{self.outlier.rms_with_mm:.3f} mm with it, {self.outlier.rms_without_mm:.4f} mm "
-                         "without: solved without it")
+            wrong = self.outlier
+            lines.append(f"  marker {self.ids[wrong.index]} looks wrong: {wrong.residual_mm:.3f} mm "
+                         f"off the others' transform; RMS {wrong.rms_with_mm:.3f} mm with it, "
+                         f"{wrong.rms_without_mm:.4f} mm without: solved without it")
         if self.scanner_only:
             lines.append(f"  only in the scanner file (not used): {', '.join(self.scanner_only)}")
         if self.robot_only:
             lines.append(f"  only in the robot file (not used): {', '.join(self.robot_only)}")
         lines += [f"  note: {note}" for note in self.notes]
-        lines.append(f"BASE_DATA[{base_number}]={{X {x:.4f},Y {y:.4f},Z {z:.4f},A {a:.4f},B {b:.4f},"
-                     f"C {c:.4f}}}   ; $config.dat, relative to $WORLD (= robot base on a default cell)")
+        lines.append(f"BASE_DATA[{base_number}]={{X {x:.4f},Y {y:.4f},Z {z:.4f},A {a:.4f},"
+                     f"B {b:.4f},C {c:.4f}}}   ; $config.dat, relative to $WORLD (= the robot "
+                     "base on a default cell)")
         return lines
 
 
@@ -684,14 +697,17 @@ def calibrate_frame(scanner_markers, robot_markers, target=None, *, fle_mm: floa
         unmatched = "; ".join(f"{what}: {', '.join(only)}" for what, only in
                               (("only in the scanner file", scanner_only),
                                ("only in the robot file", robot_only)) if only)
-        raise DegenerateInputError(f"the frame needs >= 3 markers measured in both the scanner and "
-                                   f"the robot file, got {len(ids)}" + (f" ({unmatched})" if unmatched else ""))
+        raise DegenerateInputError(f"the frame needs >= 3 markers measured in both the scanner "
+                                   f"and the robot file, got {len(ids)}"
+                                   + (f" ({unmatched})" if unmatched else ""))
     p = np.stack([scanner[i] for i in ids])
     q = np.stack([robot[i] for i in ids])
-    size_ratio = np.sqrt(np.sum((q - q.mean(axis=0)) ** 2) / max(np.sum((p - p.mean(axis=0)) ** 2), 1e-300))
+    spread_p, spread_q = (np.sum((m - m.mean(axis=0)) ** 2) for m in (p, q))
+    size_ratio = np.sqrt(spread_q / max(spread_p, 1e-300))
     if not 0.5 < size_ratio < 2.0:
         raise DegenerateInputError(f"the robot markers spread {size_ratio:.4g} times as far as the "
-                                   "scanner markers: are the two files in different units? give both in mm")
+                                   "scanner markers: are the two files in different units? give "
+                                   "both in mm")
     _refuse_degenerate_markers(ids, p, "scanner file", min_spread_mm)
     _refuse_degenerate_markers(ids, q, "robot file", min_spread_mm)
 
@@ -738,7 +754,8 @@ RECORD_FORMAT = "remanu-calibration"
 
 
 def write_calibration_record(path, tcp: TcpCalibration | Frame | None = None,
-                             frame: FrameCalibration | Frame | None = None, update: bool = True) -> None:
+                             frame: FrameCalibration | Frame | None = None,
+                             update: bool = True) -> None:
     """Write (atomically) a JSON calibration record: ``"tool"`` (TCP in the flange frame) and/or
     ``"base"`` (scanner frame in robot base), each {x, y, z, a, b, c} mm / deg, with the full
     calibration result beside it (``"tcp_calibration"``, ``"frame_calibration"``). With

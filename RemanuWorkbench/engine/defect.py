@@ -188,6 +188,10 @@ def _peak_depth(dmap: DeviationMap, row: int, col: int, half: int = 2) -> float:
     a = np.column_stack([np.ones_like(x), x, y, x * x, x * y, y * y])[ok]
     sw = np.sqrt(n.ravel()[ok])
     coef, *_ = np.linalg.lstsq(a * sw[:, None], w.ravel()[ok] * sw, rcond=None)
+    # A wall or an edge inside the window: the floor is not smooth there, keep the filtered value.
+    residual = (a @ coef - w.ravel()[ok]) * sw
+    if np.sqrt(np.mean(residual ** 2) / np.mean(sw ** 2)) > 0.05:
+        return float(-dmap.deviation[row, col])
     fy, fx = np.mgrid[-half:half:41j, -half:half:41j]
     fit = coef[0] + coef[1] * fx + coef[2] * fy + coef[3] * fx * fx + coef[4] * fx * fy + coef[5] * fy * fy
     # Only trust the fit near the centre: within one cell of the deepest cell.

@@ -130,7 +130,7 @@ def _refine_candidate(points: np.ndarray, tree: cKDTree, centre: np.ndarray,
         new_inliers = radial < band
         if new_inliers.sum() < 4:
             return None
-        if inliers is not None and len(inliers) == len(new_inliers) and np.array_equal(inliers, new_inliers):
+        if inliers is not None and np.array_equal(inliers, new_inliers):
             break
         inliers = new_inliers
         centre, _, _ = fit_sphere(local[inliers], centre, radius)
@@ -245,7 +245,8 @@ def _is_marker_list(path: Path) -> bool:
 
 
 def find_markers_in_file(path, diameter_mm: float, units: str | None = None,
-                         criteria: BallCriteria = BallCriteria(), id_prefix: str = "M") -> list[Marker]:
+                         criteria: BallCriteria = BallCriteria(),
+                         id_prefix: str = "M") -> list[Marker]:
     """Markers of a scan file: a scanner's marker list (CSV ``id,x,y,z``) as it is, or the
     tooling balls of ``diameter_mm`` found in any point cloud :func:`.cloud.read_cloud` reads
     (``units`` the file's length unit; centres in mm). Raises :class:`DegenerateInputError` when
@@ -266,11 +267,12 @@ def find_markers_in_file(path, diameter_mm: float, units: str | None = None,
         closest = ""
         if rejected:
             fit, problem = min(rejected, key=lambda r: abs(r[0].radius_fit_mm - diameter_mm / 2))
-            closest = (f"; the closest candidate, at ({', '.join(f'{v:.1f}' for v in fit.centre)}), "
-                       f"was rejected: {problem}")
+            where = ", ".join(f"{v:.1f}" for v in fit.centre)
+            closest = f"; the closest candidate, at ({where}), was rejected: {problem}"
         raise DegenerateInputError(
-            f"{path}: no tooling ball of diameter {diameter_mm:g} mm found among {len(cloud.points)} "
-            f"points spanning {extent[0]:.1f} x {extent[1]:.1f} x {extent[2]:.1f} mm{closest}; "
+            f"{path}: no tooling ball of diameter {diameter_mm:g} mm found among "
+            f"{len(cloud.points)} points spanning {extent[0]:.1f} x {extent[1]:.1f} x "
+            f"{extent[2]:.1f} mm{closest}; "
             "check --diameter and --units")
     return _numbered(accepted, diameter_mm, id_prefix)
 
@@ -291,11 +293,12 @@ def markers_summary_lines(markers) -> list[str]:
     """The markers as CSV (``id,x,y,z`` plus the fit's figures): usable as the scanner file of
     ``remanu calibrate frame`` (extra columns and ``#`` lines are ignored there)."""
     balls = [m for m in markers if not m.listed]
-    lines = [f"# {len(markers)} markers" + (f", tooling balls of diameter {balls[0].diameter_mm:g} mm: "
-                                           "centre, free-radius fit, RMS residual, points, coverage"
-                                           if balls else ", as listed by the scanner"),
+    what = (f"tooling balls of diameter {balls[0].diameter_mm:g} mm: centre, free-radius fit, "
+            "RMS residual, points, coverage" if balls else "as listed by the scanner")
+    lines = [f"# {len(markers)} markers, {what}",
              "id,x,y,z,radius_fit_mm,rms_mm,points,coverage"]
     for m in markers:
-        fit = ",,," if m.listed else f"{m.radius_fit_mm:.4f},{m.rms_mm:.4f},{m.points},{m.coverage:.3f}"
+        fit = (",,," if m.listed else
+               f"{m.radius_fit_mm:.4f},{m.rms_mm:.4f},{m.points},{m.coverage:.3f}")
         lines.append(f"{m.id},{m.centre[0]:.4f},{m.centre[1]:.4f},{m.centre[2]:.4f},{fit}")
     return lines

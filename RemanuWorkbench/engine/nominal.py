@@ -88,10 +88,8 @@ def fit_plane(points: np.ndarray, source: str = "scan", normals: np.ndarray | No
     for _ in range(iterations):
         if inliers.sum() < MIN_PLANE_POINTS:
             raise DegenerateInputError(f"{source}: no plane fits enough of the points")
-        sel = points[inliers]
-        centroid = sel.mean(axis=0)
-        _, _, vt = np.linalg.svd(sel - centroid, full_matrices=False)
-        normal = vt[2] if vt[2] @ normal >= 0 else -vt[2]
+        centroid, axes = _principal_axes(points[inliers])
+        normal = axes[2] if axes[2] @ normal >= 0 else -axes[2]
         d = (points - centroid) @ normal
         sigma = 1.4826 * np.median(np.abs(d[inliers] - np.median(d[inliers])))
         # Inlier band: 3 robust sigma, never narrower than what a scanner resolves.
@@ -102,11 +100,18 @@ def fit_plane(points: np.ndarray, source: str = "scan", normals: np.ndarray | No
     rms = float(np.sqrt(np.mean(d[inliers] ** 2)))
     normal = _outward(normal, d, inliers, band, points, origin, normals)
     # Part frame: origin at the inliers' centroid, X along the surface's long extent.
-    sel = points[inliers] - origin
-    sel = sel - np.outer(sel @ normal, normal)
-    _, _, vt = np.linalg.svd(sel[:: max(1, len(sel) // 50000)], full_matrices=False)
-    frame = plane_frame(origin, normal, x_hint=vt[0])
+    _, axes = _principal_axes(points[inliers])
+    frame = plane_frame(origin, normal, x_hint=axes[0])
     return PlaneNominal(part_frame=frame, rms_mm=rms, inlier_fraction=float(inliers.mean()))
+
+
+def _principal_axes(points: np.ndarray):
+    """Centroid and principal directions (rows, largest spread first) of (n, 3) points, from the
+    3x3 covariance (as exact as an SVD of the centred points, at a fraction of its cost)."""
+    centroid = points.mean(axis=0)
+    centred = points - centroid
+    _, vectors = np.linalg.eigh(centred.T @ centred)
+    return centroid, vectors[:, ::-1].T
 
 
 def _outward(normal, d, inliers, band, points, origin, normals):

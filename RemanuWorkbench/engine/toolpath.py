@@ -26,7 +26,7 @@ last layer the choice is the one with no underfill and the lowest flatness.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy import ndimage
@@ -140,11 +140,16 @@ class RasterChoice:
     each pass in the middle of its share; less pulls the outer passes towards the walls);
     ``end_share`` the share of a bead's cross-section its strip must still miss for the pass to
     run there (0.5 ends it where half a bead would fill what is left; 0 runs it over the whole
-    strip, as the last layer must to leave nothing below the nominal)."""
+    strip, as the last layer must to leave nothing below the nominal); ``phase`` shifts every
+    pass across by that share of a pass's cross-section (to set a layer's crests over the valleys
+    of the one below); ``target_offset_mm`` moves the layer's top (below the slice's top when
+    negative: leaves room for a denser last layer)."""
 
     extra_passes: int = 0
     edge_share: float = 0.5
     end_share: float = 0.5
+    phase: float = 0.0
+    target_offset_mm: float = 0.0
 
 
 def _runs(mask: np.ndarray, max_gap: int) -> list[tuple[int, int]]:
@@ -183,6 +188,7 @@ def raster_island(s, x, missing, cell_mm: float, bead: bead_model.BeadShape, cho
     x_edges = x_lo + np.arange(n_x + 1) * cell_mm
     a = choice.edge_share
     quantiles = np.array([0.5]) if count == 1 else (np.arange(count) + a) / (count - 1 + 2 * a)
+    quantiles = np.clip(quantiles + choice.phase / count, 0.0, 1.0)
     centres = np.interp(quantiles, shares, x_edges)
     bounds = np.r_[x_edges[0], (centres[1:] + centres[:-1]) / 2, x_edges[-1] + cell_mm]
     s_edges = s_lo + np.arange(n_s + 1) * cell_mm
@@ -264,68 +270,162 @@ def _nearest_first(islands, frame: _PassFrame, here):
 
 
 def _layer_score(before, after, grid, target_mm: float, last: bool):
-    """How well a laid layer did: for the last layer (underfilled cells, flatness, metal); for
-    the others the RMS distance of the layer's new top from its target over where it added."""
+    """How well a laid layer did, smaller is better. The last layer: (underfilled cells, spread of
+    the surface over the footprint in 0.02 mm steps, metal laid); the spread is max − min
+    overbuild, stricter than the flatness (it also counts a tilt against the nominal, as a
+    staircase of too many passes makes). The others: (0, RMS distance of the layer's new top from
+    its target over where it added, metal laid)."""
     inside = grid.inside
+    metal = float((after - before).sum())
     if last:
-        under = int(np.count_nonzero(after[inside] < 0.0))
-        flat = bead_model.flatness(grid.u, grid.v, after, inside)
-        return (under, round(flat, 3), float((after - before).sum()))
+        top = after[inside]
+        return (int(np.count_nonzero(top < 0.0)), round(float(np.ptp(top)) / 0.02), metal)
     region = inside & (before < target_mm)
     dev = after[region] - target_mm
-    return (0, float(np.sqrt(np.mean(dev * dev))) if dev.size else 0.0, float((after - before).sum()))
+    return (0, float(np.sqrt(np.mean(dev * dev))) if dev.size else 0.0, metal)
 
 
 def plan_beads(layers, process, pattern: str = "zigzag", angle_deg: float | None = None,
-               alternate: str = "reverse", choices=None, cell_mm: float = 0.2) -> list[Bead]:
+               alternate: str = "reverse", choices=None, cell_mm: float = 0.2,
+               lookahead: int = 5) -> list[Bead]:
     """Beads for one defect's layers, bottom layer first, planned closed-loop (module docstring).
 
     ``pattern``: ``zigzag`` or ``one_way`` passes; ``angle_deg``: raster direction (deg from part
-    u), default the long axis of the deepest layer; ``alternate`` between layers: ``reverse``
-    (start each layer from the other side), ``cross`` (also turn the raster 90°) or ``none``;
-    ``choices``: the :class:`RasterChoice` variants tried per layer."""
+    u), default the long axis of the defect's footprint; ``alternate`` between layers:
+    ``reverse`` (start each layer from the other side), ``cross`` (also turn the raster 90°) or
+    ``none``; ``choices``: the :class:`RasterChoice` variants tried per layer (default: a search
+    over pass count, edge share and phase); ``lookahead``: how many of the best variants of the
+    last-but-one layer are followed through the last layer, whose result decides between them."""
     if not layers:
         return []
     if pattern not in PATTERNS:
         raise RemanuError(f"pass pattern {pattern!r} unknown (known: {', '.join(PATTERNS)})")
     if alternate not in ALTERNATIONS:
         raise RemanuError(f"layer alternation {alternate!r} unknown (known: {', '.join(ALTERNATIONS)})")
-    bead = bead_model.process_bead(process)
-    pool = bead_model.pool_length(process, bead)
-    grid = layer_surface(layers, bead.width_mm, cell_mm)
-    if not grid.inside.any():
+    planner = _LayerPlanner.of(layers, process, pattern, angle_deg, alternate, choices, cell_mm)
+    if planner is None:
         return []
-    base_angle = principal_angle(grid) if angle_deg is None else angle_deg
-    uu, vv = np.meshgrid(grid.u, grid.v)
-    origin = np.array([uu[grid.inside].mean(), vv[grid.inside].mean()])
-    frames = {a: _PassFrame.of(grid, origin, a) for a in {base_angle, (base_angle + 90.0) % 180.0}}
-    fill_choices = choices or [RasterChoice(e, s) for e in (0, -1, 1) for s in (0.5, 0.3)]
-    cover_choices = choices or [RasterChoice(e, s, 0.0) for e in (0, 1, -1) for s in (0.5, 0.35, 0.2, 0.05)]
-    run_on, run_off = process.run_on_mm, process.run_off_mm
-    surface = grid.scanned.copy()
-    beads: list[Bead] = []
+    surface = planner.grid.scanned.copy()
+    plans = []
+    count = len(layers)
     for k, layer in enumerate(layers):
-        angle = (base_angle + 90.0 * (k % 2)) % 180.0 if alternate == "cross" else base_angle
-        reverse = alternate != "none" and k % 2 == 1
-        last = k == len(layers) - 1
-        best = None
-        for choice in (cover_choices if last else fill_choices):
-            segments = plan_layer(surface, grid, frames[angle], layer.top_mm, bead, choice,
-                                  process.min_bead_length_mm, pool, reverse, pattern)
-            if not segments:
-                continue
-            trial = surface.copy()
-            bead_model.lay_beads(trial, grid, [_Segment(a, b) for a, b in segments], bead, pool, run_on, run_off)
-            score = _layer_score(surface, trial, grid, layer.top_mm, last)
-            if best is None or score < best[0]:
-                best = (score, segments, trial)
-        if best is None:
-            continue
-        _, segments, surface = best
-        for a, b in segments:
-            beads.append(Bead(layer=layer.index, defect=layer.defect, index=sum(1 for x in beads if x.layer == layer.index) + 1,
-                              start=np.array([a[0], a[1], layer.base_mm]), end=np.array([b[0], b[1], layer.base_mm])))
+        if k == count - 2 and lookahead > 1:
+            options = planner.search(surface, k, room=True)[:lookahead]
+            finals = [(planner.search(option.surface, k + 1)[0], option) for option in options]
+            final, option = min(finals, key=lambda f: f[0].score)
+            final = planner.refine(option.surface, k + 1, final)
+            plans += [(layers[k], option.segments), (layers[k + 1], final.segments)]
+            break
+        best = planner.search(surface, k)[0]
+        if k == count - 1:
+            best = planner.refine(surface, k, best)
+        surface = best.surface
+        plans.append((layer, best.segments))
+    beads: list[Bead] = []
+    for layer, segments in plans:
+        beads += [Bead(layer=layer.index, defect=layer.defect, index=i + 1,
+                       start=np.array([a[0], a[1], layer.base_mm]), end=np.array([b[0], b[1], layer.base_mm]))
+                  for i, (a, b) in enumerate(segments)]
     return beads
+
+
+@dataclass(frozen=True, eq=False)
+class _Trial:
+    """One variant of a layer laid on the predicted surface."""
+
+    score: tuple
+    choice: RasterChoice
+    segments: list
+    surface: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class _LayerPlanner:
+    """What the layers of one defect share while they are planned."""
+
+    layers: list
+    process: object
+    bead: bead_model.BeadShape
+    pool_mm: float
+    grid: bead_model.SurfaceGrid
+    frames: dict
+    base_angle: float
+    pattern: str
+    alternate: str
+    choices: list | None
+
+    @classmethod
+    def of(cls, layers, process, pattern, angle_deg, alternate, choices, cell_mm):
+        bead = bead_model.process_bead(process)
+        grid = layer_surface(layers, bead.width_mm, cell_mm)
+        if not grid.inside.any():
+            return None
+        base_angle = principal_angle(grid) if angle_deg is None else angle_deg
+        uu, vv = np.meshgrid(grid.u, grid.v)
+        origin = np.array([uu[grid.inside].mean(), vv[grid.inside].mean()])
+        frames = {a: _PassFrame.of(grid, origin, a) for a in {base_angle, (base_angle + 90.0) % 180.0}}
+        return cls(list(layers), process, bead, bead_model.pool_length(process, bead), grid, frames,
+                   base_angle, pattern, alternate, list(choices) if choices else None)
+
+    def search(self, surface: np.ndarray, k: int, room: bool = False) -> list[_Trial]:
+        """The variants of layer ``k`` laid on ``surface``, best first. The default search: pass
+        count and edge share first, then the phase around the best of them; with ``room`` also
+        tops lowered by a third and two thirds of the layer height (variants scored each
+        against its own top)."""
+        last = k == len(self.layers) - 1
+        if self.choices is not None:
+            return sorted((self.attempt(surface, k, c) for c in self.choices), key=lambda t: t.score)
+        def best_of(variants, tried):
+            tried += [self.attempt(surface, k, c) for c in variants]
+            return min(tried, key=lambda t: t.score).choice
+
+        tried: list[_Trial] = []
+        end = 0.0 if last else 0.5
+        shares = (0.5, 0.35, 0.2, 0.05) if last else (0.5, 0.3)
+        extras = (1, 2, -1) if last else (-1, 1)
+        # coordinate descent: edge share, then pass count, then phase
+        best = best_of([RasterChoice(0, a, end) for a in shares], tried)
+        best = best_of([replace(best, extra_passes=e) for e in extras], tried)
+        best_of([replace(best, phase=p) for p in (0.15, -0.15, 0.3, -0.3)], tried)
+        if room:
+            h = self.layers[k].height_mm
+            tried += [self.attempt(surface, k, RasterChoice(target_offset_mm=-f * h)) for f in (1 / 3, 2 / 3)]
+        return sorted(tried, key=lambda t: t.score)
+
+    def frame(self, k: int) -> _PassFrame:
+        cross = self.alternate == "cross" and k % 2 == 1
+        return self.frames[(self.base_angle + 90.0) % 180.0 if cross else self.base_angle]
+
+    def attempt(self, surface: np.ndarray, k: int, choice: RasterChoice) -> _Trial:
+        layer = self.layers[k]
+        reverse = self.alternate != "none" and k % 2 == 1
+        top = layer.top_mm + choice.target_offset_mm
+        segments = plan_layer(surface, self.grid, self.frame(k), top, self.bead, choice,
+                              self.process.min_bead_length_mm, self.pool_mm, reverse, self.pattern)
+        return self.lay(surface, k, choice, segments)
+
+    def lay(self, surface: np.ndarray, k: int, choice: RasterChoice, segments) -> _Trial:
+        trial = surface.copy()
+        bead_model.lay_beads(trial, self.grid, [_Segment(a, b) for a, b in segments], self.bead, self.pool_mm,
+                             self.process.run_on_mm, self.process.run_off_mm)
+        top = self.layers[k].top_mm + choice.target_offset_mm
+        return _Trial(_layer_score(surface, trial, self.grid, top, k == len(self.layers) - 1), choice, segments, trial)
+
+    def refine(self, surface: np.ndarray, k: int, best: _Trial, steps_mm=(0.8, 0.4, 0.2)) -> _Trial:
+        """Move the passes of layer ``k`` across one at a time, each to the better of a step
+        either way if that improves the layer's score, for each of ``steps_mm`` in turn: the last
+        fine-tuning of the cover layer."""
+        across = self.frame(k).across
+        for step in steps_mm:
+            for i in range(len(best.segments)):
+                moves = []
+                for sign in (1.0, -1.0):
+                    segments = list(best.segments)
+                    a, b = segments[i]
+                    segments[i] = (a + sign * step * across, b + sign * step * across)
+                    moves.append(self.lay(surface, k, best.choice, segments))
+                best = min([best] + moves, key=lambda t: t.score)
+        return best
 
 
 @dataclass(frozen=True)

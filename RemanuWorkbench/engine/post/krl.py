@@ -170,7 +170,7 @@ def krl_real(value: float, decimals: int = 4) -> str:
 
 def krl_bits(value: int, width: int) -> str:
     """A KRL bit literal 'B0101' with at least ``width`` digits (Status, Turn)."""
-    if not isinstance(value, (int, np.integer)) or value < 0:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
         raise RemanuError(f"Status/Turn {value!r}: expected a non-negative integer")
     return f"'B{int(value):0{width}b}'"
 
@@ -213,21 +213,27 @@ def krl_name(text: str, what: str = "program name", max_length: int = MAX_NAME_L
     return name
 
 
+_EXTERNAL_AXES_AT_ZERO = ",".join(f"E{i} 0.0" for i in range(1, 7))   # no external axes
+
+
+def _cartesian_fields(frame: Frame, decimals: int) -> str:
+    """"X …,Y …,Z …,A …,B …,C …" of a frame (mm, degrees)."""
+    return ",".join(f"{k} {krl_real(v, decimals)}" for k, v in zip("XYZABC", frame.to_kuka()))
+
+
 def _frame_literal(frame: Frame, decimals: int) -> str:
-    x, y, z, a, b, c = frame.to_kuka()
-    return "{" + ",".join(f"{k} {krl_real(v, decimals)}" for k, v in zip("XYZABC", (x, y, z, a, b, c))) + "}"
+    return "{" + _cartesian_fields(frame, decimals) + "}"
 
 
 def _e6pos_literal(pose: Frame, configuration: Configuration | None, decimals: int) -> str:
-    body = _frame_literal(pose, decimals)[1:-1]
-    if configuration is not None:
-        body += f",S {krl_bits(configuration.status, 3)},T {krl_bits(configuration.turn, 6)}"
-    return "{" + body + "," + ",".join(f"E{i} 0.0" for i in range(1, 7)) + "}"
+    status_turn = "" if configuration is None else \
+        f",S {krl_bits(configuration.status, 3)},T {krl_bits(configuration.turn, 6)}"
+    return "{" + _cartesian_fields(pose, decimals) + status_turn + "," + _EXTERNAL_AXES_AT_ZERO + "}"
 
 
 def _e6axis_literal(axes_deg, decimals: int) -> str:
     axes = ",".join(f"A{i} {krl_real(v, decimals)}" for i, v in enumerate(axes_deg, start=1))
-    return "{" + axes + "," + ",".join(f"E{i} 0.0" for i in range(1, 7)) + "}"
+    return "{" + axes + "," + _EXTERNAL_AXES_AT_ZERO + "}"
 
 
 def _m_per_s(speed_mm_s: float) -> str:
@@ -267,8 +273,23 @@ class _PlannedPass:
     configurations: tuple[Configuration | None, ...]
     is_last: bool
 
+    # indices into poses: 0 the approach, WELD_START the arc-on point, weld_end the arc-off point
+    WELD_START = 1
+
+    @property
+    def weld_end(self) -> int:
+        return len(self.poses) - 2
+
+    @property
+    def retract(self) -> int:
+        return len(self.poses) - 1
+
     def point(self, i: int) -> str:
         return f"{_POINT_PREFIX}{self.point_numbers[i]}"
+
+    def point_weld_data(self, i: int) -> str:
+        """ArcTech per-point data of pose ``i`` (W + the point's name, as the inline forms do)."""
+        return f"{_POINT_WELD_DATA_PREFIX}{self.point_numbers[i]}"
 
     @property
     def title(self) -> str:
@@ -455,24 +476,22 @@ def _initialisation(lines: _Lines, plan: _Plan) -> None:
 def _weld_moves(lines: _Lines, planned: _PlannedPass, first: int, last: int, approximate: bool) -> None:
     """LIN to the weld points ``first`` .. ``last`` (indices into the pass's poses); C_DIS on all
     but the bead's final point, which is an exact stop where the arc goes off."""
-    final = len(planned.poses) - 2
     for i in range(first, last + 1):
-        blend = " C_DIS" if approximate and i != final else ""
+        blend = " C_DIS" if approximate and i != planned.weld_end else ""
         lines.code(f"LIN {planned.point(i)}{blend}")
 
 
 def _pass_digital(lines: _Lines, plan: _Plan, planned: _PlannedPass) -> None:
     io, wp = plan.program.weld_io, planned.weld_pass
     approximate = plan.options.approximation_mm > 0
-    end = len(planned.poses) - 2
-    lines.code(f"LIN {planned.point(1)}", "weld start")
+    lines.code(f"LIN {planned.point(planned.WELD_START)}", "weld start")
     lines.code("WAIT SEC 0.0", "advance-run stop: arc on here, not on the way")
     lines.code(f"$OUT[{io.arc_on_output}]=TRUE", "arc on")
     if io.arc_ok_input is not None:
         lines.code(f"WAIT FOR $IN[{io.arc_ok_input}]", "arc established")
     lines.code(f"WAIT SEC {krl_real(io.arc_on_delay_s, 3)}", "arc-on dwell s")
     lines.code(f"$VEL.CP={_m_per_s(wp.weld_speed_mm_s)}", f"weld speed {krl_real(wp.weld_speed_mm_s, 3)} mm/s")
-    _weld_moves(lines, planned, 2, end, approximate)
+    _weld_moves(lines, planned, planned.WELD_START + 1, planned.weld_end, approximate)
     lines.code(f"WAIT SEC {krl_real(io.arc_off_delay_s, 3)}", "crater fill s (also an advance-run stop)")
     lines.code(f"$OUT[{io.arc_on_output}]=FALSE", "arc off")
 
@@ -480,16 +499,15 @@ def _pass_digital(lines: _Lines, plan: _Plan, planned: _PlannedPass) -> None:
 def _pass_arctech(lines: _Lines, plan: _Plan, planned: _PlannedPass) -> None:
     wp = planned.weld_pass
     approximate = plan.options.approximation_mm > 0
-    end = len(planned.poses) - 2
-    start_data = f"{_POINT_WELD_DATA_PREFIX}{planned.point_numbers[1]}"
-    end_data = f"{_POINT_WELD_DATA_PREFIX}{planned.point_numbers[end]}"
-    lines.fold(f"ARCON {planned.arc_on_data} LIN {planned.point(1)} (KUKA.ArcTech: check on your controller)")
+    start, end = planned.WELD_START, planned.weld_end
+    start_data, end_data = planned.point_weld_data(start), planned.point_weld_data(end)
+    lines.fold(f"ARCON {planned.arc_on_data} LIN {planned.point(start)} (KUKA.ArcTech: check on your controller)")
     lines.code(f"ArcMainNG(#ArcOnBeforeMoveStd,{planned.arc_on_data},{start_data})")
-    lines.code(f"LIN {planned.point(1)}", "weld start")
+    lines.code(f"LIN {planned.point(start)}", "weld start")
     lines.code(f"ArcMainNG(#ArcOnAfterMoveStd,{planned.arc_on_data},{start_data})")
     lines.end_fold()
     lines.code(f"$VEL.CP={_m_per_s(wp.weld_speed_mm_s)}", f"weld speed {krl_real(wp.weld_speed_mm_s, 3)} mm/s")
-    _weld_moves(lines, planned, 2, end - 1, approximate)
+    _weld_moves(lines, planned, start + 1, end - 1, approximate)
     lines.fold(f"ARCOFF {planned.arc_off_data} LIN {planned.point(end)} (KUKA.ArcTech: check on your controller)")
     lines.code(f"ArcMainNG(#ArcOffBeforeMoveStd,{planned.arc_off_data},{end_data})")
     lines.code(f"LIN {planned.point(end)}", "weld end")
@@ -504,7 +522,7 @@ def _pass(lines: _Lines, plan: _Plan, planned: _PlannedPass) -> None:
     lines.code(f"$VEL.CP={_m_per_s(program.air_speed_mm_s)}", f"air speed {krl_real(program.air_speed_mm_s, 3)} mm/s")
     (_pass_arctech if plan.arc_mode == "arctech" else _pass_digital)(lines, plan, planned)
     lines.code(f"$VEL.CP={_m_per_s(program.air_speed_mm_s)}", "air speed")
-    lines.code(f"LIN {planned.point(len(planned.poses) - 1)}", "retract")
+    lines.code(f"LIN {planned.point(planned.retract)}", "retract")
     if program.interpass_dwell_s > 0 and not planned.is_last:
         lines.code(f"WAIT SEC {krl_real(program.interpass_dwell_s, 3)}", "interpass dwell s")
     lines.end_fold()
@@ -541,11 +559,10 @@ def _render_dat(plan: _Plan, module: _Module) -> str:
         if plan.arc_mode == "arctech":
             lines.comment("KUKA.ArcTech weld data: teach them in the ARCON/ARCOFF inline forms "
                           "(check on your controller)")
-            end = len(planned.poses) - 2
             for data in (planned.arc_on_data, planned.arc_off_data):
                 lines.code(f"DECL stArcDat_T {data}")
-            for i in sorted({1, end}):
-                lines.code(f"DECL stArcDat_T {_POINT_WELD_DATA_PREFIX}{planned.point_numbers[i]}")
+            for i in sorted({planned.WELD_START, planned.weld_end}):
+                lines.code(f"DECL stArcDat_T {planned.point_weld_data(i)}")
         lines.end_fold()
     lines.code("ENDDAT")
     return lines.text()

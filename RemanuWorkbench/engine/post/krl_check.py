@@ -126,11 +126,7 @@ class Token:
     line: int
     column: int
     value: object = None
-
-    @property
-    def word(self) -> str:
-        """Upper-cased text of a name token, '' for any other kind (KRL ignores case)."""
-        return self.text.upper() if self.kind == "name" else ""
+    word: str = ""        # upper-cased text of a name token, '' for any other kind (KRL ignores case)
 
     def describe(self) -> str:
         if self.kind == "nl":
@@ -158,7 +154,7 @@ _TOKEN_RE = re.compile(r"""
     |(?P<string>"[^"]*")
     |(?P<bits>'[^']*')
     |(?P<op>==|<>|<=|>=|[=<>+\-*/()\[\]{},:.])
-""", re.X)
+""", re.X | re.A)
 _LINE_BREAK = re.compile(r"\r\n|\r|\n")
 
 
@@ -191,30 +187,35 @@ def _tokenize_line(line, number, tokens, comments, problems) -> None:
         if m is None:
             ch = line[pos]
             if ch in "\"'":
+                # the rest of the line is taken as the literal, so the parser still sees a value
                 what = "string" if ch == '"' else "bit literal"
                 problems.append((number, column, f"unterminated {what}"))
+                kind, value = ("string", line[pos + 1:]) if ch == '"' else ("bits", 0)
+                tokens.append(Token(kind, line[pos:], number, column, value))
                 return
             problems.append((number, column, f"unexpected character {ch!r}"))
             pos += 1
             continue
         pos = m.end()
-        if m.group("ws") is not None:
+        group = m.lastgroup            # "numtail" closes last in a number match
+        text = m.group(group) if group != "numtail" else m.group("number")
+        if group == "ws":
             continue
-        if m.group("comment") is not None:
-            comments.append(Comment(m.group("comment")[1:], number, column))
+        if group == "comment":
+            comments.append(Comment(text[1:], number, column))
             return
-        if m.group("number") is not None:
-            tokens.append(_number_token(m.group("number"), m.group("numtail"), number, column, problems))
-        elif m.group("name") is not None:
-            tokens.append(Token("name", m.group("name"), number, column))
-        elif m.group("enum") is not None:
-            tokens.append(Token("enum", m.group("enum"), number, column, m.group("enum")[1:].upper()))
-        elif m.group("string") is not None:
-            tokens.append(Token("string", m.group("string"), number, column, m.group("string")[1:-1]))
-        elif m.group("bits") is not None:
-            tokens.append(_bits_token(m.group("bits"), number, column, problems))
+        if group == "numtail":
+            tokens.append(_number_token(text, m.group("numtail"), number, column, problems))
+        elif group == "name":
+            tokens.append(Token("name", text, number, column, None, text.upper()))
+        elif group == "enum":
+            tokens.append(Token("enum", text, number, column, text[1:].upper()))
+        elif group == "string":
+            tokens.append(Token("string", text, number, column, text[1:-1]))
+        elif group == "bits":
+            tokens.append(_bits_token(text, number, column, problems))
         else:
-            tokens.append(Token("op", m.group("op"), number, column))
+            tokens.append(Token("op", text, number, column))
 
 
 def _number_token(digits, tail, line, column, problems) -> Token:
@@ -222,7 +223,7 @@ def _number_token(digits, tail, line, column, problems) -> Token:
     if tail:
         problems.append((line, column, f"bad number '{text}'"))
         return Token("number", text, line, column, 0)
-    if re.fullmatch(r"\d+", digits):
+    if digits.isdigit():
         value = int(digits)
         if value > INT_MAX:
             problems.append((line, column, f"INT {digits} is out of range (at most {INT_MAX})"))
@@ -304,10 +305,16 @@ def _path_text(expr: Expr) -> str:
     return ""
 
 
-def _root_name(expr: Expr) -> str:
+def _root(expr: Expr) -> Expr:
+    """The variable a reference starts from: XP in XP[3].X."""
     while expr.kind in ("member", "index"):
         expr = expr.args[0]
-    return str(expr.value).upper() if expr.kind == "name" else ""
+    return expr
+
+
+def _root_name(expr: Expr) -> str:
+    root = _root(expr)
+    return str(root.value).upper() if root.kind == "name" else ""
 
 
 # --- parsed model ----------------------------------------------------------------------------------
@@ -437,6 +444,7 @@ class _Routine:
     name: str
     kind: str
     token: Token | None          # the name token; None when the DEF line could not be read
+    parameters: list = field(default_factory=list)
     declarations: list = field(default_factory=list)
     seen_statement: bool = False
 
@@ -486,8 +494,10 @@ class DatParse:
 class _Parser:
     """Recursive descent over the token list; one method per construct."""
 
+    _LOOKAHEAD = 3
+
     def __init__(self, tokens: list[Token], file: str, errors: list):
-        self.tokens = tokens
+        self.tokens = tokens + [tokens[-1]] * self._LOOKAHEAD     # peek(k) past the end is eof
         self.pos = 0
         self.file = file
         self.errors = errors
@@ -497,7 +507,7 @@ class _Parser:
 
     # tokens -------------------------------------------------------------------------------------
     def peek(self, ahead: int = 0) -> Token:
-        return self.tokens[min(self.pos + ahead, len(self.tokens) - 1)]
+        return self.tokens[self.pos + ahead]
 
     def advance(self) -> Token:
         tok = self.peek()
@@ -689,7 +699,7 @@ class _Parser:
             if self.at_op("[") and self.peek(1).text == "]":
                 self.advance()
                 self.advance()
-            value = self.expression()
+            value = self._literal_field_value() or self.expression()
             if name.word in seen:
                 self.report(name, f"field {name.text} given twice")
             seen.add(name.word)
@@ -698,6 +708,21 @@ class _Parser:
                 continue
             self.expect_op("}", "or ',' in a structure value")
             return Expr("struct", opening, type_name, tuple(fields))
+
+    def _literal_field_value(self) -> Expr | None:
+        """A field value that is just a (signed) literal followed by ',' or '}': the common case
+        in a .dat, read without the full expression descent. None for anything else."""
+        sign = 1 if self.at_op("-") else 0
+        tok, after = self.peek(sign), self.peek(sign + 1)
+        if tok.kind not in ("number", "bits", "enum", "string") or after.kind != "op" or after.text not in (",", "}"):
+            return None
+        if sign and tok.kind != "number":
+            return None
+        literal = Expr(tok.kind, tok, tok.value)
+        if sign:
+            literal = Expr("unary", self.advance(), "-", (literal,))
+        self.advance()
+        return literal
 
     # declarations -------------------------------------------------------------------------------
     def at_declaration(self) -> bool:
@@ -860,13 +885,13 @@ class _Parser:
             if opener.word == "DEFFCT":
                 self.expect_name("the function's return type")
             name = self.expect_name("the program name")
-            self._parameters()
+            parameters = self._parameters()
             self.expect_line_end()
         except _SyntaxError as exc:
             self.report(exc.token, exc.message)
             self.skip_to_line_end()
-            name = None
-        routine = _Routine(name.text if name else "", opener.word, name)
+            name, parameters = None, []
+        routine = _Routine(name.text if name else "", opener.word, name, parameters)
         self.src.routines.append(routine)
         self.routine = routine
         terminator = "END" if opener.word == "DEF" else "ENDFCT"
@@ -918,25 +943,26 @@ class _Parser:
         routine.seen_statement = True
         self.statement()
 
+    # statement keyword -> method; a simple statement's method returns its kind
+    _SIMPLE = {"WAIT": "_wait", "TRIGGER": "_trigger", "INTERRUPT": "_interrupt", "HALT": "_no_operand",
+               "EXIT": "_no_operand", "CONTINUE": "_no_operand", "RESUME": "_no_operand",
+               "RETURN": "_return", "BRAKE": "_brake", "GOTO": "_goto"}
+    _BLOCKS = {"IF": "_if", "FOR": "_for", "LOOP": "_loop", "WHILE": "_while", "REPEAT": "_repeat",
+               "SWITCH": "_switch"}
+
     def statement(self) -> None:
         start = self.pos
         tok = self.peek()
         word = tok.word
-        simple = {"WAIT": self._wait, "TRIGGER": self._trigger, "INTERRUPT": self._interrupt,
-                  "HALT": self._no_operand, "EXIT": self._no_operand, "CONTINUE": self._no_operand,
-                  "RETURN": self._return, "BRAKE": self._brake, "GOTO": self._goto,
-                  "RESUME": self._no_operand}
-        blocks = {"IF": self._if, "FOR": self._for, "LOOP": self._loop, "WHILE": self._while,
-                  "REPEAT": self._repeat, "SWITCH": self._switch}
         if word in _MOTIONS:
             kind = self._motion()
         elif word == "GLOBAL" and self.peek(1).word == "INTERRUPT":
             self.advance()
             kind = self._interrupt()
-        elif word in simple:
-            kind = simple[word]()
-        elif word in blocks:
-            blocks[word]()
+        elif word in self._SIMPLE:
+            kind = getattr(self, self._SIMPLE[word])()
+        elif word in self._BLOCKS:
+            getattr(self, self._BLOCKS[word])()     # records its own header and terminator lines
             return
         elif tok.kind == "name" and word not in KEYWORDS:
             kind = self._assignment_or_call()
@@ -1102,7 +1128,12 @@ class _Parser:
         start = self.pos
         opener = self.advance()
         self.expression()
-        self.expect_word("THEN", "after the IF condition")
+        if self.peek().word == "THEN":
+            self.advance()
+        else:   # keep the block: its ENDIF would otherwise be reported as well
+            self.report(self.peek(), f"expected THEN after the IF condition, found {self.peek().describe()}")
+            while self.peek().kind not in ("nl", "eof"):
+                self.advance()
         self._header_statement("IF", start)
         self.expect_line_end()
         found = self.block({"ELSE", "ENDIF"})
@@ -1214,7 +1245,7 @@ class _Parser:
         if self.at_declaration():
             dat.declarations.extend(self.declaration("dat", dat_public=dat.public))
             return
-        if tok.kind == "name" and self.peek(1).text in ("[", "="):
+        if tok.kind == "name" and self.peek(1).text == "[":
             # element initialisation of a declared array: NAME[i]=value
             self.advance()
             target = self._postfix(Expr("name", tok, tok.text))
@@ -1351,7 +1382,9 @@ class _ProgramChecker:
     def run(self, src_path: Path | None, dat_path: Path | None) -> KrlProgram:
         self._declare()
         self._names()
+        # names that get a value in the program: assigned, or passed in as DEF parameters
         assigned = {_root_name(target) for target, _, _ in self.src.assignments}
+        assigned |= {p.upper() for routine in self.src.routines for p in routine.parameters}
         motions = tuple(self._motion(*m, assigned=assigned) for m in self.src.motions)
         assignments = tuple(self._assignment(*a) for a in self.src.assignments)
         self._waits_and_bas()
@@ -1424,9 +1457,9 @@ class _ProgramChecker:
             if root.startswith("$"):
                 return text, "", None, None
             where = f"{self.stem or self.src.name}.dat" if self.dat is not None else "a .dat (none found)"
-            return text, "", None, f"motion target {expr.token.text} is not declared (in {where} or the .src)"
+            return text, "", None, f"motion target {text} is not declared (in {where} or the .src)"
         if decl.type_name not in POSITION_FIELDS:
-            return text, decl.type_name, None, (f"motion target {expr.token.text} is {decl.type_name}, "
+            return text, decl.type_name, None, (f"motion target {text} is {decl.type_name}, "
                                                 f"not a position (FRAME, POS, E6POS, AXIS or E6AXIS)")
         if expr.kind == "index":
             values = None
@@ -1438,23 +1471,25 @@ class _ProgramChecker:
                     pass
             return text, decl.type_name, values, None
         if decl.value is None and root not in assigned:
-            return text, decl.type_name, None, f"motion target {expr.token.text} is declared without a value"
+            return text, decl.type_name, None, f"motion target {text} is declared without a value"
         return text, decl.type_name, decl.value if isinstance(decl.value, dict) else None, None
 
     def _motion(self, kind, target, auxiliary, approximation, keyword, assigned) -> Motion:
         text, target_type, values, problem = self._resolve(target, assigned)
+        at = _root(target).token
         if problem:
-            self.problem(self.src.file, target.token.line, target.token.column, problem)
+            self.problem(self.src.file, at.line, at.column, problem)
         elif not kind.startswith("PTP") and target_type and target_type not in CARTESIAN_TYPES:
-            self.problem(self.src.file, target.token.line, target.token.column,
+            self.problem(self.src.file, at.line, at.column,
                          f"{kind} needs a Cartesian target (FRAME, POS or E6POS), {text or 'this'} is {target_type}")
         aux_text, aux_values = None, None
         if auxiliary is not None:
             aux_text, aux_type, aux_values, aux_problem = self._resolve(auxiliary, assigned)
+            aux_at = _root(auxiliary).token
             if aux_problem:
-                self.problem(self.src.file, auxiliary.token.line, auxiliary.token.column, aux_problem)
+                self.problem(self.src.file, aux_at.line, aux_at.column, aux_problem)
             elif aux_type and aux_type not in CARTESIAN_TYPES:
-                self.problem(self.src.file, auxiliary.token.line, auxiliary.token.column,
+                self.problem(self.src.file, aux_at.line, aux_at.column,
                              f"the CIRC auxiliary point must be Cartesian, {aux_text} is {aux_type}")
         return Motion(kind, text, target_type, values, approximation, self.src.file,
                       keyword.line, keyword.column, aux_text, aux_values)
@@ -1543,8 +1578,9 @@ def constant_value_or_none(expr: Expr):
 # --- files and the report --------------------------------------------------------------------------
 @dataclass
 class KrlReport:
-    """The result of check_file: ``errors`` ("FILE:LINE:COL: message"), the parsed main program,
-    and the modules it calls that were found beside it (checked too), by upper-cased name."""
+    """The result of check_file: ``errors`` ("FILE:LINE:COL: message", lines and columns from 1;
+    "FILE: message" for a problem with a whole file, such as a missing .dat), the parsed main
+    program, and the modules it calls that were found beside it (checked too), by upper-cased name."""
 
     src_path: Path
     errors: list[str] = field(default_factory=list)
