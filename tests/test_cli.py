@@ -178,3 +178,22 @@ def test_run_job_file_errors_name_the_file(tmp_path, capsys):
     assert main(["run", str(job)]) == 2
     err = capsys.readouterr().err
     assert str(job) in err and "scna" in err
+
+
+def test_demo_calibrates_the_cell_before_planning(demo):
+    _, out = demo
+    s = json.loads((out / "summary.json").read_text())
+    cal = s["calibration"]
+    # Residuals reported beside the true errors; both at the level of the robot's repeatability.
+    assert cal["tcp"]["poses"] == 6 and cal["tcp"]["rms_mm"] < 0.2
+    assert cal["tcp"]["true_position_error_mm"] < 0.15
+    assert cal["tcp"]["true_orientation_error_deg"] < 0.05
+    assert len(cal["frame"]["residuals_mm"]) == 5 and cal["frame"]["outliers"] == []
+    assert cal["frame"]["true_error_at_markers_mm"] < 0.2
+    for at in cal["frame"]["at_defects"]:
+        assert at["true_error_mm"] < 0.3 and at["expected_tre_mm"] > 0
+    # The program is planned in robot base coordinates with the calibrated torch and frame.
+    assert s["robot"]["tool"] == pytest.approx(cal["tcp"]["tcp"], abs=1e-3) or \
+        np.allclose([s["robot"]["tool"][k] for k in "xyz"], [cal["tcp"]["tcp"][k] for k in "xyz"], atol=1e-3)
+    assert np.allclose([s["robot"]["base"][k] for k in "xyz"], [cal["frame"]["base"][k] for k in "xyz"], atol=1e-3)
+    assert s["robot"]["placement"].startswith("calibrated")

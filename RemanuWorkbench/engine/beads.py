@@ -209,9 +209,10 @@ def envelope_valley_depth(bead: BeadShape, centre_spacing_mm: float) -> float:
 @dataclass(frozen=True, eq=False)
 class SurfaceGrid:
     """A defect's surface as a fine height field in the part frame: cell centres ``u`` (nx,) and
-    ``v`` (ny,) mm; ``scanned`` (ny, nx) mm, 0 = nominal, negative = material missing;
-    ``inside`` (ny, nx) the defect's footprint (cells whose centre lies in one of the defect's
-    map cells deeper than the detection threshold)."""
+    ``v`` (ny,) mm; ``scanned`` (ny, nx) mm, 0 = nominal, negative = material missing, NaN where
+    there is no part (past a plate edge: no metal can stay there); ``inside`` (ny, nx) the
+    defect's footprint (cells whose centre lies in one of the defect's map cells deeper than the
+    detection threshold)."""
 
     u: np.ndarray
     v: np.ndarray
@@ -228,7 +229,8 @@ class SurfaceGrid:
 
 def surface_grid(dmap, defect, margin_mm: float, cell_mm: float = 0.2) -> SurfaceGrid:
     """The scanned surface of ``defect`` resampled (bilinear) on a ``cell_mm`` grid that covers
-    its map region widened by ``margin_mm`` (beads reach past the defect's edge)."""
+    its map region widened by ``margin_mm`` (beads reach past the defect's edge). Cells that fall
+    in no scanned map cell (off the part, outside the map) are NaN."""
     uv_cells = dmap.cell_centres(defect.rows, defect.cols)
     lo = uv_cells.min(axis=0) - dmap.cell_mm / 2 - margin_mm
     hi = uv_cells.max(axis=0) + dmap.cell_mm / 2 + margin_mm
@@ -237,14 +239,23 @@ def surface_grid(dmap, defect, margin_mm: float, cell_mm: float = 0.2) -> Surfac
     grid_u = dmap.u0 + (np.arange(dmap.shape[1]) + 0.5) * dmap.cell_mm
     grid_v = dmap.v0 + (np.arange(dmap.shape[0]) + 0.5) * dmap.cell_mm
     field = np.nan_to_num(dmap.deviation, nan=0.0)
-    interp = RegularGridInterpolator((grid_v, grid_u), field, bounds_error=False, fill_value=None)
+    # Bilinear over the known cells only: unknown neighbours neither pull the edge down to 0
+    # nor spread NaN; a cell is part of the part if its own map cell was scanned.
+    known = np.isfinite(dmap.deviation)
+    interp = lambda f: RegularGridInterpolator((grid_v, grid_u), f, bounds_error=False, fill_value=None)
     vv, uu = np.meshgrid(v, u, indexing="ij")
-    scanned = interp(np.column_stack([vv.ravel(), uu.ravel()])).reshape(vv.shape)
-    core = np.zeros(dmap.shape, bool)
-    core[defect.rows[defect.core], defect.cols[defect.core]] = True
+    query = np.column_stack([vv.ravel(), uu.ravel()])
+    weight = interp(known.astype(float))(query).reshape(vv.shape)
+    summed = interp(np.where(known, dmap.deviation, 0.0))(query).reshape(vv.shape)
     ci = np.floor((uu - dmap.u0) / dmap.cell_mm).astype(int)
     ri = np.floor((vv - dmap.v0) / dmap.cell_mm).astype(int)
     valid = (ri >= 0) & (ri < dmap.shape[0]) & (ci >= 0) & (ci < dmap.shape[1])
+    on_part = np.zeros(uu.shape, bool)
+    on_part[valid] = known[ri[valid], ci[valid]]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        scanned = np.where(on_part & (weight > 1e-9), summed / weight, np.nan)
+    core = np.zeros(dmap.shape, bool)
+    core[defect.rows[defect.core], defect.cols[defect.core]] = True
     inside = np.zeros(uu.shape, bool)
     inside[valid] = core[ri[valid], ci[valid]]
     return SurfaceGrid(u=u, v=v, scanned=scanned, inside=inside, cell_mm=cell_mm)
@@ -272,6 +283,7 @@ def deposit(surface: np.ndarray, grid: SurfaceGrid, start, end, bead: BeadShape,
     rel = np.column_stack([grid.u[jj.ravel()], grid.v[ii.ravel()]]) - start
     s, x = rel @ t, rel @ n
     keep = (np.abs(x) < bead.half_support_mm) & (s >= -half) & (s <= length + half)
+    keep &= np.isfinite(surface.reshape(-1)[ii.ravel() * len(grid.u) + jj.ravel()])   # no metal off the part
     if not keep.any():
         return 0.0
     flat_index = (ii.ravel() * len(grid.u) + jj.ravel())[keep]
@@ -391,7 +403,7 @@ def predict_deposition(dmap, defect, beads, process, cell_mm: float = 0.2) -> Pr
     surface = grid.scanned.copy()
     lay_beads(surface, grid, beads, bead, pool_length(process, bead),
               getattr(process, "run_on_mm", 0.0), getattr(process, "run_off_mm", 0.0))
-    deposited = float((surface - grid.scanned).sum() * cell_mm ** 2)
+    deposited = float(np.nansum(surface - grid.scanned) * cell_mm ** 2)
     missing = float(np.clip(-grid.scanned[grid.inside], 0, None).sum() * cell_mm ** 2)
     return Prediction(u=grid.u, v=grid.v, scanned=grid.scanned, predicted=surface, inside=grid.inside,
                       cell_mm=cell_mm, deposited_mm3=deposited, missing_mm3=missing)

@@ -827,3 +827,29 @@ def read_calibration_record(path) -> tuple[Frame | None, Frame | None]:
     path = Path(path)
     record = _load_record(path)
     return _record_frame(path, record, "tool"), _record_frame(path, record, "base")
+
+
+def match_markers(scanner_markers, robot_points: np.ndarray, max_markers: int = 8) -> dict[str, np.ndarray]:
+    """Name touched points after the scanned markers they are: the assignment (a permutation of
+    ``robot_points``, (n, 3) robot base mm) whose rigid fit to the scanner markers has the least
+    RMS. Distances between markers do not change under a rigid motion, so the search compares
+    distance matrices first and fits only the few best candidates. Exhaustive over permutations
+    (n <= ``max_markers``), which is what a technician with five or six balls has."""
+    from itertools import permutations
+
+    scanner = _marker_dict(scanner_markers)
+    ids = list(scanner)
+    p = np.array([scanner[i] for i in ids])
+    q = np.asarray(robot_points, float)
+    if len(q) != len(p):
+        raise DegenerateInputError(f"{len(p)} markers found in the scan but {len(q)} touched by the robot")
+    if len(p) > max_markers:
+        raise DegenerateInputError(f"{len(p)} markers are too many to match by geometry; name them by id")
+    dp = np.linalg.norm(p[:, None] - p[None], axis=2)
+    dq = np.linalg.norm(q[:, None] - q[None], axis=2)
+    scored = sorted((float(np.abs(dp - dq[np.ix_(perm, perm)]).max()), perm)
+                    for perm in permutations(range(len(q))))
+    best = min(scored[:5], key=lambda sp: _rms(np.linalg.norm(
+        fit_rigid_transform(p, q[list(sp[1])]).apply(p) - q[list(sp[1])], axis=1)))
+    perm = list(best[1])
+    return {i: q[j] for i, j in zip(ids, perm)}

@@ -46,11 +46,12 @@ class JobSpec:
     base: Frame | None = None
     out: Path = Path("remanu-out")
     name: str = "REPAIR"
+    marker_diameter_mm: float | None = None
 
     @classmethod
     def from_options(cls, scan, nominal="plane", threshold_mm=None, units=None, process="paw-a3",
                      robot="kr5_arc", tool=None, base=None, calibration=None, out=Path("remanu-out"),
-                     name="REPAIR") -> "JobSpec":
+                     name="REPAIR", marker_diameter_mm=None) -> "JobSpec":
         """From command-line style options: tool/base as "X,Y,Z,A,B,C" text, a calibration record."""
         tool_frame = parse_kuka_frame(tool, "--tool") if isinstance(tool, str) else tool
         base_frame = parse_kuka_frame(base, "--base") if isinstance(base, str) else base
@@ -62,7 +63,7 @@ class JobSpec:
             base_frame = base_frame or cal_base
         return cls(scan=Path(scan), nominal=nominal or "plane", threshold_mm=threshold_mm,
                    units=units, process=process, robot=robot, tool=tool_frame, base=base_frame,
-                   out=Path(out), name=name)
+                   out=Path(out), name=name, marker_diameter_mm=marker_diameter_mm)
 
     @classmethod
     def from_toml(cls, path: Path) -> "JobSpec":
@@ -76,7 +77,7 @@ class JobSpec:
         except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
             raise InputFileError(path, f"not a TOML job file: {exc}") from None
         known = {"scan", "nominal", "threshold", "units", "process", "robot", "tool", "base",
-                 "calibration", "out", "name"}
+                 "calibration", "out", "name", "marker_diameter"}
         unknown = sorted(set(data) - known)
         if unknown:
             raise InputFileError(path, f"unknown key(s) {', '.join(unknown)} (known: {', '.join(sorted(known))})")
@@ -95,7 +96,8 @@ class JobSpec:
                                 process=process, robot=data.get("robot", "kr5_arc"),
                                 tool=data.get("tool"), base=data.get("base"),
                                 calibration=rel(data.get("calibration")),
-                                out=rel(data.get("out", "remanu-out")), name=data.get("name", "REPAIR"))
+                                out=rel(data.get("out", "remanu-out")), name=data.get("name", "REPAIR"),
+                                marker_diameter_mm=data.get("marker_diameter"))
 
     def with_out(self, out: Path) -> "JobSpec":
         return replace(self, out=Path(out))
@@ -113,6 +115,7 @@ class Inspection:
     defects: list
     points_read: int
     timings: dict = field(default_factory=dict)
+    markers: list = field(default_factory=list)
 
     def to_json(self) -> dict:
         return {"points": int(self.points_read), "nominal": self.nominal.to_json(),
@@ -213,6 +216,18 @@ def inspect(spec: JobSpec, process: Process | None = None, timings: dict | None 
     timings = {} if timings is None else timings
     with _timer(timings, "read"):
         scan = cloud_mod.read_cloud(spec.scan, units=spec.units)
+    points_read = len(scan)
+    markers = []
+    if spec.marker_diameter_mm:
+        # Tooling balls are part of the cell, not of the part: find them, then leave their points out.
+        with _timer(timings, "markers"):
+            from .markers import find_markers
+
+            markers = find_markers(scan.points, spec.marker_diameter_mm)
+            keep = np.ones(len(scan), bool)
+            for m in markers:
+                keep &= np.linalg.norm(scan.points - m.centre, axis=1) > spec.marker_diameter_mm / 2 + 2.0
+            scan = scan.subset(keep)
     with _timer(timings, "clean"):
         cleaned = cloud_mod.remove_statistical_outliers(scan)
     with _timer(timings, "nominal"):
@@ -226,7 +241,7 @@ def inspect(spec: JobSpec, process: Process | None = None, timings: dict | None 
         defects = defect_mod.find_defects(dmap, threshold_mm=threshold,
                                           min_area_mm2=process.min_defect_area_mm2)
     return Inspection(source=str(spec.scan), cloud=cleaned, nominal=nominal, deviation=dmap,
-                      defects=defects, points_read=len(scan), timings=timings)
+                      defects=defects, points_read=points_read, timings=timings, markers=markers)
 
 
 def plan(spec: JobSpec, report: Callable[[str], None] = lambda s: None) -> Plan:
@@ -335,23 +350,67 @@ def write_outputs(the_plan: Plan, report=lambda s: None, extra_summary=None, wri
 
 
 def run_demo(out: Path, report: Callable[[str], None] = lambda s: None) -> JobOutcome:
-    """The bundled sample end to end: generate the plate and its scan, write the scan into ``out``,
-    plan it with the cell's true scanner-to-robot frame, and compare with the analytic truth."""
+    """The bundled sample end to end, the paper's way: generate the plate, its scan and what the
+    cell records; calibrate the torch (TCP) and the scanner-to-robot frame from that; plan the
+    repair in robot base coordinates with the result; compare everything with the truth."""
     from . import sample
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    case = sample.make_sample()
+    case = sample.make_sample(with_cell=True)
     scan_path = out / "sample_scan.ply"
     cloud_mod.write_ply(scan_path, case.points)
     report(f"sample: A3 plate 300 x 200 x 20 mm with 2 grooves, {len(case.points)} scan points -> {scan_path}")
-    spec = JobSpec(scan=scan_path, base=case.scanner_to_base, out=out, name="REPAIR")
+    calibration = calibrate_sample_cell(case, report)
+    spec = JobSpec(scan=scan_path, tool=calibration["tool_frame"], base=calibration["base_frame"],
+                   out=out, name="REPAIR", marker_diameter_mm=case.cell.ball_diameter_mm)
     the_plan = plan(spec, report)
     truth = compare_with_truth(the_plan.inspection, case.truth_in_scanner())
     for t in truth:
         report(f"  groove {t['truth']['kind']}: volume error {t['volume_error_percent']:+.2f} %, "
                f"depth error {t['max_depth_error_mm']:+.4f} mm")
-    return write_outputs(the_plan, report, {"sample": {"truth": truth, "scan": scan_path.name}})
+    frame_cal = calibration["frame"]
+    for d in the_plan.inspection.defects:
+        true_pos = case.scanner_to_base.apply(d.centroid)
+        cal_pos = frame_cal.frame.apply(d.centroid)
+        calibration["json"]["frame"].setdefault("at_defects", []).append(
+            {"defect": d.id, "expected_tre_mm": round(float(frame_cal.tre_at(d.centroid)), 4),
+             "true_error_mm": round(float(np.linalg.norm(cal_pos - true_pos)), 4)})
+    return write_outputs(the_plan, report, {"sample": {"truth": truth, "scan": scan_path.name},
+                                            "calibration": calibration["json"]})
+
+
+def calibrate_sample_cell(case, report=lambda s: None) -> dict:
+    """The paper's two calibrations on the sample cell's recordings: the TCP from the poses on
+    the cone apex plus the pose perpendicular to the table; the frame from the tooling balls found
+    in the scan and touched with the calibrated torch (ball centre = tip - radius along base Z)."""
+    from . import calibration as cal
+
+    cell = case.cell
+    tcp = cal.calibrate_tcp(list(cell.pivot_poses), plane_pose=cell.plane_pose)
+    tcp_error = float(np.linalg.norm(tcp.tool.translation - cell.true_tool.translation))
+    from scipy.spatial.transform import Rotation
+
+    angle_error = float(np.degrees(Rotation.from_matrix(tcp.tool.rotation.T @ cell.true_tool.rotation).magnitude()))
+    report(f"TCP from {tcp.poses} poses: rms {tcp.rms_mm:.3f} mm; true error {tcp_error:.3f} mm, {angle_error:.3f} deg")
+    markers = cal.find_markers(case.points, cell.ball_diameter_mm)
+    radius = cell.ball_diameter_mm / 2
+    touched = np.array([(f @ tcp.tool).translation - [0.0, 0.0, radius] for f in cell.ball_touch_poses])
+    robot = cal.match_markers(markers, touched)
+    frame = cal.calibrate_frame(markers, robot)
+    centres_true = case.scanner_to_base.apply(np.array([m.centre for m in markers]))
+    marker_error = float(np.sqrt(np.mean(np.sum((frame.frame.apply(np.array([m.centre for m in markers]))
+                                                 - centres_true) ** 2, axis=1))))
+    report(f"frame from {len(markers)} tooling balls: rms {frame.rms_mm:.3f} mm; true error at the balls "
+           f"{marker_error:.3f} mm")
+    tcp_json = tcp.to_json()
+    tcp_json.update({"true_position_error_mm": round(tcp_error, 4), "true_orientation_error_deg": round(angle_error, 4)})
+    frame_json = frame.to_json()
+    frame_json.update({"true_error_at_markers_mm": round(marker_error, 4),
+                       "markers": [{"id": m.id, "centre_scanner": [round(float(v), 4) for v in m.centre]}
+                                   for m in markers]})
+    return {"tool_frame": tcp.tool, "base_frame": frame.frame, "frame": frame,
+            "json": {"tcp": tcp_json, "frame": frame_json}}
 
 
 def compare_with_truth(inspection: Inspection, truth: list[dict]) -> list[dict]:

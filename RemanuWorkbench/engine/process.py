@@ -43,6 +43,19 @@ class Process:
     work_angle_deg: float = 0.0
     description: str = ""
     source: str = ""
+    # Bead model inputs (0 = not given): a measured single bead (width, height, mm) overrides the
+    # width from the overlap ratio and the area from L*h; a deposition efficiency (0..1) gives the
+    # area from the wire (beads.process_bead). Pool length (mm) behind the arc, 0 = one bead width.
+    measured_bead_width_mm: float = 0.0
+    measured_bead_height_mm: float = 0.0
+    deposition_efficiency: float = 0.0
+    pool_length_mm: float = 0.0
+    # Process window for tuning (0 = the nominal value only): travel speed range (m/min) and
+    # centre spacing range (mm) within which beads.tune / toolpath may choose.
+    min_travel_speed_m_min: float = 0.0
+    max_travel_speed_m_min: float = 0.0
+    min_centre_spacing_mm: float = 0.0
+    max_centre_spacing_mm: float = 0.0
 
     @property
     def travel_speed_mm_s(self) -> float:

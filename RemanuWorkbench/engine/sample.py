@@ -116,6 +116,7 @@ class SampleCase:
     noise_mm: float
     outlier_count: int
     truth: list = field(default_factory=list)
+    cell: "CellRecording | None" = None
 
     @property
     def scanner_to_base(self) -> Frame:
@@ -140,17 +141,108 @@ def paper_grooves() -> tuple:
 
 
 def make_sample(n_points: int = 1_000_000, noise_mm: float = 0.03, outlier_fraction: float = 0.003,
-                seed: int = 20141, plate_in_base: Frame | None = None) -> SampleCase:
-    """Generate the sample deterministically (same ``seed``, same points)."""
+                seed: int = 20141, plate_in_base: Frame | None = None,
+                with_cell: bool = False) -> SampleCase:
+    """Generate the sample deterministically (same ``seed``, same points). ``with_cell`` adds what
+    the cell records for its calibration (:class:`CellRecording`): tooling balls on the plate,
+    seen in the scan, and the taught robot poses."""
     grooves = paper_grooves()
     plate_in_scanner = scanner_view()
     points, n_out = scan_plate(grooves, PLATE_SIZE_MM[:2], n_points, noise_mm, outlier_fraction,
                                np.random.default_rng(seed))
     if plate_in_base is None:
         plate_in_base = Frame.from_kuka(900.0, 0.0, 250.0, 0.0, 0.0, 0.0)
+    cell = None
+    if with_cell:
+        cell_rng = np.random.default_rng(seed + 1)
+        cell = record_cell(plate_in_base, cell_rng)
+        balls = scan_tooling_balls(cell.ball_centres_plate, cell.ball_diameter_mm / 2, noise_mm, cell_rng)
+        points = np.vstack([points, balls])[cell_rng.permutation(len(points) + len(balls))]
     return SampleCase(points=plate_in_scanner.apply(points), grooves=grooves,
                       plate_in_scanner=plate_in_scanner, plate_in_base=plate_in_base,
-                      noise_mm=noise_mm, outlier_count=n_out, truth=[g.truth() for g in grooves])
+                      noise_mm=noise_mm, outlier_count=n_out, truth=[g.truth() for g in grooves],
+                      cell=cell)
+
+
+# --- the cell's calibration data ---------------------------------------------------------------------
+#: The torch as actually mounted: a straight 350 mm torch along flange X, a little off its
+#: drawing (the robot model's default tool), as torches are after a crash or a nozzle change.
+TRUE_TOOL = Frame.from_kuka(351.2, -0.8, 1.6, 0.3, 89.2, -0.5)
+#: The calibration cone's apex, fixed on the table beside the plate (robot base, mm).
+CONE_APEX_BASE = np.array([700.0, -380.0, 180.0])
+
+
+@dataclass(frozen=True, eq=False)
+class CellRecording:
+    """What the cell records for the paper's calibration (PAPER.md §2), with the truth behind it.
+
+    ``pivot_poses``: taught flange poses (robot base) with the torch tip on the cone apex, in
+    different orientations; ``plane_pose``: the flange pose with the torch perpendicular to the
+    table (parallel to base XY); ``ball_touch_poses``: for each tooling ball, the flange pose with
+    the torch tip on the top of the ball, torch vertical. Recorded values carry the robot's
+    repeatability (``pose_noise_mm``, ``angle_noise_deg``).
+    """
+
+    true_tool: Frame
+    cone_apex_base: np.ndarray
+    pivot_poses: tuple
+    plane_pose: Frame
+    ball_diameter_mm: float
+    ball_centres_plate: np.ndarray
+    ball_centres_base: np.ndarray
+    ball_touch_poses: tuple
+    pose_noise_mm: float
+    angle_noise_deg: float
+
+
+def record_cell(plate_in_base: Frame, rng: np.random.Generator, pose_noise_mm: float = 0.03,
+                angle_noise_deg: float = 0.01, ball_diameter_mm: float = 20.0) -> CellRecording:
+    """Generate the taught poses for the TCP and frame calibrations of the sample's cell."""
+    from scipy.spatial.transform import Rotation
+
+    def recorded(tcp_pose: Frame) -> Frame:
+        flange = tcp_pose @ TRUE_TOOL.inverse()
+        noise = Rotation.from_rotvec(np.radians(rng.normal(0, angle_noise_deg, 3))).as_matrix()
+        return Frame.from_rt(flange.rotation @ noise, flange.translation + rng.normal(0, pose_noise_mm, 3))
+
+    down = np.diag([1.0, -1.0, -1.0])  # tool Z pointing down (the paper's R_0T)
+    # Six orientations about the apex: tilted 25-40 deg towards different sides, turned about the torch.
+    tilts = [(30, 0, 0), (35, 90, 60), (25, 180, -45), (40, 270, 120), (30, 45, -100), (35, 225, 20)]
+    pivots = []
+    for tilt, azimuth, spin in tilts:
+        r = (Rotation.from_euler("z", azimuth, degrees=True) * Rotation.from_euler("y", tilt, degrees=True)
+             * Rotation.from_euler("z", -azimuth + spin, degrees=True)).as_matrix() @ down
+        pivots.append(recorded(Frame.from_rt(r, CONE_APEX_BASE)))
+    # The paper's orientation step: the torch perpendicular to the table with its X jogged
+    # parallel to base X, so R_0T = diag(1, -1, -1).
+    plane_pose = recorded(Frame.from_rt(down, [760.0, -300.0, 200.0]))
+    radius = ball_diameter_mm / 2
+    # Five tooling balls on magnetic posts at the plate's margins, centres 30 mm above its top face.
+    ball_centres_plate = np.array([[-135.0, -85.0, 30.0], [135.0, -85.0, 30.0], [135.0, 85.0, 30.0],
+                                   [-135.0, 85.0, 30.0], [10.0, 88.0, 30.0]])
+    ball_centres_base = plate_in_base.apply(ball_centres_plate)
+    touches = tuple(recorded(Frame.from_rt(down, c + [0.0, 0.0, radius])) for c in ball_centres_base)
+    return CellRecording(true_tool=TRUE_TOOL, cone_apex_base=CONE_APEX_BASE, pivot_poses=tuple(pivots),
+                         plane_pose=plane_pose, ball_diameter_mm=ball_diameter_mm,
+                         ball_centres_plate=ball_centres_plate, ball_centres_base=ball_centres_base,
+                         ball_touch_poses=touches, pose_noise_mm=pose_noise_mm, angle_noise_deg=angle_noise_deg)
+
+
+def scan_tooling_balls(centres: np.ndarray, radius: float, noise_mm: float, rng: np.random.Generator,
+                       density_per_mm2: float = 14.0, visible_below_deg: float = 70.0) -> np.ndarray:
+    """Scanner points on the upper caps of tooling balls (plate frame): the part of each sphere
+    within ``visible_below_deg`` of straight up (a handheld scanner sees a ball from above)."""
+    cap_cos = np.cos(np.radians(visible_below_deg))
+    area = 2 * np.pi * radius ** 2 * (1 - cap_cos)
+    n = int(area * density_per_mm2)
+    out = []
+    for c in centres:
+        z = rng.uniform(cap_cos, 1.0, n)              # uniform on the cap's area (Archimedes)
+        phi = rng.uniform(0, 2 * np.pi, n)
+        rho = np.sqrt(1 - z * z)
+        unit = np.column_stack([rho * np.cos(phi), rho * np.sin(phi), z])
+        out.append(c + radius * unit + rng.normal(0, noise_mm, (n, 3)))
+    return np.vstack(out)
 
 
 def scan_plate(grooves, size_xy, n_points: int, noise_mm: float, outlier_fraction: float,

@@ -247,26 +247,19 @@ def plan_layer(surface, grid, frame: _PassFrame, target_mm: float, bead, choice:
     missing = np.where(missing > noise_mm, missing, 0.0)
     islands = _islands(missing, grid.cell_mm, min_volume_mm3=0.05 * bead.area_mm2 * min_length_mm)
     flat_missing = missing.ravel()
-    segments, here = [], None
-    for cells in _nearest_first(islands, frame, here):
+    segments: list[tuple[np.ndarray, np.ndarray]] = []
+    here = None                                  # where the torch is (raster frame s, x)
+    while islands:
+        # the largest island first, then the one nearest to where the last pass ended
+        k = 0 if here is None else int(np.argmin([np.hypot(frame.s[c] - here[0], frame.x[c] - here[1]).min()
+                                                   for c in islands]))
+        cells = islands.pop(k)
         passes = raster_island(frame.s[cells], frame.x[cells], flat_missing[cells], grid.cell_mm, bead,
                                choice, min_length_mm, pool_length_mm)
         for x, a, b in order_passes(passes, reverse, pattern):
-            start, end = frame.to_uv([a, b], [x, x])
-            segments.append((start, end))
+            segments.append(tuple(frame.to_uv([a, b], [x, x])))
+            here = (b, x)
     return segments
-
-
-def _nearest_first(islands, frame: _PassFrame, here):
-    """Islands in the order that keeps air moves short: the nearest centroid next."""
-    left = list(islands)
-    position = np.zeros(2) if here is None else here
-    while left:
-        centres = np.array([[frame.s[c].mean(), frame.x[c].mean()] for c in left])
-        k = int(np.argmin(np.linalg.norm(centres - position, axis=1))) if here is not None else 0
-        here = centres[k]
-        position = here
-        yield left.pop(k)
 
 
 def _layer_score(before, after, grid, target_mm: float, last: bool):
