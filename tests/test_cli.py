@@ -193,7 +193,6 @@ def test_demo_calibrates_the_cell_before_planning(demo):
     for at in cal["frame"]["at_defects"]:
         assert at["true_error_mm"] < 0.3 and at["expected_tre_mm"] > 0
     # The program is planned in robot base coordinates with the calibrated torch and frame.
-    assert s["robot"]["tool"] == pytest.approx(cal["tcp"]["tcp"], abs=1e-3) or \
-        np.allclose([s["robot"]["tool"][k] for k in "xyz"], [cal["tcp"]["tcp"][k] for k in "xyz"], atol=1e-3)
+    assert np.allclose([s["robot"]["tool"][k] for k in "xyz"], [cal["tcp"]["tcp"][k] for k in "xyz"], atol=1e-3)
     assert np.allclose([s["robot"]["base"][k] for k in "xyz"], [cal["frame"]["base"][k] for k in "xyz"], atol=1e-3)
     assert s["robot"]["placement"].startswith("calibrated")

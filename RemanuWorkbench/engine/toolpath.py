@@ -280,7 +280,7 @@ def _layer_score(before, after, grid, target_mm: float, last: bool):
 
 def plan_beads(layers, process, pattern: str = "zigzag", angle_deg: float | None = None,
                alternate: str = "reverse", choices=None, cell_mm: float = 0.2,
-               lookahead: int = 5) -> list[Bead]:
+               lookahead: int = 8) -> list[Bead]:
     """Beads for one defect's layers, bottom layer first, planned closed-loop (module docstring).
 
     ``pattern``: ``zigzag`` or ``one_way`` passes; ``angle_deg``: raster direction (deg from part
