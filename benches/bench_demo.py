@@ -62,9 +62,9 @@ def main():
     print(f"baseline open3d primitives (read {t_read:.3f} + SOR {t_sor:.3f} + RANSAC plane {t_plane:.3f}) = {baseline:.3f} s")
     print(f"ratio read+clean+nominal / baseline: {ours / baseline:.2f}")
     print(f"ratio inspect (read..defects) / baseline: {(ours + t['defects']) / baseline:.2f}")
-    print(f"ratio planning (layers+beads+prediction) / inspect: "
-          f"{(t['layers_beads'] + t['prediction']) / (ours + t['defects']):.2f}")
-    print(f"ratio simulation / planning: {t['simulation'] / max(1e-9, t['layers_beads'] + t['prediction']):.2f}")
+    planning = t["layers_beads_prediction"]
+    print(f"ratio planning (layers+beads+prediction) / inspect: {planning / (ours + t['defects']):.2f}")
+    print(f"ratio robot (program+simulation) / planning: {t['robot'] / max(1e-9, planning):.2f}")
 
 
 if __name__ == "__main__":

@@ -247,7 +247,6 @@ def inspect(spec: JobSpec, process: Process | None = None, timings: dict | None 
 def plan(spec: JobSpec, report: Callable[[str], None] = lambda s: None) -> Plan:
     """The whole pipeline in memory; nothing is written."""
     from .robot.model import load_robot
-    from .robot.simulate import simulate
 
     timings: dict = {}
     process = load_process(spec.process)
@@ -255,49 +254,66 @@ def plan(spec: JobSpec, report: Callable[[str], None] = lambda s: None) -> Plan:
     inspection = inspect(spec, process, timings)
     for line in inspection.summary_lines():
         report(line)
-    with _timer(timings, "layers_beads"):
-        defect_plans = []
-        next_layer = 1
-        for d in inspection.defects:
-            layers = layers_mod.slice_defect(inspection.deviation, d, process.layer_height_mm,
-                                             process.overbuild_mm, first_index=next_layer)
-            next_layer += len(layers)
-            defect_plans.append((d, layers, toolpath.plan_beads(layers, process)))
-    with _timer(timings, "prediction"):
-        defect_plans = [DefectPlan(d, ls, bs, beads_mod.predict_deposition(inspection.deviation, d, bs, process))
-                        for d, ls, bs in defect_plans]
-    # Frames: with a base (scanner -> robot base) the program's points are in scanner coordinates;
-    # without one they are in the part frame, placed at the robot's work position.
-    part_frame = inspection.nominal.part_frame
-    if spec.base is not None:
-        base, part_to_program, placement = spec.base, part_frame, "calibrated base frame (scanner to robot)"
+    with _timer(timings, "layers_beads_prediction"):
+        defect_plans = plan_defects(inspection, process)
+    with _timer(timings, "robot"):
+        program, placement, simulation, problems = robot_program(
+            inspection, defect_plans, process, robot, tool=spec.tool, base=spec.base, name=spec.name,
+            source=Path(spec.scan).name)
+    return Plan(spec=spec, inspection=inspection, process=process, defect_plans=defect_plans,
+                program=program, simulation=simulation, placement=placement, problems=problems,
+                timings=timings)
+
+
+def plan_defects(inspection: Inspection, process: Process) -> list[DefectPlan]:
+    """Layers, beads and the deposition prediction of every defect (layers numbered over the job)."""
+    plans = []
+    next_layer = 1
+    for d in inspection.defects:
+        layers = layers_mod.slice_defect(inspection.deviation, d, process.layer_height_mm,
+                                         process.overbuild_mm, first_index=next_layer)
+        next_layer += len(layers)
+        beads = toolpath.plan_beads(layers, process)
+        plans.append(DefectPlan(d, layers, beads,
+                                beads_mod.predict_deposition(inspection.deviation, d, beads, process)))
+    return plans
+
+
+def robot_program(inspection: Inspection, defect_plans: list, process: Process, robot, tool: Frame | None = None,
+                  base: Frame | None = None, name: str = "REPAIR", source: str = "scan"):
+    """The robot program of the planned beads, simulated, and every reason it is not safe to run.
+
+    Frames: with ``base`` (scanner -> robot base) the program's points are in scanner coordinates;
+    without one they are in the part frame, placed at the robot's work position (and the summary
+    says so). Returns (program with configurations, placement text, simulation or None, problems).
+    """
+    from .robot.simulate import simulate
+
+    if base is not None:
+        program_base, part_to_program = base, inspection.nominal.part_frame
+        placement = "calibrated base frame (scanner to robot)"
     else:
-        base, part_to_program = robot.work_position, Frame.identity()
+        program_base, part_to_program = robot.work_position, Frame.identity()
         placement = "assumed: part frame at the robot's work position (no --base given)"
-    tool = spec.tool or robot.default_tool
     passes = [p for dp in defect_plans for p in toolpath.weld_passes(dp.beads, part_to_program, process)]
     program = RobotProgram(
-        name=spec.name, tool=tool, base=base, passes=tuple(passes),
+        name=name, tool=tool or robot.default_tool, base=program_base, passes=tuple(passes),
         home_axes_deg=tuple(float(a) for a in robot.home_axes_deg),
         air_speed_mm_s=process.air_speed_mm_s, interpass_dwell_s=process.interpass_dwell_s,
         weld_io=WeldIO(arc_on_delay_s=process.arc_on_delay_s, arc_off_delay_s=process.arc_off_delay_s),
-        comment=f"Remanu repair of {Path(spec.scan).name}, process {process.name}")
-    problems = []
-    simulation = None
-    with _timer(timings, "simulation"):
-        if passes:
-            simulation = simulate(robot, program)
-            program = simulation.program
-            problems += list(simulation.problems)
-            if not simulation.reachable and not simulation.problems:
-                problems.append("the robot cannot reach the path")
+        comment=f"Remanu repair of {source}, process {process.name}")
+    problems, simulation = [], None
+    if passes:
+        simulation = simulate(robot, program)
+        program = simulation.program
+        problems += list(simulation.problems)
+        if not simulation.reachable and not simulation.problems:
+            problems.append("the robot cannot reach the path")
     for dp in defect_plans:
         if dp.prediction.underfill_area_mm2 > 0:
             problems.append(f"defect {dp.defect.id}: predicted underfill {dp.prediction.underfill_area_mm2:.1f} mm2 "
                             f"(surface {-dp.prediction.min_overbuild_mm:.2f} mm below nominal)")
-    return Plan(spec=spec, inspection=inspection, process=process, defect_plans=defect_plans,
-                program=program, simulation=simulation, placement=placement, problems=problems,
-                timings=timings)
+    return program, placement, simulation, problems
 
 
 @dataclass(frozen=True)
