@@ -24,7 +24,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from .errors import DegenerateInputError, InputFileError, RemanuError
-from .frames import Frame
+from .frames import Frame, tool_direction_turn
 from .markers import (BallCriteria, Marker, find_markers, find_markers_in_file,  # noqa: F401
                       fit_sphere, markers_summary_lines, markers_to_json)
 
@@ -32,10 +32,6 @@ from .markers import (BallCriteria, Marker, find_markers, find_markers_in_file, 
 #: tool Z pointing down (a 180 deg turn about base X).
 TOOL_DOWN_IN_BASE = np.diag([1.0, -1.0, -1.0])
 
-#: Rotation from the tool frame (Z along the torch) to a KUKA tool frame whose working direction
-#: is X (the controller's default tool direction): its X is the torch axis, its Y is kept.
-_TOOL_DIRECTION_ROTATION = {"z": np.eye(3),
-                            "x": Rotation.from_euler("y", -90, degrees=True).as_matrix()}
 
 
 # --- input files ---------------------------------------------------------------------------------
@@ -335,11 +331,10 @@ class TcpCalibration:
         """The frame for KUKA TOOL_DATA: ``tool`` itself for tool direction Z (this project's
         $TOOL convention), or turned so that tool X is the torch axis for a controller whose tool
         direction is X (its default). Without a calibrated orientation, A, B, C stay 0."""
-        if tool_direction not in _TOOL_DIRECTION_ROTATION:
-            raise RemanuError(f"tool direction must be 'x' or 'z', got {tool_direction!r}")
+        turn = tool_direction_turn(tool_direction)
         if not self.orientation_known:
             return self.tool
-        return self.tool @ Frame.from_rt(_TOOL_DIRECTION_ROTATION[tool_direction], np.zeros(3))
+        return self.tool @ turn
 
     def conditioning_words(self) -> str:
         c = self.conditioning

@@ -135,3 +135,20 @@ def plane_frame(origin, normal, x_hint=None) -> Frame:
     x /= np.linalg.norm(x)
     y = np.cross(n, x)
     return Frame.from_rt(np.column_stack([x, y, n]), origin)
+
+
+#: The controller's tool direction -> the turn from this project's tool frame (Z along the torch)
+#: to the tool frame written for the controller: with tool direction X (KUKA's default) the
+#: written X axis is the torch axis, Y is kept (written = ours @ Ry(-90 deg)).
+TOOL_DIRECTIONS = {"Z": Frame.identity(),
+                   "X": Frame.from_rt([[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]], np.zeros(3))}
+
+
+def tool_direction_turn(direction: str) -> Frame:
+    """The turn of :data:`TOOL_DIRECTIONS` for ``direction`` ("X" or "Z", any case)."""
+    from .errors import RemanuError
+
+    key = str(direction).upper()
+    if key not in TOOL_DIRECTIONS:
+        raise RemanuError(f"tool direction must be X or Z, got {direction!r}")
+    return TOOL_DIRECTIONS[key]

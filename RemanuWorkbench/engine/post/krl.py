@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import RemanuError
-from ..frames import Frame
+from ..frames import TOOL_DIRECTIONS, Frame, tool_direction_turn
 from ..program import Configuration, RobotProgram, WeldPass
 from .krl_check import (BUILTIN_TYPES, CONTEXT_WORDS, KEYWORDS, KNOWN_GLOBAL_POSITIONS,
                         MAX_IO_INDEX, MAX_NAME_LENGTH, MAX_VEL_CP_M_S, REAL_MAX,
@@ -60,12 +60,6 @@ _CODE_WIDTH = 34                   # column of trailing comments
 _NEWLINE = "\r\n"                  # the controller is a Windows machine
 _MAX_TOOL_NUMBER, _MAX_BASE_NUMBER = 16, 32
 
-# Rotation from the written tool frame to the program's tool frame (Z along the torch): with
-# tool direction X, the written tool X axis is the torch axis (written = program @ R).
-_TOOL_DIRECTION_ROTATION = {
-    "Z": np.eye(3),
-    "X": np.array([[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]]),   # Ry(-90 deg)
-}
 
 
 # --- options ---------------------------------------------------------------------------------------
@@ -98,7 +92,7 @@ class KrlOptions:
 
     def __post_init__(self):
         choices = {"frames": ("bas", "explicit"), "arc_mode": (None, "digital", "arctech"),
-                   "tool_direction": tuple(_TOOL_DIRECTION_ROTATION), "home": ("program", "controller")}
+                   "tool_direction": tuple(TOOL_DIRECTIONS), "home": ("program", "controller")}
         for name, allowed in choices.items():
             if getattr(self, name) not in allowed:
                 raise RemanuError(f"KRL option {name}: {getattr(self, name)!r} is not one of "
@@ -131,7 +125,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="arc switching (default: the program's WeldIO mode); arctech: check on your controller")
     p.add_argument("--max-points-per-module", type=int, default=defaults.max_points_per_module,
                    metavar="N", help=f"split into modules above N points (default {defaults.max_points_per_module})")
-    p.add_argument("--tool-direction", choices=list(_TOOL_DIRECTION_ROTATION), default=defaults.tool_direction,
+    p.add_argument("--tool-direction", choices=list(TOOL_DIRECTIONS), default=defaults.tool_direction,
                    help="torch axis of the written tool frame: Z (default) or X (KUKA's default)")
     p.add_argument("--approximation-mm", type=float, default=defaults.approximation_mm, metavar="MM",
                    help=f"$APO.CDIS inside a bead (default {defaults.approximation_mm} mm; 0: exact stops)")
@@ -382,7 +376,7 @@ def _plan(program: RobotProgram, options: KrlOptions) -> _Plan:
         raise RemanuError(f"weld I/O mode {arc_mode!r}: expected digital or arctech")
     name = krl_name(program.name)
     _check_program(program, options, arc_mode)
-    rotation = Frame.from_rt(_TOOL_DIRECTION_ROTATION[options.tool_direction], np.zeros(3))
+    rotation = tool_direction_turn(options.tool_direction)
     planned, next_point = [], 1
     for number, wp in enumerate(program.passes, start=1):
         poses = tuple(pose @ rotation for pose in wp.all_poses)
