@@ -19,4 +19,7 @@ def _remanu_python_path():
 
 
 _remanu_python_path()
+# File > Open / Import of every scan format the engine reads: a RepairJob with a Scan object.
+FreeCAD.addImportType("Remanu repair scan (*.ply *.pcd *.xyz *.asc *.csv *.txt *.pts *.stl *.obj)",
+                      "RemanuWorkbench.gui.importer")
 FreeCAD.__unit_test__ += ["TestRemanu"]

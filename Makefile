@@ -29,6 +29,13 @@ install: setup
 	@mkdir -p $(FREECAD_MOD)
 	@ln -sfn $(CURDIR) $(FREECAD_MOD)/Remanu
 	@echo "Remanu workbench linked: $(FREECAD_MOD)/Remanu -> $(CURDIR)"
+	@# FreeCAD itself must import the workbench and every dependency (Init.py adds the .venv):
+	@freecadcmd -c "import numpy, scipy, open3d, shapely, trimesh, plyfile, matplotlib, Part, Path, Points, Mesh; \
+	import RemanuWorkbench.gui.objects, RemanuWorkbench.gui.importer; print('REMANU_IMPORT_OK')" 2>&1 \
+	  | grep -q REMANU_IMPORT_OK \
+	  || { echo "FreeCAD cannot import the Remanu workbench or its dependencies:"; \
+	       freecadcmd -c "import RemanuWorkbench.gui.objects" 2>&1 | tail -5; exit 1; }
+	@echo "FreeCAD imports the workbench and its dependencies"
 
 demo: setup
 	$(VENV)/bin/remanu demo --out remanu-demo

@@ -1,49 +1,207 @@
 """Remanu tests that run inside FreeCAD: `freecadcmd -t TestRemanu` (registered in Init.py).
 
-They build a repair job with the engine inside FreeCAD's own Python, write it as a FreeCAD
-document, reopen it and check its objects against the engine's numbers.
+A small generated plate (two grooves) is planned once by the engine (``job.plan``); the tests build
+the same job as RepairJob objects, recompute, save, reopen and change parameters, and check the
+objects' numbers against the engine's and which objects FreeCAD recomputed.
 """
+import json
 import os
+import shutil
 import tempfile
 import unittest
 
 import FreeCAD
 
 
-class TestRepairDocument(unittest.TestCase):
+def _plate_scan(folder):
+    import numpy as np
+
+    from RemanuWorkbench.engine import cloud
+    from RemanuWorkbench.engine.sample import BallGroove, FlatPocket, scan_plate
+
+    grooves = (BallGroove((-30.0, 10.0), (20.0, 10.0), radius=9.0, depth=2.0),
+               FlatPocket((40.0, -30.0), (25.0, 15.0), corner_radius=3.0, depth=1.5))
+    pts, _ = scan_plate(grooves, (160.0, 120.0), 150_000, 0.03, 0.002, np.random.default_rng(11))
+    path = os.path.join(folder, "plate.ply")
+    cloud.write_ply(path, pts)
+    return path
+
+
+def _executions(doc):
+    return {o.Name: o.Proxy.executions for o in doc.Objects if hasattr(o.Proxy, "executions")}
+
+
+class RepairJobCase(unittest.TestCase):
+    """The job as objects against ``job.plan``; one engine plan for the whole class."""
+
     @classmethod
     def setUpClass(cls):
-        import numpy as np
-
-        from RemanuWorkbench.engine import cloud
+        from RemanuWorkbench.engine.frames import Frame
         from RemanuWorkbench.engine.job import JobSpec, plan
-        from RemanuWorkbench.engine.sample import BallGroove, FlatPocket, scan_plate
 
         cls.tmp = tempfile.mkdtemp(prefix="remanu-fc-")
-        grooves = (BallGroove((-30.0, 10.0), (20.0, 10.0), radius=9.0, depth=2.0),
-                   FlatPocket((40.0, -30.0), (25.0, 15.0), corner_radius=3.0, depth=1.5))
-        pts, _ = scan_plate(grooves, (160.0, 120.0), 150_000, 0.03, 0.002, np.random.default_rng(11))
-        scan = os.path.join(cls.tmp, "plate.ply")
-        cloud.write_ply(scan, pts)
-        cls.plan = plan(JobSpec(scan=scan, out=cls.tmp))
+        cls.scan = _plate_scan(cls.tmp)
+        # A base frame as a calibration would give: the plate 900 mm in front of the robot.
+        cls.base = Frame.from_kuka(900.0, 0.0, 250.0, 0.0, 0.0, 0.0)
+        cls.spec = JobSpec(scan=cls.scan, base=cls.base, out=os.path.join(cls.tmp, "out"))
+        cls.plan = plan(cls.spec)
 
-    def test_document_holds_scan_defects_and_toolpaths(self):
+    @classmethod
+    def tearDownClass(cls):
+        for doc in list(FreeCAD.listDocuments().values()):
+            FreeCAD.closeDocument(doc.Name)
+        shutil.rmtree(cls.tmp, ignore_errors=True)
+
+    def new_job(self, plan=None, spec=None):
+        from RemanuWorkbench.gui.objects import build_job
+
+        doc = FreeCAD.newDocument("RemanuTest")
+        name = doc.Name
+        self.addCleanup(lambda: FreeCAD.closeDocument(name) if name in FreeCAD.listDocuments() else None)
+        build_job(doc, spec or self.spec, plan=plan)
+        doc.recompute()
+        self.assertEqual([o.Name for o in doc.Objects if "Invalid" in o.State], [])
+        return doc
+
+    def assertMatchesPlan(self, doc, the_plan):
+        """The objects' numbers are the plan's (same engine calls, same parameters)."""
+        from RemanuWorkbench.engine.post import krl
+
+        defects = doc.getObject("Defects")
+        self.assertEqual(defects.Count, len(the_plan.inspection.defects))
+        for d in the_plan.inspection.defects:
+            solid = doc.getObject(f"Defect{d.id}")
+            self.assertAlmostEqual(solid.Volume.Value, d.volume_mm3, places=6)
+            self.assertAlmostEqual(solid.MaxDepth.Value, d.max_depth_mm, places=9)
+            self.assertTrue(solid.Shape.isValid())
+            self.assertAlmostEqual(solid.Shape.Volume / d.volume_mm3, 1.0, delta=0.08)
+        totals, prediction = the_plan.totals(), the_plan.prediction_json()
+        self.assertEqual(doc.getObject("Layers").LayerCount, totals["layers"])
+        beads = doc.getObject("Beads")
+        self.assertEqual(beads.BeadCount, totals["beads"])
+        self.assertAlmostEqual(beads.PathLength.Value, totals["path_length_mm"], places=2)
+        self.assertAlmostEqual(beads.Flatness.Value, prediction["flatness_mm"], places=4)
+        self.assertAlmostEqual(beads.MinOverbuild.Value, prediction["min_overbuild_mm"], places=4)
+        self.assertAlmostEqual(beads.DepositVolume.Value, totals["deposit_volume_mm3"], places=1)
+        sim = doc.getObject("Simulation")
+        self.assertEqual(sim.Safe, the_plan.safe)
+        self.assertEqual(sim.Passes, len(the_plan.program.passes))
+        self.assertAlmostEqual(sim.CycleTime, the_plan.simulation.cycle_time_s, places=6)
+        self.assertAlmostEqual(sim.MinJointMargin.Value, the_plan.simulation.min_joint_margin_deg, places=6)
+        program = doc.getObject("Program")
+        src, _ = krl.render_program(the_plan.program)
+        self.assertEqual(program.Source, src)
+        self.assertEqual(program.Files, [f"{the_plan.program.name}.src", f"{the_plan.program.name}.dat"])
+
+    def test_job_as_objects_gives_the_engines_numbers(self):
+        doc = self.new_job()
+        self.assertTrue(self.plan.safe, self.plan.problems)
+        self.assertMatchesPlan(doc, self.plan)
+        scan = doc.getObject("Scan")
+        self.assertEqual(scan.PointsRead, self.plan.inspection.points_read)
+        self.assertEqual(scan.PointsKept, len(self.plan.inspection.cloud))
+        self.assertAlmostEqual(doc.getObject("Nominal").Rms.Value, self.plan.inspection.nominal.rms_mm, places=9)
+        deviation = doc.getObject("Deviation")
+        self.assertEqual(len(deviation.Colors), deviation.Points.CountPoints)
+        # A bead path carries the torch orientation: A, B, C of the engine's weld pass poses.
+        first_weld = next(c for c in doc.getObject("Beads").Path.Commands if c.Name == "G1")
+        self.assertEqual(sorted(first_weld.Parameters), ["A", "B", "C", "F", "X", "Y", "Z"])
+
+    def test_saved_job_reopens_and_recomputes_only_downstream(self):
+        from RemanuWorkbench.engine.job import JobSpec, plan
+
+        doc = self.new_job()
+        path = os.path.join(self.tmp, "job.FCStd")
+        doc.saveAs(path)
+        FreeCAD.closeDocument(doc.Name)
+        doc = FreeCAD.openDocument(path)
+        self.addCleanup(lambda: FreeCAD.closeDocument(doc.Name))
+        self.assertEqual(doc.getObject("Beads").BeadCount, self.plan.totals()["beads"])
+        self.assertGreater(doc.getObject("Beads").Path.Size, 0)
+
+        doc.getObject("Layers").LayerHeight = 0.7
+        recomputed = doc.recompute()
+        ran = {name for name, count in _executions(doc).items() if count}
+        self.assertEqual(ran, {"Layers", "Beads", "Simulation", "Program"})
+        self.assertEqual(recomputed, len(ran) + 1)   # and the RepairJob group
+        self.assertEqual([o.Name for o in doc.Objects if "Invalid" in o.State], [])
+
+        # The engine with the same change: a preset file that differs in the layer height only.
+        from RemanuWorkbench import RESOURCES
+
+        preset = json.loads((RESOURCES / "presets" / "paw-a3.json").read_text())
+        preset["layer_height_mm"] = 0.7
+        preset_path = os.path.join(self.tmp, "paw-a3-0.7.json")
+        with open(preset_path, "w") as fh:
+            json.dump(preset, fh)
+        expected = plan(JobSpec(scan=self.scan, base=self.base, process=preset_path, out=self.spec.out))
+        self.assertNotEqual(expected.totals()["layers"], self.plan.totals()["layers"])
+        self.assertMatchesPlan(doc, expected)
+
+    def test_document_from_a_plan_computes_nothing_again(self):
+        doc = self.new_job(plan=self.plan)
+        self.assertMatchesPlan(doc, self.plan)
+        computed = {o.Name for o in doc.Objects if getattr(o.Proxy, "computations", 0)}
+        # Only what the plan does not hold: the defect solids and the rendered program.
+        self.assertEqual(computed, {f"Defect{d.id}" for d in self.plan.inspection.defects} | {"Program"})
+
+    def test_write_repair_document_and_reopen(self):
         from RemanuWorkbench.cad.document import write_repair_document
 
         path = os.path.join(self.tmp, "repair.FCStd")
         self.assertEqual(write_repair_document(self.plan, path), "repair.FCStd")
         doc = FreeCAD.openDocument(path)
-        try:
-            names = {o.Name for o in doc.Objects}
-            self.assertIn("Scan", names)
-            self.assertGreater(doc.getObject("Scan").Points.CountPoints, 10000)
-            for dp in self.plan.defect_plans:
-                mesh = doc.getObject(f"Defect{dp.defect.id}").Mesh
-                self.assertTrue(mesh.isSolid())
-                self.assertAlmostEqual(mesh.Volume / dp.defect.volume_mm3, 1.0, delta=0.08)
-            layer_objects = [o for o in doc.Objects if o.Name.startswith("Layer")]
-            self.assertEqual(len(layer_objects), sum(len(dp.layers) for dp in self.plan.defect_plans))
-            n_edges = sum(len(o.Shape.Edges) for o in layer_objects)
-            self.assertEqual(n_edges, sum(len(dp.beads) for dp in self.plan.defect_plans))
-        finally:
-            FreeCAD.closeDocument(doc.Name)
+        self.addCleanup(lambda: FreeCAD.closeDocument(doc.Name))
+        self.assertEqual(doc.getObject("RepairJob").Proxy.__class__.__name__, "RepairJob")
+        self.assertGreater(doc.getObject("Scan").Points.CountPoints, 10000)
+        self.assertEqual(doc.getObject("Base").X.Value, self.base.to_kuka()[0])
+        self.assertEqual(doc.getObject("Simulation").Base, doc.getObject("Base"))
+        for d in self.plan.inspection.defects:
+            self.assertTrue(doc.getObject(f"Defect{d.id}").Shape.isValid())
+        self.assertEqual(doc.getObject("Program").Source.splitlines()[0], "&ACCESS RVP")
+
+    def test_older_file_gains_missing_properties(self):
+        doc = self.new_job(plan=self.plan)
+        beads = doc.getObject("Beads")
+        beads.removeProperty("OverlapRatio")
+        path = os.path.join(self.tmp, "old.FCStd")
+        doc.saveAs(path)
+        FreeCAD.closeDocument(doc.Name)
+        doc = FreeCAD.openDocument(path)
+        self.addCleanup(lambda: FreeCAD.closeDocument(doc.Name))
+        self.assertAlmostEqual(doc.getObject("Beads").OverlapRatio, self.plan.process.overlap_ratio)
+
+    def test_errors_show_on_the_object(self):
+        from RemanuWorkbench.gui import importer
+
+        missing = os.path.join(self.tmp, "no-such-scan.ply")
+        doc = FreeCAD.newDocument("RemanuBroken")
+        self.addCleanup(lambda: FreeCAD.closeDocument(doc.Name))
+        scan = importer.insert(missing, doc.Name)
+        self.assertIn("Invalid", scan.State)
+        self.assertIn("no such file", scan.Status)
+        self.assertEqual(scan.InList[0].Proxy.__class__.__name__, "RepairJob")
+
+    def test_import_scan_file(self):
+        from RemanuWorkbench.gui import importer
+
+        self.assertIn("RemanuWorkbench.gui.importer", FreeCAD.getImportType("ply"))
+        scan = importer.open(self.scan)
+        self.addCleanup(lambda: FreeCAD.closeDocument(scan.Document.Name))
+        self.assertEqual(scan.PointsRead, self.plan.inspection.points_read)
+        self.assertEqual(scan.Points.CountPoints, len(self.plan.inspection.cloud))
+
+    def test_job_file_runs_headless(self):
+        from RemanuWorkbench.cad.document import run_job_file
+
+        out = os.path.join(self.tmp, "from-job-file")
+        job_file = os.path.join(self.tmp, "job.toml")
+        x, y, z, a, b, c = self.base.to_kuka()
+        with open(job_file, "w") as fh:
+            fh.write(f'scan = "plate.ply"\nbase = "{x},{y},{z},{a},{b},{c}"\nname = "PLATE"\nout = "{out}"\n')
+        path = run_job_file(job_file)
+        self.assertEqual(str(path), os.path.join(out, "repair.FCStd"))
+        for name in ("repair.FCStd", "summary.json", "PLATE.src", "PLATE.dat", "report.html"):
+            self.assertTrue(os.path.isfile(os.path.join(out, name)), name)
+        summary = json.load(open(os.path.join(out, "summary.json")))
+        self.assertEqual(summary["totals"]["beads"], self.plan.totals()["beads"])

@@ -8,6 +8,18 @@
   <license file="LICENSE">LGPL-2.1-or-later</license>
   <icon>resources/icons/remanu.svg</icon>
   <freecadmin>0.20.0</freecadmin>
+  <pythonmin>3.10</pythonmin>
+  <tag>CAM</tag>
+  <tag>welding</tag>
+  <tag>robot</tag>
+  <tag>KUKA</tag>
+  <tag>point cloud</tag>
+  <!-- FreeCAD's own workbenches the objects are made of -->
+  <depend>Part</depend>
+  <depend>Path</depend>
+  <depend>Points</depend>
+  <depend>Mesh</depend>
+  <!-- Python packages (pip names; `make install` puts them in the checkout's .venv) -->
   <depend>numpy</depend>
   <depend>scipy</depend>
   <depend>shapely</depend>
@@ -15,12 +27,14 @@
   <depend>matplotlib</depend>
   <depend>open3d</depend>
   <depend>plyfile</depend>
+  <depend>pyyaml</depend>
   <content>
     <workbench>
       <name>Remanu</name>
       <classname>RemanuWorkbench</classname>
       <subdirectory>./</subdirectory>
       <icon>resources/icons/remanu.svg</icon>
+      <freecadmin>0.20.0</freecadmin>
     </workbench>
   </content>
 </package>

@@ -1,9 +1,12 @@
-"""Robot model and kinematics of the bundled KUKA KR5 arc: FK against the reference vectors, the
-closed-form IK round trip, Status/Turn, the robot.json against its sources, load errors, and the
-README claims about the work position."""
+"""Robot models and kinematics: the KR5 arc's FK against the reference vectors and against an
+independent evaluation of the URDF text, the closed-form IK round trip (10,000 poses), Status/Turn,
+the robot.json files against their sources, the extra KUKA arms (typed chains, OPW-only chains),
+load errors, and the README claims about reach and work positions."""
+import functools
 import json
 import math
 import shutil
+import xml.etree.ElementTree as ET
 
 import numpy as np
 import pytest
@@ -16,8 +19,11 @@ from RemanuWorkbench.engine.frames import Frame, kuka_abc_to_matrix
 from RemanuWorkbench.engine.robot import (configuration, forward, forward_many, inverse, inverse_many,
                                           inverse_tcp, joint_margin_deg, load_robot, status_turn,
                                           tcp_pose, within_limits, wrist_centre_many)
-from RemanuWorkbench.engine.robot.kinematics import pose_errors, stretched_a3_deg, wrap_deg
+from RemanuWorkbench.engine.robot import bundled_robots, link_poses_many
+from RemanuWorkbench.engine.robot.kinematics import opw_mismatch, pose_errors, stretched_a3_deg, wrap_deg
 from RemanuWorkbench.engine.robot.model import parse_urdf_chain
+
+EXTRA_ROBOTS = ("kr6_r900_2", "kr16_2", "kr150_r3100_2")
 
 TORCH_DOWN = Rotation.from_euler("x", 180, degrees=True).as_matrix()   # tool Z along -Z of the part
 
@@ -34,16 +40,75 @@ def fk_cases(shared_data):
 
 # forward kinematics -------------------------------------------------------------------------
 def test_forward_matches_reference_vectors(kr5, fk_cases):
+    """The reference gives positions and ABC to 4 decimals and quaternions to 6: compared at that
+    precision (half a unit of the last decimal, plus rounding of the matrix entries)."""
     tool0_in_flange = Frame.from_kuka(0, 0, 0, 0, 90, 0)
     for case in fk_cases:
         flange = forward(kr5, case["A_deg"])
-        assert np.abs(flange.translation - case["flange_xyz_mm"]).max() < 1e-3, case["A_deg"]
-        # ABC given to 1e-4 deg: compare matrices, not angle triples (B = 90 is a gimbal case)
-        assert np.abs(flange.rotation - kuka_abc_to_matrix(*case["flange_ABC_deg"])).max() < 1e-5
+        assert np.abs(flange.translation - case["flange_xyz_mm"]).max() <= 0.5e-4 + 1e-9, case["A_deg"]
+        # ABC to 1e-4 deg: compare matrices, not angle triples (B = 90 is a gimbal case)
+        rounding = np.radians(0.5e-4) * 3
+        assert np.abs(flange.rotation - kuka_abc_to_matrix(*case["flange_ABC_deg"])).max() <= rounding
         tool0 = Rotation.from_quat(case["tool0_quat_xyzw"]).as_matrix()
-        assert np.abs((flange @ tool0_in_flange).rotation - tool0).max() < 1e-5
-        assert np.abs(wrist_centre_many(kr5, case["A_deg"]) - case["wrist_centre_mm"]).max() < 1e-3
+        assert np.abs((flange @ tool0_in_flange).rotation - tool0).max() <= 4 * 0.5e-6 * 2
+        assert np.abs(wrist_centre_many(kr5, case["A_deg"]) - case["wrist_centre_mm"]).max() <= 0.5e-4 + 1e-9
         assert status_turn(kr5, case["A_deg"]) == (case["S_derived"], case["T_derived"]), case["A_deg"]
+
+
+@functools.lru_cache(maxsize=4)
+def _urdf_text_chain(urdf_path):
+    """(joint origin (4, 4) in mm, axis or None) from base_link to flange, read from the text."""
+    joints = {j.find("child").get("link"): j for j in ET.parse(urdf_path).getroot().iter("joint")}
+    chain, link = [], "flange"
+    while link != "base_link":
+        chain.append(joints[link])
+        link = joints[link].find("parent").get("link")
+    steps = []
+    for joint in reversed(chain):
+        origin = joint.find("origin")
+        roll, pitch, yaw = (float(v) for v in origin.get("rpy").split())
+        rz = np.array([[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]])
+        ry = np.array([[np.cos(pitch), 0, np.sin(pitch)], [0, 1, 0], [-np.sin(pitch), 0, np.cos(pitch)]])
+        rx = np.array([[1, 0, 0], [0, np.cos(roll), -np.sin(roll)], [0, np.sin(roll), np.cos(roll)]])
+        step = np.eye(4)
+        step[:3, :3] = rz @ ry @ rx
+        step[:3, 3] = [1000.0 * float(v) for v in origin.get("xyz").split()]
+        axis = (np.array([float(v) for v in joint.find("axis").get("xyz").split()])
+                if joint.get("type") == "revolute" else None)
+        steps.append((step, axis))
+    return tuple(steps)
+
+
+def urdf_text_forward(urdf_path, q_deg):
+    """Flange poses (n, 4, 4) in mm from the URDF text itself: every joint from base_link to
+    flange, origin then rotation about the axis (Rodrigues), written here without the product's
+    parser or kinematics."""
+    q = np.radians(np.atleast_2d(q_deg))
+    poses = np.tile(np.eye(4), (len(q), 1, 1))
+    k = 0
+    for step, axis in _urdf_text_chain(str(urdf_path)):
+        poses = poses @ step
+        if axis is not None:
+            skew = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+            turn = np.tile(np.eye(4), (len(q), 1, 1))
+            turn[:, :3, :3] += (np.sin(q[:, k])[:, None, None] * skew
+                                + (1 - np.cos(q[:, k]))[:, None, None] * (skew @ skew))
+            poses = poses @ turn
+            k += 1
+    assert k == 6
+    return poses
+
+
+def test_forward_equals_an_independent_evaluation_of_the_urdf(kr5, fk_cases):
+    q = np.vstack([np.random.default_rng(9).uniform(kr5.lower_deg, kr5.upper_deg, (2000, 6)),
+                   [c["A_deg"] for c in fk_cases]])
+    independent = urdf_text_forward(kr5.urdf_path, q)
+    np.testing.assert_allclose(forward_many(kr5, q)[:, :3, 3], independent[:, :3, 3], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(forward_many(kr5, q)[:, :3, :3], independent[:, :3, :3], rtol=0, atol=1e-12)
+    links = link_poses_many(kr5, q)
+    assert links.shape == (len(q), len(kr5.link_names), 4, 4) and kr5.link_names[-1] == "flange"
+    np.testing.assert_allclose(links[:, -1], forward_many(kr5, q), rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(links[:, 0], np.broadcast_to(np.eye(4), (len(q), 4, 4)))
 
 
 def test_forward_many_equals_forward_and_stated_facts(kr5):
@@ -77,6 +142,22 @@ def test_inverse_round_trip_on_random_configurations(kr5):
     for k, status in enumerate((2, 0, 3, 1, 6, 4, 7, 5)):        # branch k <-> Status S
         solved = branches[~np.isnan(branches[:, k]).any(-1), k]
         assert len(solved) > 500 and set(status_turn(kr5, solved)[0].tolist()) == {status}
+
+
+@pytest.mark.parametrize("robot", ["kr5_arc", "kr6_r900_2", "kr16_2", "kr150_r3100_2"])
+def test_inverse_round_trip_on_ten_thousand_reachable_poses(robot):
+    """10,000 random flange poses the robot reaches (FK of random axes within the limits): every
+    closed-form solution reaches its pose within 1e-6 mm and 1e-6 deg, and the axes it came from
+    are among them (modulo 360 deg)."""
+    model = load_robot(robot)
+    q = np.random.default_rng(10_000).uniform(model.lower_deg, model.upper_deg, (10_000, 6))
+    poses = forward_many(model, q)
+    solutions = inverse_many(model, poses)
+    solved = ~np.isnan(solutions).any(-1)
+    assert solved.sum(axis=1).min() >= 1
+    d_pos, d_rot = pose_errors(forward_many(model, solutions[solved]), np.repeat(poses, solved.sum(1), axis=0))
+    assert d_pos.max() < 1e-6 and d_rot.max() < 1e-6
+    assert np.nanmin(np.abs(wrap_deg(solutions - q[:, None])).max(-1), axis=1).max() < 1e-6
 
 
 def test_inverse_lists_branches_then_turn_variants_within_limits(kr5):
@@ -194,8 +275,85 @@ def test_unreadable_or_unknown_robot(tmp_path):
     bad.write_text("{ not json")
     with pytest.raises(RemanuError, match="not a readable JSON file"):
         load_robot(bad)
-    with pytest.raises(RemanuError, match="bundled robots: kr5_arc"):
+    with pytest.raises(RemanuError, match="bundled robots: kr150_r3100_2, kr16_2, kr5_arc, kr6_r900_2"):
         load_robot("kr6_agilus")
+
+
+@pytest.mark.parametrize("change, words", [
+    (lambda s: s.update(payload_kg=6), "unknown key(s) payload_kg"),
+    (lambda s: s.update(chain=[]), "give either urdf or chain"),
+    (lambda s: s.update(home_axes_deg={**s["home_axes_deg"], "A3": 170.0}), "home_axes_deg"),
+    (lambda s: s.update(torch={"body_radius_mm": -1}), "torch.body_radius_mm: must be positive"),
+    (lambda s: s.update(torch={"mesh": "torch.stl"}), "torch.mesh: no such file"),
+    (lambda s: s.update(collision={"segment_radius_mm": {"link_9": 50}}), "no link 'link_9'"),
+    (lambda s: s.update(collision={"shapes": [{"link": "link_2", "box": [1, 2]}]}), "collision.shapes[0].box"),
+    (lambda s: s.update(collision={"shapes": [{"link": "link_2", "box": [1, 2, 3], "sphere": 4}]}),
+     "exactly one of"),
+])
+def test_bad_extended_robot_json(tmp_path, change, words):
+    path = _write_robot(tmp_path, change)
+    with pytest.raises(RemanuError) as caught:
+        load_robot(path)
+    assert words in str(caught.value) and str(path.parent) in str(caught.value)
+
+
+def _extra_robot_spec(name):
+    return json.loads((RESOURCES / "robots" / name / "robot.json").read_text())
+
+
+@pytest.mark.parametrize("change, words", [
+    (lambda s: s["chain"][2].update(parent="link_1"), "chain[2]: parent 'link_1' is not the child"),
+    (lambda s: s["chain"].pop(3), "chain[3]: parent 'link_4'"),
+    (lambda s: s["chain"][3].update(type="fixed"), "expected six revolute joints, found 5"),
+    (lambda s: s["chain"][4].update(xyz_mm=[1, 2]), "chain[4].xyz_mm: expected 3 numbers"),
+    (lambda s: s["opw"].update(a2_mm=-35.0), "OPW parameters do not match the robot.json joint chain"),
+])
+def test_bad_typed_chain(tmp_path, change, words):
+    spec = _extra_robot_spec("kr16_2")
+    change(spec)
+    path = tmp_path / "robot.json"
+    path.write_text(json.dumps(spec))
+    with pytest.raises(RemanuError) as caught:
+        load_robot(path)
+    assert words in str(caught.value), str(caught.value)
+
+
+@pytest.mark.parametrize("robot", EXTRA_ROBOTS)
+def test_extra_robot_loads_and_its_opw_parameters_alone_give_the_same_chain(robot, tmp_path):
+    """Each typed chain passes the OPW check on loading; the chain generated from the OPW
+    parameters alone (robot.json without ``chain``) has the same flange poses to 1e-9 mm, and
+    the same closed form round-trips both."""
+    model = load_robot(robot)
+    assert robot in bundled_robots() and model.chain_source == "robot.json"
+    assert model.name.startswith("KUKA KR") and model.urdf_path is None
+    assert [j.name for j in model.chain if j.kind == "revolute"] == [f"joint_a{i}" for i in range(1, 7)]
+    assert {s.link for s in model.link_shapes} == set(model.link_names[:-1])
+    assert all(s.kind in ("capsule", "sphere") for s in model.link_shapes)
+    spec = _extra_robot_spec(robot)
+    spec.pop("chain")
+    (tmp_path / "robot.json").write_text(json.dumps(spec))
+    generated = load_robot(tmp_path / "robot.json")
+    assert generated.chain_source == "OPW-generated" and opw_mismatch(generated) == ""
+    q = np.random.default_rng(16).uniform(model.lower_deg, model.upper_deg, (500, 6))
+    np.testing.assert_allclose(forward_many(generated, q), forward_many(model, q), rtol=0, atol=1e-9)
+    solutions = inverse_many(generated, forward_many(model, q))
+    assert np.nanmin(np.abs(wrap_deg(solutions - q[:, None])).max(-1), axis=1).max() < 1e-6
+
+
+@pytest.mark.parametrize("robot, reach_mm", [("kr5_arc", 1412), ("kr6_r900_2", 901), ("kr16_2", 1611),
+                                             ("kr150_r3100_2", 3105)])
+def test_reach_in_the_readme(robot, reach_mm):
+    """README: the wrist centre's reach from the A1 axis, a1 + c2 + sqrt(a2^2 + c3^2), is the
+    farthest the stretched arm puts it."""
+    model = load_robot(robot)
+    p = model.opw
+    formula = p.a1 + p.c2 + math.hypot(p.a2, p.c3)
+    assert round(formula) == reach_mm
+    a2 = np.linspace(-90.0, 0.0, 901)
+    q = np.zeros((len(a2), 6))
+    q[:, 1], q[:, 2] = a2, stretched_a3_deg(model)
+    centre = wrist_centre_many(model, q)
+    assert np.hypot(centre[:, 0], centre[:, 1]).max() == pytest.approx(formula, abs=1e-6)
 
 
 def test_urdf_chain_is_parsed_in_mm(kr5):
@@ -217,15 +375,19 @@ def _best_margins(kr5, rotation, points_in_part):
     return margin[rows, best], np.abs(solutions[rows, best, 4])
 
 
-def test_work_position_area_is_reachable_with_margin(kr5):
+@pytest.mark.parametrize("robot, margin_deg, a5_deg, tilted_deg", [
+    ("kr5_arc", 30.0, 50.0, 18.0), ("kr6_r900_2", 25.0, 60.0, 14.0), ("kr16_2", 45.0, 60.0, 29.0),
+    ("kr150_r3100_2", 45.0, 65.0, 35.0)])
+def test_work_position_area_is_reachable_with_margin(robot, margin_deg, a5_deg, tilted_deg):
     """README: 300 x 200 mm around the work position, at the surface and 100 mm above, torch
-    straight down: >= 30 deg joint margin and |A5| >= 50 deg; torch tilted 15 deg: >= 18 deg."""
+    straight down: the joint margin and |A5| of the table; torch tilted 15 deg: its margin."""
+    model = load_robot(robot)
     x, y, z = np.meshgrid(np.linspace(-150, 150, 13), np.linspace(-100, 100, 9), [0.0, 100.0], indexing="ij")
     points = np.column_stack([x.ravel(), y.ravel(), z.ravel()])
-    margin, a5 = _best_margins(kr5, TORCH_DOWN, points)
-    assert margin.min() >= 30.0 and a5.min() >= 50.0
+    margin, a5 = _best_margins(model, TORCH_DOWN, points)
+    assert margin.min() >= margin_deg and a5.min() >= a5_deg
     for axis in "xy":
         for tilt in (-15.0, 15.0):
             tilted = TORCH_DOWN @ Rotation.from_euler(axis, tilt, degrees=True).as_matrix()
-            assert _best_margins(kr5, tilted, points)[0].min() >= 18.0
-    np.testing.assert_allclose(kr5.work_position.rotation, np.eye(3), atol=1e-12)   # part Z up
+            assert _best_margins(model, tilted, points)[0].min() >= tilted_deg
+    np.testing.assert_allclose(model.work_position.rotation, np.eye(3), atol=1e-12)   # part Z up

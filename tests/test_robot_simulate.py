@@ -1,9 +1,9 @@
 """Simulation of synthetic repair programs on the KR5 arc: straight passes on a plate at the model's
-work position, the same program out of reach, a pass across a joint limit, a too fast twist, an
-offset torch that needs a rotation about tool Z; reachable points re-checked by least squares
-over an independent URDF forward kinematics."""
+work position, the same program out of reach (with placement advice), a pass across a joint limit,
+a too fast twist, a wrist flip between the points, an offset torch that needs a rotation about
+tool Z. Every reachable program is confirmed by the product's independent numerical solver
+(verify_program), and one by a least-squares solve over a forward kinematics written in the test."""
 import json
-import xml.etree.ElementTree as ET
 
 import numpy as np
 import pytest
@@ -12,7 +12,8 @@ from scipy.spatial.transform import Rotation
 
 from RemanuWorkbench.engine.frames import Frame
 from RemanuWorkbench.engine.program import RobotProgram, WeldPass
-from RemanuWorkbench.engine.robot import forward, load_robot, simulate
+from RemanuWorkbench.engine.robot import forward, load_robot, simulate, verify_program
+from test_robot_kinematics import urdf_text_forward
 
 TORCH_DOWN = Rotation.from_euler("x", 180, degrees=True).as_matrix()   # tool Z = -Z of the part
 
@@ -69,6 +70,7 @@ def test_plate_at_work_position_is_reachable_with_one_configuration_per_pass(kr5
         assert motion.status == 2 and np.abs(motion.axes_deg[:, 3]).max() < 1e-6
     for new, old in zip(sim.program.passes, program.passes):       # no rotation: poses unchanged
         assert all(a.is_close(b) for a, b in zip(new.all_poses, old.all_poses))
+    assert verify_program(kr5, sim.program) == []
 
 
 def test_pass_across_a1_zero_keeps_its_status(kr5):
@@ -83,6 +85,7 @@ def test_pass_across_a1_zero_keeps_its_status(kr5):
     a1 = np.array([c.axes_deg[0] for c in confs[1:-1]])  # the weld points
     assert np.all(np.diff(a1) < 0)                       # positive A1 turns clockwise: monotonic
     assert np.abs(np.diff(sim.trajectories[0], axis=0)).max() < 5.0   # continuous
+    assert verify_program(kr5, sim.program) == []
 
 
 def test_cycle_time_and_summary(kr5):
@@ -103,30 +106,9 @@ def test_cycle_time_and_summary(kr5):
 
 
 def test_reachable_points_confirmed_by_least_squares_on_the_urdf(kr5):
-    """Independent of the closed form: a bounded least-squares solve over a forward kinematics
-    written here from the URDF text reaches every pose, inside the joint limits."""
-    chain = []
-    for joint in ET.parse(kr5.urdf_path).getroot().iter("joint"):
-        origin = joint.find("origin")
-        m = np.eye(4)
-        m[:3, :3] = Rotation.from_euler("xyz", [float(v) for v in origin.get("rpy").split()]).as_matrix()
-        m[:3, 3] = [1000.0 * float(v) for v in origin.get("xyz").split()]
-        axis = joint.find("axis")
-        chain.append((joint.find("child").get("link"), m, None if axis is None else
-                      np.array([float(v) for v in axis.get("xyz").split()])))
-    order = ["link_1", "link_2", "link_3", "link_4", "link_5", "link_6", "flange"]
-    chain = sorted((c for c in chain if c[0] in order), key=lambda c: order.index(c[0]))
-    assert len(chain) == 7
-
-    def flange_of(q_rad):
-        pose = np.eye(4)
-        for (_, origin, axis), angle in zip(chain, [*q_rad, 0.0]):
-            turn = np.eye(4)
-            if axis is not None:
-                turn[:3, :3] = Rotation.from_rotvec(axis * angle).as_matrix()
-            pose = pose @ origin @ turn
-        return pose
-
+    """Independent of the closed form and of the product: a bounded least-squares solve over the
+    forward kinematics the test evaluates from the URDF text reaches every third pose, inside the
+    joint limits, at the simulation's own angles."""
     program = plate_program(kr5)
     sim = simulate(kr5, program)
     lower, upper = np.radians(kr5.lower_deg), np.radians(kr5.upper_deg)
@@ -136,7 +118,7 @@ def test_reachable_points_confirmed_by_least_squares_on_the_urdf(kr5):
             target = (tcp_in_robot_base(sim.program, pose) @ sim.program.tool.inverse()).matrix
 
             def residual(x):
-                reached = flange_of(x)
+                reached = urdf_text_forward(kr5.urdf_path, np.degrees(x))[0]
                 rotation = Rotation.from_matrix(target[:3, :3].T @ reached[:3, :3]).as_rotvec()
                 return np.concatenate([reached[:3, 3] - target[:3, 3], 1000.0 * rotation])
 
@@ -145,6 +127,7 @@ def test_reachable_points_confirmed_by_least_squares_on_the_urdf(kr5):
             error = residual(fit.x)
             assert np.linalg.norm(error[:3]) < 1e-6 and np.degrees(np.linalg.norm(error[3:]) / 1000) < 1e-6
             assert np.abs(np.degrees(fit.x) - q).max() < 1e-6      # the same solution
+    assert verify_program(kr5, sim.program) == []
 
 
 # unreachable programs -----------------------------------------------------------------------
@@ -152,10 +135,14 @@ def test_program_moved_three_metres_away_is_unreachable(kr5):
     far = kr5.work_position @ Frame.from_kuka(3000, 0, 0, 0, 0, 0)
     sim = simulate(kr5, plate_program(kr5, base=far))
     assert not sim.reachable and not any(p.reachable for p in sim.passes)
-    assert sim.problems == tuple(f"layer 1 bead {b} approach, points 0-19, retract: out of reach"
-                                 for b in (1, 2, 3))
+    assert sim.problems[:3] == tuple(f"layer 1 bead {b} approach, points 0-19, retract: out of reach"
+                                     for b in (1, 2, 3))
+    (advice,) = sim.problems[3:]                       # and how to bring it back: see test_robot_placement
+    assert advice.startswith("placement: move the part ") and "towards -X (robot base)" in advice
     assert all(p.configurations is None for p in sim.program.passes)
     assert sim.to_json()["reachable"] is False
+    assert verify_program(kr5, sim.program) == [f"layer 1 bead {b}: no configurations (the pass was not "
+                                                f"simulated, or is not reachable)" for b in (1, 2, 3)]
 
 
 def test_pass_partly_out_of_reach_names_its_points(kr5):
@@ -196,7 +183,8 @@ def test_joint_speed_beyond_the_maximum_is_reported(kr5):
                and p.endswith("over its 721 deg/s, at 20 mm/s")
                for p in sim.problems), sim.problems
     slow = straight_pass(3, 1, (0, 0, 0), (9, 0, 0), n_points=10, speed_mm_s=2.0, twist_deg_per_point=45.0)
-    assert simulate(kr5, plate_program(kr5, passes=[slow])).reachable
+    sim = simulate(kr5, plate_program(kr5, passes=[slow]))
+    assert sim.reachable and verify_program(kr5, sim.program) == []
 
 
 # rotation about the torch axis ----------------------------------------------------------------
@@ -214,3 +202,21 @@ def test_offset_torch_is_rescued_by_a_rotation_about_tool_z(kr5):
         np.testing.assert_allclose(new.rotation, old.rotation @ spin, atol=1e-12)  # turned about Z
         reached = forward(kr5, conf.axes_deg) @ offset_torch
         assert reached.is_close(tcp_in_robot_base(program, new), 1e-6, 1e-6)
+    assert verify_program(kr5, sim.program) == []
+
+
+def test_wrist_singularity_between_the_points_is_reported(kr5):
+    """Two weld points in one branch whose straight LIN between them turns the straight torch
+    through the A4 axis (A5 at 0): A4 and A6 swing half a turn between the points. The poses are
+    comfortable, the motion between them is not: reported, and no rotation about the torch can
+    avoid it (the torch lies on the A6 axis). Fast, it also overruns A4's speed."""
+    a, b = (forward(kr5, [0, -80, 100, 0, a5, 0]) @ kr5.default_tool for a5 in (30.0, -30.0))
+    lift = Frame.from_rt(np.eye(3), [0, 0, 50.0])
+    for speed in (2.0, 20.0):
+        flip = WeldPass(layer=1, bead=1, defect=1, approach=lift @ a, points=(a, b), retract=lift @ b,
+                        weld_speed_mm_s=speed, label="flip")
+        sim = simulate(kr5, plate_program(kr5, base=Frame.identity(), passes=[flip]))
+        assert not sim.reachable and sim.program.passes[0].configurations is None
+        assert sim.problems[0].startswith("layer 1 bead 1 points 0-1: passes the wrist singularity (|A5| down to ")
+        assert sim.problems[0].endswith(" deg) between the programmed points")
+        assert any("A4 needs" in p for p in sim.problems) == (speed > 10)

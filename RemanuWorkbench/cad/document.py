@@ -1,64 +1,80 @@
-"""The repair as a FreeCAD document: scan points, defect solids and tool paths as objects.
+"""The repair as a FreeCAD document: the workbench's RepairJob, one object per stage.
 
-In: a computed plan (engine/job.py). Out: ``repair.FCStd`` (scanner frame, mm). Written through
-FreeCAD's own modules (Points, Mesh, Part), so the file opens in any FreeCAD; returns None without
-writing when FreeCAD is not installed. The workbench's parametric objects build on the same data.
+In: a computed plan (engine/job.py) or a job description (JobSpec, a job file). Out: a FreeCAD
+document (``repair.FCStd``; scanner frame, mm) holding the same RepairJob objects the workbench
+makes (gui/objects.py), each showing its stage's result and recomputing when its inputs change.
+From a plan, every object takes its result from the plan (nothing is computed twice); from a job
+description, the objects compute the plan themselves.
+
+Works inside FreeCAD (GUI, freecadcmd) and from a plain Python, where FreeCAD is imported through
+:func:`freecad_env.import_freecad`; :func:`write_repair_document` returns None without writing when
+FreeCAD is not installed.
 """
 from __future__ import annotations
 
 import os
 from pathlib import Path
 
-import numpy as np
-
+from ..engine.errors import RemanuError
 from .freecad_env import import_freecad
 
-MAX_DISPLAY_POINTS = 200_000
+
+def _recompute_and_save(doc, path: Path) -> None:
+    doc.recompute()
+    failed = [f"{o.Label}: {getattr(o, 'Status', '') or 'recompute failed'}" for o in doc.Objects
+              if "Invalid" in o.State]
+    if failed:
+        raise RemanuError("the repair document did not recompute: " + "; ".join(failed))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
+    doc.saveAs(str(tmp))
+    os.replace(tmp, path)
 
 
 def write_repair_document(the_plan, path: Path) -> str | None:
+    """Write ``the_plan`` as a RepairJob document at ``path`` (atomically); returns its file name,
+    or None when FreeCAD is not installed."""
     App = import_freecad()
     if App is None:
         return None
-    import Mesh
-    import Part
-    import Points
-
-    from ..engine.defect import defect_solid
+    from ..gui.objects import build_job
 
     path = Path(path)
     doc = App.newDocument("Repair")
     try:
-        pts = the_plan.inspection.cloud.points
-        step = max(1, len(pts) // MAX_DISPLAY_POINTS)
-        scan = doc.addObject("Points::Feature", "Scan")
-        scan.Points = Points.Points([tuple(p) for p in pts[::step].tolist()])
-        scan.Label = f"Scan ({len(pts)} points, every {step}. shown)"
-        defects = doc.addObject("App::DocumentObjectGroup", "Defects")
-        paths = doc.addObject("App::DocumentObjectGroup", "Toolpaths")
-        part_frame = the_plan.inspection.nominal.part_frame
-        for dp in the_plan.defect_plans:
-            d = dp.defect
-            solid = defect_solid(the_plan.inspection.deviation, d)
-            mesh_obj = doc.addObject("Mesh::Feature", f"Defect{d.id}")
-            mesh_obj.Mesh = Mesh.Mesh([[tuple(solid.vertices[i]) for i in f] for f in solid.faces])
-            mesh_obj.Label = f"Defect {d.id}: {d.volume_mm3:.0f} mm3, depth {d.max_depth_mm:.2f} mm"
-            defects.addObject(mesh_obj)
-            for layer in dp.layers:
-                edges = []
-                for b in dp.beads:
-                    if b.layer == layer.index:
-                        a, c = part_frame.apply(b.start), part_frame.apply(b.end)
-                        edges.append(Part.LineSegment(App.Vector(*a), App.Vector(*c)).toShape())
-                if edges:
-                    obj = doc.addObject("Part::Feature", f"Layer{layer.index}")
-                    obj.Shape = Part.Compound(edges)
-                    obj.Label = f"Defect {d.id} layer {layer.level + 1} ({len(edges)} beads)"
-                    paths.addObject(obj)
-        doc.recompute()
-        tmp = path.with_name(f".{path.name}.tmp.FCStd")
-        doc.saveAs(str(tmp))
-        os.replace(tmp, path)
+        build_job(doc, the_plan.spec, plan=the_plan)
+        _recompute_and_save(doc, path)
     finally:
         App.closeDocument(doc.Name)
     return path.name
+
+
+def run_job_file(job_file, out=None) -> Path:
+    """Run a job file (``remanu run`` keys) as document objects: build the RepairJob, recompute
+    it, write what ``remanu run`` writes (summary.json, report.html and, when the plan is safe,
+    the KRL program) and save the document as ``repair.FCStd`` in the job's output folder.
+    Returns the document's path. For ``freecadcmd``::
+
+        freecadcmd -c "from RemanuWorkbench.cad.document import run_job_file; run_job_file('job.toml')"
+    """
+    App = import_freecad()
+    if App is None:
+        raise RemanuError("FreeCAD is not installed: the job cannot be run as a document")
+    from ..engine.job import JobSpec, write_outputs
+    from ..gui.objects import Program, build_job, stage
+
+    spec = JobSpec.from_toml(Path(job_file))
+    if out is not None:
+        spec = spec.with_out(out)
+    path = Path(spec.out).resolve() / "repair.FCStd"
+    doc = App.newDocument("Repair")
+    try:
+        job = build_job(doc, spec)
+        _recompute_and_save(doc, path)
+        program = stage(job, Program)
+        the_plan, _ = program.Proxy.result(program)
+        outcome = write_outputs(the_plan, lambda line: App.Console.PrintMessage(line + "\n"), write_document=False)
+        App.Console.PrintMessage(f"Remanu: {path} saved; exit status {outcome.exit_status}\n")
+    finally:
+        App.closeDocument(doc.Name)
+    return path

@@ -24,7 +24,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
 from scipy.interpolate import RegularGridInterpolator
 
 PROFILES = ("parabola", "cosine", "circular_arc", "gaussian")
@@ -293,7 +292,7 @@ def deposit(surface: np.ndarray, grid: SurfaceGrid, start, end, bead: BeadShape,
     flat = surface.reshape(-1)
     height = flat[flat_index].copy()
     area_cells = bead.area_mm2 / (cell * cell)      # cell-heights of metal per mm of travel
-    step = step_mm or max(cell, min(1.0, pool_length_mm / 4))
+    step = step_mm or max(cell, min(1.0, pool_length_mm / 5))
     stops = np.linspace(0.0, length, max(1, int(math.ceil(length / step))) + 1)[1:] if length > 0 else np.array([0.0])
     fronts = np.searchsorted(s, stops + half, side="right")
     fronts[-1] = len(s)                             # the last pool takes the bead's end cells
@@ -358,6 +357,12 @@ class Prediction:
     @property
     def underfill_area_mm2(self) -> float:
         return float(np.count_nonzero(self.predicted[self.inside] < 0.0) * self.cell_mm ** 2)
+
+    @property
+    def overbuild_range_mm(self) -> float:
+        """max − min of the predicted surface over the footprint: its flatness measured from the
+        nominal rather than from a best-fit plane, so a tilted repair counts."""
+        return self.max_overbuild_mm - self.min_overbuild_mm
 
     @property
     def excess_mm3(self) -> float:

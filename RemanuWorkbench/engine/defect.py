@@ -1,17 +1,27 @@
 """Defects: scan points + nominal surface -> a deviation map and the separate defects in it.
 
-In: (n, 3) points (scanner frame, mm) and a nominal whose ``part_frame`` has Z out of the material.
-Out: a :class:`DeviationMap`, a regular grid over the nominal surface (part frame u, v; cell edge
-``cell_mm``) of the scanned surface's signed deviation (negative: material missing), and a list of
-:class:`Defect`, each a connected region deeper than ``threshold_mm`` and larger than
-``min_area_mm2``, with its volume, area, max depth, centroid and bounding box.
+In: (n, 3) points (scanner frame, mm) and a nominal (engine/nominal.py: plane, cylinder, cone,
+sphere or free-form). Out: a :class:`DeviationMap`, a regular grid over the nominal's surface
+coordinates u, v (cell edge ``cell_mm``) of the scanned surface's signed deviation w along the
+outward normal (negative: material missing), and a list of :class:`Defect`, each a connected
+region deeper than ``threshold_mm`` and larger than ``min_area_mm2``, with its volume, area, max
+depth, centroid and bounding box.
 
-Volume is the integral of the depth over the defect's region widened by a margin, so that the
-shallow rim between the threshold and the nominal counts, while scanner noise (zero mean) cancels.
+A surface that closes on itself (a shaft scanned all round) has a u that wraps: the map then
+spans one period exactly (its cell is adjusted to fit a whole number of cells round), its seam is
+put where the surface is soundest, and every neighbourhood operation (filters, connected
+components, the rim) runs across the seam, so a band worn all round is one defect.
+
+Volume is the integral of the true volume element over the depth (``nominal.column_volume``: on a
+shaft the element at depth d is (R − d)/R of the unrolled one, on a ball seat ((R + d)/R)²), over
+the defect's region widened by a rim, so that the shallow edge between the threshold and the
+nominal counts, while scanner noise (zero mean) cancels. Areas are true areas of the nominal
+surface. Centroids, bounding boxes and solids are mapped to the scanner frame by
+``nominal.from_surface``.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy import ndimage
@@ -21,14 +31,16 @@ from .frames import Frame
 
 @dataclass(frozen=True, eq=False)
 class DeviationMap:
-    """Signed deviation on a grid in the part frame.
+    """Signed deviation on a grid over the nominal's surface coordinates u, v (mm).
 
     ``deviation``: (ny, nx) mm, the mean deviation of each cell's points after a 3x3 median
     (robust against single noisy cells: used to segment), NaN where the scan saw nothing; ``raw``:
     the plain per-cell mean (unbiased on curved floors: used to integrate volumes and to fit the
     deepest point). Cell (i, j) covers u in [u0 + j*cell, u0 + (j+1)*cell), v in [v0 + i*cell, ...).
-    ``counts``: points per cell.
-    ``part_frame`` maps part coordinates to scanner coordinates.
+    ``counts``: points per cell. ``nominal``: the surface the map is over (its ``from_surface``
+    maps u, v, w to the scanner frame); ``part_frame`` is its part frame (part -> scanner; for a
+    plane u, v, w are that frame's x, y, z). ``period_u``: for a map all round a closed surface,
+    the arc length nx * cell_mm after which u repeats (column nx - 1 neighbours column 0), else None.
     """
 
     part_frame: Frame
@@ -38,23 +50,59 @@ class DeviationMap:
     deviation: np.ndarray
     counts: np.ndarray
     raw: np.ndarray
+    nominal: object = None
+    period_u: float | None = None
+
+    def __post_init__(self):
+        if self.nominal is None:           # a map built by hand over a plane in part_frame
+            from .nominal import PlaneNominal
+
+            object.__setattr__(self, "nominal", PlaneNominal(self.part_frame, 0.0, 1.0))
 
     @property
     def shape(self):
         return self.deviation.shape
 
+    @property
+    def closed(self) -> bool:
+        """True when u wraps round (column nx - 1 neighbours column 0)."""
+        return self.period_u is not None
+
     def cell_centres(self, rows, cols) -> np.ndarray:
-        """(k, 2) u, v of the given cells' centres."""
+        """(k, 2) u, v of the given cells' centres (columns past the map's last, as given by
+        :meth:`contiguous_cols`, continue past the seam)."""
         return np.column_stack([self.u0 + (np.asarray(cols) + 0.5) * self.cell_mm,
                                 self.v0 + (np.asarray(rows) + 0.5) * self.cell_mm])
+
+    def contiguous_cols(self, cols) -> np.ndarray:
+        """The columns of one region, made contiguous across the seam of a closed map: those after
+        the region's widest gap come first and the rest continue past nx - 1 (index the map's
+        arrays with ``cols % nx``). Unchanged on an open map and for a region all round."""
+        cols = np.asarray(cols)
+        if not self.closed or cols.size == 0:
+            return cols
+        nx = self.shape[1]
+        present = np.unique(cols % nx)
+        gaps = np.diff(np.r_[present, present[0] + nx])
+        k = int(np.argmax(gaps))
+        if gaps[k] <= 1:
+            return cols
+        start = present[(k + 1) % len(present)]
+        return start + (cols - start) % nx
+
+    def cell_area(self) -> np.ndarray:
+        """(ny, nx) true area (mm²) of each cell on the nominal surface."""
+        rows, cols = np.indices(self.shape)
+        uv = self.cell_centres(rows.ravel(), cols.ravel())
+        return (self.cell_mm ** 2 * self.nominal.area_element(uv)).reshape(self.shape)
 
 
 @dataclass(frozen=True, eq=False)
 class Defect:
     """One defect. Lengths mm, areas mm², volume mm³. ``centroid``/``bbox_*`` in the scanner frame;
     ``rows``/``cols`` index its region's cells in the map (the cells deeper than the threshold,
-    ``core``, and a rim around them), ``depth`` (k,) their depth below the nominal (positive:
-    material missing)."""
+    widened by the bevel margin, ``core``, and a rim around them), ``depth`` (k,) their depth below
+    the nominal along its normal (positive: material missing)."""
 
     id: int
     volume_mm3: float
@@ -75,89 +123,211 @@ class Defect:
                 "centroid": r(self.centroid), "bbox_min": r(self.bbox_min), "bbox_max": r(self.bbox_max)}
 
 
-def deviation_map(points: np.ndarray, nominal, cell_mm: float = 1.0) -> DeviationMap:
-    """Grid the points' signed deviation over the nominal surface (mean per cell, then a 3x3
-    median to suppress single-cell noise; empty cells inside the scanned area are filled from
-    their neighbours, since a scanner sees steep groove walls sparsely)."""
-    local = nominal.part_frame.inverse().apply(points)
-    u, v, w = local.T
-    u0, v0 = np.floor(u.min() / cell_mm) * cell_mm, np.floor(v.min() / cell_mm) * cell_mm
-    cols = np.minimum(((u - u0) / cell_mm).astype(np.int64), int(np.ceil((u.max() - u0) / cell_mm)))
-    rows = np.minimum(((v - v0) / cell_mm).astype(np.int64), int(np.ceil((v.max() - v0) / cell_mm)))
-    ny, nx = rows.max() + 1, cols.max() + 1
+# --------------------------------------------------------------------------- the map
+
+def deviation_map(points: np.ndarray, nominal, cell_mm: float = 1.0,
+                  normals: np.ndarray | None = None) -> DeviationMap:
+    """Grid the points' deviation ``nominal.to_surface(points)`` w over its u, v (mean per
+    cell, then a 3x3 median to suppress single-cell noise; empty cells inside the scanned area are
+    filled from their neighbours, since a scanner sees steep groove walls sparsely). On a surface
+    of revolution seen all round, u wraps (see the module docstring) and the cell edge becomes
+    the period over the nearest whole number of cells. With the scan's ``normals``, points on the
+    far face of a thin wall (``nominal.own_side``) are left out: they belong to the other side."""
+    uvw = np.asarray(nominal.to_surface(points), float)
+    if normals is not None:
+        uvw = uvw[nominal.own_side(uvw, normals)]
+    u, v, w = uvw.T
+    period = getattr(nominal, "period_u", None)
+    closed = False
+    if period is not None:
+        u, widest_gap = _start_after_widest_gap(u, period)
+        closed = widest_gap < 2 * cell_mm
+    if closed:
+        nx = max(3, int(round(period / cell_mm)))
+        cell = period / nx
+        u0 = float(u.min())
+        cols = np.minimum(((u - u0) / cell).astype(np.int64), nx - 1)
+    else:
+        cell = cell_mm
+        u0 = np.floor(u.min() / cell) * cell
+        cols = np.minimum(((u - u0) / cell).astype(np.int64), int(np.ceil((u.max() - u0) / cell)))
+        nx = cols.max() + 1
+    v0 = np.floor(v.min() / cell) * cell
+    rows = np.minimum(((v - v0) / cell).astype(np.int64), int(np.ceil((v.max() - v0) / cell)))
+    ny = rows.max() + 1
     flat = rows * nx + cols
     counts = np.bincount(flat, minlength=ny * nx).reshape(ny, nx)
     sums = np.bincount(flat, weights=w, minlength=ny * nx).reshape(ny, nx)
     with np.errstate(invalid="ignore", divide="ignore"):
         mean = np.where(counts > 0, sums / counts, np.nan)
-    covered = ndimage.binary_closing(counts > 0, structure=np.ones((3, 3)), iterations=2)
-    covered &= ndimage.binary_fill_holes(counts > 0)
-    filled = _fill_from_neighbours(mean, covered)
-    smooth = ndimage.median_filter(np.nan_to_num(filled, nan=0.0), size=3, mode="nearest")
+    if closed:
+        seam = _soundest_column(mean)
+        counts, mean = np.roll(counts, -seam, axis=1), np.roll(mean, -seam, axis=1)
+        u0 += seam * cell
+    seen = counts > 0
+    covered = _across_seam(lambda c: ndimage.binary_closing(c, structure=np.ones((3, 3)), iterations=2),
+                           seen, closed, 3)
+    covered &= _across_seam(ndimage.binary_fill_holes, seen, closed, nx)
+    filled = _fill_from_neighbours(mean, covered, closed)
+    smooth = _across_seam(lambda a: ndimage.median_filter(a, size=3, mode="nearest"),
+                          np.nan_to_num(filled, nan=0.0), closed, 1)
     deviation = np.where(covered, smooth, np.nan)
-    return DeviationMap(nominal.part_frame, float(u0), float(v0), cell_mm, deviation, counts, filled)
+    return DeviationMap(nominal.part_frame, float(u0), float(v0), float(cell), deviation, counts,
+                        filled, nominal, period if closed else None)
 
 
-def _fill_from_neighbours(values: np.ndarray, inside: np.ndarray) -> np.ndarray:
+def _start_after_widest_gap(u: np.ndarray, period: float):
+    """u shifted by whole periods into one window [g, g + period) that starts in the middle of the
+    widest stretch of u without points, and that stretch's width (mm)."""
+    ring = np.sort(np.mod(u, period))
+    gaps = np.diff(np.r_[ring, ring[0] + period])
+    k = int(np.argmax(gaps))
+    start = ring[k] + gaps[k] / 2.0
+    return start + np.mod(u - start, period), float(gaps[k])
+
+
+def _soundest_column(mean: np.ndarray, window: int = 7) -> int:
+    """The column of a closed map around which (over ``window`` columns) fewest cells lie clearly
+    below the nominal (4 robust sigma of the map): where the seam disturbs least."""
+    finite = np.isfinite(mean)
+    sigma = 1.4826 * np.median(np.abs(mean[finite])) if finite.any() else 0.0
+    deep = np.where(finite, mean, 0.0) < -4.0 * max(sigma, 1e-3)
+    badness = deep.sum(axis=0).astype(float)
+    half = window // 2
+    around = np.convolve(np.r_[badness[-half:], badness, badness[:half]], np.ones(window), mode="valid")
+    return int(np.argmin(around))
+
+
+def _across_seam(operation, array: np.ndarray, closed: bool, pad: int) -> np.ndarray:
+    """``operation(array)`` for an open map; for a closed one the operation of the array padded
+    with ``pad`` columns from across the seam on either side, cropped back to the map."""
+    if not closed:
+        return operation(array)
+    nx = array.shape[1]
+    return operation(np.pad(array, ((0, 0), (pad, pad)), mode="wrap"))[:, pad:pad + nx]
+
+
+def _fill_from_neighbours(values: np.ndarray, inside: np.ndarray, closed: bool = False) -> np.ndarray:
     """Empty cells inside the scanned area take the value of the nearest cell that has points."""
-    empty = np.isnan(values)
-    if not empty.any():
+    if not np.isnan(values).any():
         return values
-    _, (ri, ci) = ndimage.distance_transform_edt(empty, return_indices=True)
-    out = values[ri, ci]
-    return np.where(inside, out, np.nan)
 
+    def nearest(a):
+        _, index = ndimage.distance_transform_edt(np.isnan(a), return_indices=True)
+        return a[tuple(index)]
+
+    return np.where(inside, _across_seam(nearest, values, closed, values.shape[1]), np.nan)
+
+
+def _label(mask: np.ndarray, closed: bool):
+    """Connected regions (8-neighbourhood) of ``mask``, across the seam of a closed map: labels
+    (ny, nx) numbered 1.. and their count."""
+    structure = np.ones((3, 3))
+    if not closed:
+        return ndimage.label(mask, structure=structure)
+    nx = mask.shape[1]
+    labels, _ = ndimage.label(np.tile(mask, (1, 3)), structure=structure)
+    present, renumbered = np.unique(labels[:, nx:2 * nx], return_inverse=True)
+    return renumbered.reshape(mask.shape), int(np.count_nonzero(present))
+
+
+def _nearest_set_cell(empty: np.ndarray, closed: bool):
+    """Distance (cells) from every cell to the nearest cell that is not ``empty``, and that
+    cell's row and column (found across the seam of a closed map)."""
+    if not closed:
+        dist, (ri, ci) = ndimage.distance_transform_edt(empty, return_indices=True)
+        return dist, ri, ci
+    nx = empty.shape[1]
+    dist, (ri, ci) = ndimage.distance_transform_edt(np.tile(empty, (1, 3)), return_indices=True)
+    return dist[:, nx:2 * nx], ri[:, nx:2 * nx], ci[:, nx:2 * nx] % nx
+
+
+def _disc(radius_cells: float) -> np.ndarray:
+    """A disc-shaped structuring element of the given radius (cells), at least 3x3."""
+    r = max(1, int(np.ceil(radius_cells)))
+    y, x = np.ogrid[-r:r + 1, -r:r + 1]
+    return x * x + y * y <= max(radius_cells, 1.0) ** 2
+
+
+# --------------------------------------------------------------------------- defects
 
 def find_defects(dmap: DeviationMap, threshold_mm: float = 0.2, min_area_mm2: float = 5.0,
-                 rim_mm: float = 3.0) -> list[Defect]:
-    """Connected regions (8-neighbourhood) deeper than ``threshold_mm`` and larger than
-    ``min_area_mm2``, largest volume first. ``rim_mm`` widens each region for the volume integral."""
+                 rim_mm: float = 3.0, *, closing_mm: float = 0.0, bevel_mm: float = 0.0) -> list[Defect]:
+    """Connected regions (8-neighbourhood, across the seam of a closed map) deeper than
+    ``threshold_mm`` and larger than ``min_area_mm2`` (true area), largest volume first.
+
+    ``closing_mm`` > 0 closes the mask of cells deeper than the threshold with a disc of that
+    radius first (bridges pinholes and narrow ridges of noise, so a defect is not split into
+    fragments). ``bevel_mm`` > 0 widens each defect's core (the footprint layers and beads fill)
+    by a weld-preparation margin. ``rim_mm`` widens each region (or the bevel, if wider) for the
+    volume integral."""
     depth = -dmap.deviation
     known = np.isfinite(depth)
     mask = known & (depth > threshold_mm)
-    labels, count = ndimage.label(mask, structure=np.ones((3, 3)))
+    if closing_mm > 0:
+        disc = _disc(closing_mm / dmap.cell_mm)
+        pad = disc.shape[1]
+        closed_mask = _across_seam(lambda m: ndimage.binary_closing(m, structure=disc), mask, dmap.closed, pad)
+        mask = known & (mask | closed_mask)
+    labels, count = _label(mask, dmap.closed)
     if count == 0:
         return []
-    cell_area = dmap.cell_mm ** 2
-    sizes = np.bincount(labels.ravel(), minlength=count + 1) * cell_area
+    cell_area = dmap.cell_area()
+    sizes = np.bincount(labels.ravel(), weights=cell_area.ravel(), minlength=count + 1)
     keep = [k for k in range(1, count + 1) if sizes[k] >= min_area_mm2]
     if not keep:
         return []
     kept = np.where(np.isin(labels, keep), labels, 0)
-    # Each cell within rim_mm of a kept region belongs to the nearest one.
-    dist, (ri, ci) = ndimage.distance_transform_edt(kept == 0, return_indices=True)
-    owner = np.where(known & (dist * dmap.cell_mm <= rim_mm), kept[ri, ci], 0)
+    # Each cell within the rim (or the bevel) of a kept region belongs to the nearest one.
+    dist, ri, ci = _nearest_set_cell(kept == 0, dmap.closed)
+    reach = dist * dmap.cell_mm
+    owner = np.where(known & (reach <= max(rim_mm, bevel_mm)), kept[ri, ci], 0)
     # Noise level of one cell: robust spread of the deviation where there is no defect.
     sound = known & (owner == 0)
     noise = 1.4826 * np.median(np.abs(dmap.deviation[sound])) if sound.any() else 0.0
+    nominal = dmap.nominal
     defects = []
     for label in keep:
         rows, cols = np.nonzero(owner == label)
         d = depth[rows, cols]
-        volume = float(-dmap.raw[rows, cols].sum() * cell_area)
-        area = float(np.count_nonzero(d > max(3 * noise, 0.25 * threshold_mm)) * cell_area)
-        core = labels[rows, cols] == label
+        uv = dmap.cell_centres(rows, dmap.contiguous_cols(cols))
+        volume = float(np.sum(dmap.cell_mm ** 2 * nominal.column_volume(uv, dmap.raw[rows, cols])))
+        area = float(cell_area[rows, cols][d > max(3 * noise, 0.25 * threshold_mm)].sum())
+        core = reach[rows, cols] <= bevel_mm
         deepest = np.argmax(np.where(core, d, -np.inf))
         max_depth = _peak_depth(dmap, rows[deepest], cols[deepest])
-        uv = dmap.cell_centres(rows, cols)
         weights = np.clip(d, 0, None)
-        centroid_local = np.append(np.average(uv, axis=0, weights=weights),
-                                   -np.average(d / 2, weights=weights))
-        corners = _box_corners(uv[core], dmap.cell_mm, max_depth)
-        corners_scan = dmap.part_frame.apply(corners)
+        centroid = np.append(np.average(uv, axis=0, weights=weights), -np.average(d / 2, weights=weights))
+        corners = nominal.from_surface(_box_in_surface(uv[core], dmap.cell_mm, max_depth))
         defects.append(Defect(
             id=0, volume_mm3=volume, area_mm2=area, max_depth_mm=max_depth,
-            centroid=dmap.part_frame.apply(centroid_local),
-            bbox_min=corners_scan.min(axis=0), bbox_max=corners_scan.max(axis=0),
+            centroid=nominal.from_surface(centroid[None])[0],
+            bbox_min=corners.min(axis=0), bbox_max=corners.max(axis=0),
             rows=rows, cols=cols, depth=d, core=core))
     defects.sort(key=lambda d: -d.volume_mm3)
-    return [_renumber(d, i + 1) for i, d in enumerate(defects)]
+    return [replace(d, id=i + 1) for i, d in enumerate(defects)]
 
 
-def _fill_pinches(cell: np.ndarray, cell_depth: np.ndarray) -> None:
+def _box_in_surface(uv: np.ndarray, cell: float, depth: float) -> np.ndarray:
+    """(k, 3) u, v, w sampled at cell spacing over the box that holds cells centred at ``uv``
+    (k, 2): its two faces on the nominal (w = 0) and ``depth`` below it. Mapped to the scanner
+    frame, their extremes bound the defect also where the nominal curves between the corners."""
+    lo, hi = uv.min(axis=0) - cell / 2, uv.max(axis=0) + cell / 2
+    steps = np.maximum(2, np.ceil((hi - lo) / cell).astype(int) + 1)
+    uu, vv = np.meshgrid(np.linspace(lo[0], hi[0], steps[0]), np.linspace(lo[1], hi[1], steps[1]))
+    face = np.column_stack([uu.ravel(), vv.ravel()])
+    return np.vstack([np.column_stack([face, np.zeros(len(face))]),
+                      np.column_stack([face, np.full(len(face), -depth)])])
+
+
+def _fill_pinches(cell: np.ndarray, cell_depth: np.ndarray, wrap: bool = False) -> None:
     """Cells that touch only at a corner would make a non-manifold edge in the solid: fill one of
-    the two empty cells of each such 2x2 block (depth: the mean of the diagonal pair), in place."""
+    the two empty cells of each such 2x2 block (depth: the mean of the diagonal pair), in place.
+    ``wrap``: the grid's first and last columns are padding copies of the real last and first
+    (a region all round a closed map), kept in step with them."""
     while True:
+        if wrap:
+            _sync_seam(cell, cell_depth)
         a, b = cell[:-1, :-1], cell[:-1, 1:]
         c, d = cell[1:, :-1], cell[1:, 1:]
         main = a & d & ~b & ~c      # cells (i, j) and (i+1, j+1) set
@@ -172,16 +342,32 @@ def _fill_pinches(cell: np.ndarray, cell_depth: np.ndarray) -> None:
         cell_depth[i, j] = (cell_depth[i, j + 1] + cell_depth[i + 1, j]) / 2
 
 
+def _sync_seam(cell: np.ndarray, cell_depth: np.ndarray) -> None:
+    """Padding columns 0 and nx + 1 of a wrapped grid: cells filled in them go to the real columns
+    they copy (nx and 1), then both copies are refreshed from the real columns."""
+    nx = cell.shape[1] - 2
+    for pad, real in ((0, nx), (nx + 1, 1)):
+        new = cell[:, pad] & ~cell[:, real]
+        cell[new, real] = True
+        cell_depth[new, real] = cell_depth[new, pad]
+    cell[:, 0], cell_depth[:, 0] = cell[:, nx], cell_depth[:, nx]
+    cell[:, nx + 1], cell_depth[:, nx + 1] = cell[:, 1], cell_depth[:, 1]
+
+
 def _peak_depth(dmap: DeviationMap, row: int, col: int, half: int = 2) -> float:
     """Depth at the bottom of a defect: a quadratic surface fitted (weighted by point counts) to
-    the raw cell means in a (2*half+1)² window around the deepest cell, evaluated at its deepest
-    point inside the window. Unbiased on round floors (a filtered map is not) and on flat ones."""
-    r0, r1 = max(0, row - half), min(dmap.shape[0], row + half + 1)
-    c0, c1 = max(0, col - half), min(dmap.shape[1], col + half + 1)
-    w = -dmap.raw[r0:r1, c0:c1]
-    n = dmap.counts[r0:r1, c0:c1].astype(float)
-    rr, cc = np.mgrid[r0:r1, c0:c1]
-    y, x = (rr - row).ravel().astype(float), (cc - col).ravel().astype(float)
+    the raw cell means in a (2*half+1)² window around the deepest cell (across the seam of a
+    closed map), evaluated at its deepest point inside the window. Unbiased on round floors (a
+    filtered map is not) and on flat ones."""
+    ny, nx = dmap.shape
+    offsets = np.arange(-half, half + 1)
+    dy = offsets[(row + offsets >= 0) & (row + offsets < ny)]
+    dx = offsets if dmap.closed else offsets[(col + offsets >= 0) & (col + offsets < nx)]
+    window = np.ix_(row + dy, np.mod(col + dx, nx))
+    w = -dmap.raw[window]
+    n = dmap.counts[window].astype(float)
+    yy, xx = np.meshgrid(dy, dx, indexing="ij")
+    y, x = yy.ravel().astype(float), xx.ravel().astype(float)
     ok = np.isfinite(w.ravel()) & (n.ravel() > 0)
     if ok.sum() < 6:
         return float(-dmap.deviation[row, col])
@@ -199,44 +385,38 @@ def _peak_depth(dmap: DeviationMap, row: int, col: int, half: int = 2) -> float:
     return float(fit[near].max())
 
 
-def _box_corners(uv, cell, depth):
-    lo, hi = uv.min(axis=0) - cell / 2, uv.max(axis=0) + cell / 2
-    return np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (0.0, -depth)])
-
-
-def _renumber(defect: Defect, new_id: int) -> Defect:
-    from dataclasses import replace
-
-    return replace(defect, id=new_id)
-
+# --------------------------------------------------------------------------- the solid
 
 def defect_solid(dmap: DeviationMap, defect: Defect):
     """The missing material of ``defect`` as a closed triangle mesh (trimesh.Trimesh, scanner
-    frame, mm): the nominal surface on top, the scanned surface below, vertical sides along the
-    outline of the defect's cells that lie below the nominal (core and rim). Corner heights average
-    the depth of the cells around them."""
+    frame, mm): the nominal surface on top, the scanned surface below, sides along the nominal's
+    normals on the outline of the defect's cells that lie below the nominal (core and rim); all
+    vertices placed by ``nominal.from_surface``, so the solid follows a curved nominal (a band all
+    round a shaft is a closed ring). Corner heights average the depth of the cells around them."""
     import trimesh
+    from scipy.signal import convolve2d
 
     below = defect.depth > 0
-    rows, cols = defect.rows[below], defect.cols[below]
-    depth = defect.depth[below]
+    rows, depth = defect.rows[below], defect.depth[below]
+    cols = dmap.contiguous_cols(defect.cols[below])
+    ring = dmap.closed and np.unique(cols % dmap.shape[1]).size == dmap.shape[1]
     r0, c0 = rows.min(), cols.min()
     ny, nx = rows.max() - r0 + 1, cols.max() - c0 + 1
     cell = np.zeros((ny + 2, nx + 2), bool)
     cell_depth = np.zeros((ny + 2, nx + 2))
     cell[rows - r0 + 1, cols - c0 + 1] = True
     cell_depth[rows - r0 + 1, cols - c0 + 1] = depth
-    _fill_pinches(cell, cell_depth)
+    _fill_pinches(cell, cell_depth, wrap=ring)
     # Corner (i, j) touches cells (i-1..i, j-1..j) of the padded grid.
     k = np.ones((2, 2))
-    from scipy.signal import convolve2d
-
     n_around = convolve2d(cell.astype(float), k, mode="valid")
     corner_depth = np.where(n_around > 0, convolve2d(cell_depth, k, mode="valid") / np.maximum(n_around, 1), 0)
     cy, cx = corner_depth.shape
     index = np.arange(cy * cx).reshape(cy, cx)
-    u = dmap.u0 + (c0 - 1 + 1 + np.arange(cx)) * dmap.cell_mm
-    v = dmap.v0 + (r0 - 1 + 1 + np.arange(cy)) * dmap.cell_mm
+    if ring:                    # the last corner column is the first one, once round
+        index[:, -1] = index[:, 0]
+    u = dmap.u0 + (c0 + np.arange(cx)) * dmap.cell_mm
+    v = dmap.v0 + (r0 + np.arange(cy)) * dmap.cell_mm
     uu, vv = np.meshgrid(u, v)
     top = np.column_stack([uu.ravel(), vv.ravel(), np.zeros(uu.size)])
     bottom = np.column_stack([uu.ravel(), vv.ravel(), -corner_depth.ravel()])
@@ -246,12 +426,15 @@ def defect_solid(dmap: DeviationMap, defect: Defect):
     c, d = index[ci + 1, cj + 1], index[ci + 1, cj]
     faces = [np.column_stack([a, b, c]), np.column_stack([a, c, d]),             # top (normal +w)
              np.column_stack([a + n, c + n, b + n]), np.column_stack([a + n, d + n, c + n])]
-    padded = cell
-    # Side walls on each cell edge whose neighbour is not a core cell.
+    # Side walls on each cell edge whose neighbour is not a cell of the solid.
     for di, dj, e0, e1 in ((-1, 0, a, b), (0, 1, b, c), (1, 0, c, d), (0, -1, d, a)):
-        open_edge = ~padded[ci + 1 + di, cj + 1 + dj]
+        open_edge = ~cell[ci + 1 + di, cj + 1 + dj]
         p, q = e0[open_edge], e1[open_edge]
         faces += [np.column_stack([p, q + n, q]), np.column_stack([p, p + n, q + n])]
-    mesh = trimesh.Trimesh(vertices=np.vstack([top, bottom]), faces=np.vstack(faces), process=False)
-    mesh.apply_transform(dmap.part_frame.matrix)
+    vertices = dmap.nominal.from_surface(np.vstack([top, bottom]))
+    mesh = trimesh.Trimesh(vertices=vertices, faces=np.vstack(faces), process=False)
+    if ring:
+        mesh.remove_unreferenced_vertices()
+    if mesh.volume < 0:         # the map from (u, v, w) reverses orientation on concave nominals
+        mesh.invert()
     return mesh

@@ -308,3 +308,176 @@ def _ball_slope_cos(ball: BallGroove, xy: np.ndarray) -> np.ndarray:
 def _outline_length(pocket: FlatPocket) -> float:
     a, b = pocket.size
     return 2 * (a + b) - (8 - 2 * math.pi) * pocket.corner_radius
+
+
+# --- curved parts: shafts, tapers, ball seats, free-form sheets ------------------------------------
+# Generated like the plate: points on the nominal surface, moved into the material where a defect
+# removed it, thinned by what the scanner's views see (fewer points where a view grazes the
+# surface), with Gaussian noise on every coordinate and optional outliers. Each generator returns
+# (n, 3) points in the part's own frame (mm); ``scanner_at`` places them in a scanner's frame.
+
+GRAZING_COS = math.cos(math.radians(80.0))   # a view sees no surface it meets at more than 80 deg
+
+
+@dataclass(frozen=True)
+class BallPit:
+    """A pit cut by a ball (a corrosion pit, a ball-end mill's plunge): the material inside the
+    ball of radius ``radius`` (mm) about ``centre`` (part frame, mm) is gone."""
+
+    centre: tuple[float, float, float]
+    radius: float
+
+    def depth_along(self, points: np.ndarray, inward: np.ndarray) -> np.ndarray:
+        """(n,) how far (mm) the ray from each nominal surface point into the material along
+        ``inward`` (unit vectors) runs through the pit before it meets material; 0 outside it."""
+        f = np.asarray(points, float) - np.asarray(self.centre, float)
+        b = np.einsum("ij,ij->i", f, inward)
+        c = np.einsum("ij,ij->i", f, f) - self.radius ** 2
+        inside = c < 0
+        depth = np.zeros(len(f))
+        depth[inside] = -b[inside] + np.sqrt(b[inside] ** 2 - c[inside])
+        return depth
+
+
+@dataclass(frozen=True)
+class WearBand:
+    """Wear on a surface of revolution about Z (part frame): ``depth`` mm deep along the normal
+    on its floor, over ``arc_deg`` of the circumference about ``centre_deg`` (angle about Z from
+    X; 360 or more: all round) and ``length`` mm axially about ``centre_z``. Both spans are
+    measured between the band's edges, where its depth runs out; inside each edge a cosine ramp
+    ``ramp`` mm wide (arc length on the nominal surface, or axial) leads down to the floor."""
+
+    centre_deg: float
+    centre_z: float
+    arc_deg: float
+    length: float
+    depth: float
+    ramp: float = 3.0
+
+    def depth_along(self, points: np.ndarray, inward: np.ndarray) -> np.ndarray:
+        """(n,) depth (mm) of the band under each nominal surface point (along its normal)."""
+        p = np.asarray(points, float)
+        axial = _plateau(p[:, 2] - self.centre_z, self.length, self.ramp)
+        if self.arc_deg >= 360.0:
+            return self.depth * axial
+        radius = np.hypot(p[:, 0], p[:, 1])
+        off = np.angle(np.exp(1j * (np.arctan2(p[:, 1], p[:, 0]) - math.radians(self.centre_deg))))
+        around = _plateau(off * radius, math.radians(self.arc_deg) * radius, self.ramp)
+        return self.depth * axial * around
+
+
+def _plateau(x: np.ndarray, length, ramp: float) -> np.ndarray:
+    """1 on |x| <= length/2 − ramp, 0 beyond length/2, a half cosine between (a step if ramp 0)."""
+    edge = np.asarray(length) / 2.0 - np.abs(x)
+    if ramp <= 0:
+        return (edge > 0).astype(float)
+    return np.where(edge >= ramp, 1.0, np.where(edge > 0, 0.5 - 0.5 * np.cos(np.pi * edge / ramp), 0.0))
+
+
+def scan_shaft(radius: float, length: float, defects=(), views_deg=(0.0,), n_points: int = 300_000,
+               noise_mm: float = 0.03, rng: np.random.Generator | None = None,
+               half_angle_deg: float = 0.0, outlier_fraction: float = 0.0) -> np.ndarray:
+    """What a scanner records of a shaft (``half_angle_deg`` 0) or a taper: the surface of
+    revolution about Z of radius ``radius`` at z = 0, growing by z·tan(half angle), for z in
+    [−length/2, length/2] (part frame, mm), material inside; with ``defects`` (:class:`WearBand`,
+    :class:`BallPit`), seen by views from the azimuths ``views_deg`` (about Z from X, each looking
+    at the axis across it). One view sees about 160 deg of the circumference, three see it all."""
+    rng = rng or np.random.default_rng(0)
+    a = math.radians(half_angle_deg)
+    r_max = radius + length / 2.0 * abs(math.tan(a))
+
+    def sample_surface(count):
+        theta = rng.uniform(-np.pi, np.pi, count)
+        z = rng.uniform(-length / 2.0, length / 2.0, count)
+        r = radius + z * math.tan(a)
+        keep = rng.uniform(0.0, r_max, count) < r            # uniform per area: density ∝ radius
+        theta, z, r = theta[keep], z[keep], r[keep]
+        nominal = np.column_stack([r * np.cos(theta), r * np.sin(theta), z])
+        outward = np.column_stack([math.cos(a) * np.cos(theta), math.cos(a) * np.sin(theta),
+                                   np.full(len(z), -math.sin(a))])
+        return nominal, outward
+
+    views = [(math.cos(math.radians(d)), math.sin(math.radians(d)), 0.0) for d in views_deg]
+    return _scan_surface(sample_surface, defects, views, n_points, noise_mm, outlier_fraction, rng)
+
+
+def scan_ball_seat(radius: float, cap_deg: float = 60.0, defects=(), n_points: int = 300_000,
+                   noise_mm: float = 0.03, rng: np.random.Generator | None = None,
+                   outlier_fraction: float = 0.0) -> np.ndarray:
+    """What a scanner above it records of a ball seat: the concave spherical cap of radius
+    ``radius`` about the origin (part frame, mm), its bottom at (0, 0, −radius), reaching
+    ``cap_deg`` from the bottom; the material lies outside the sphere. ``defects``: e.g. a
+    :class:`BallPit` dent beyond the cap's surface."""
+    rng = rng or np.random.default_rng(0)
+    lowest = math.cos(math.radians(cap_deg))
+
+    def sample_surface(count):
+        polar = np.arccos(rng.uniform(lowest, 1.0, count))    # uniform per area on the cap
+        azimuth = rng.uniform(-np.pi, np.pi, count)
+        direction = np.column_stack([np.sin(polar) * np.cos(azimuth), np.sin(polar) * np.sin(azimuth),
+                                     -np.cos(polar)])
+        return radius * direction, -direction
+
+    return _scan_surface(sample_surface, defects, [(0.0, 0.0, 1.0)], n_points, noise_mm,
+                         outlier_fraction, rng)
+
+
+def scan_sheet(height, size_xy, defects=(), n_points: int = 300_000, noise_mm: float = 0.03,
+               rng: np.random.Generator | None = None, outlier_fraction: float = 0.0) -> np.ndarray:
+    """What a scanner above it records of a free-form sheet: the surface z = height(xy) ((n, 2)
+    -> (n,), mm) over a rectangle ``size_xy`` centred on the origin (part frame), material below,
+    with ``defects`` (e.g. :class:`BallPit`)."""
+    rng = rng or np.random.default_rng(0)
+    lx, ly = size_xy
+    step = 1e-3
+
+    def sample_surface(count):
+        xy = rng.uniform([-lx / 2, -ly / 2], [lx / 2, ly / 2], size=(count, 2))
+        fx = (height(xy + [step, 0.0]) - height(xy - [step, 0.0])) / (2 * step)
+        fy = (height(xy + [0.0, step]) - height(xy - [0.0, step])) / (2 * step)
+        outward = np.column_stack([-fx, -fy, np.ones(count)])
+        return np.column_stack([xy, height(xy)]), outward / np.linalg.norm(outward, axis=1)[:, None]
+
+    return _scan_surface(sample_surface, defects, [(0.0, 0.0, 1.0)], n_points, noise_mm,
+                         outlier_fraction, rng)
+
+
+def _scan_surface(sample_surface, defects, views, n_points: int, noise_mm: float,
+                  outlier_fraction: float, rng: np.random.Generator) -> np.ndarray:
+    """The common part of the curved-part scans: ``sample_surface(count)`` draws nominal points
+    uniformly per area with their outward normals; each is kept with the probability that its
+    best view sees it (the cosine of the angle between its normal and the view direction, none
+    beyond 80 deg), moved into the material by the deepest of ``defects`` under it, and given
+    noise; a fraction of outliers is spread over the bounding box."""
+    views = np.asarray(views, float)
+    views = views / np.linalg.norm(views, axis=1)[:, None]
+    kept, count = [], 0
+    while count < n_points:
+        nominal, outward = sample_surface(n_points)
+        facing = np.max(outward @ views.T, axis=1)
+        keep = (facing > GRAZING_COS) & (rng.uniform(0.0, 1.0, len(facing)) < facing)
+        kept.append((nominal[keep], outward[keep]))
+        count += int(keep.sum())
+    nominal = np.vstack([k[0] for k in kept])[:n_points]
+    inward = -np.vstack([k[1] for k in kept])[:n_points]
+    depth = np.max([d.depth_along(nominal, inward) for d in defects], axis=0) if defects else 0.0
+    surface = nominal + inward * np.reshape(depth, (-1, 1)) + rng.normal(0.0, noise_mm, nominal.shape)
+    n_out = int(round(outlier_fraction * len(surface)))
+    lo, hi = surface.min(axis=0) - 10.0, surface.max(axis=0) + 10.0
+    points = np.vstack([surface, rng.uniform(lo, hi, size=(n_out, 3))])
+    return points[rng.permutation(len(points))]
+
+
+def scanner_at(eye, target=(0.0, 0.0, 0.0), roll_deg: float = 0.0) -> Frame:
+    """The part's pose in the frame of a scanner at ``eye`` looking at ``target`` (part frame,
+    mm), turned ``roll_deg`` about its viewing direction (its Z): maps part coordinates to
+    scanner coordinates, so the scanner sits at the origin of the points it records."""
+    from scipy.spatial.transform import Rotation
+
+    eye = np.asarray(eye, float)
+    z = np.asarray(target, float) - eye
+    z /= np.linalg.norm(z)
+    x = np.cross(z, [0.0, 0.0, 1.0] if abs(z[2]) < 0.9 else [1.0, 0.0, 0.0])
+    x /= np.linalg.norm(x)
+    axes = np.column_stack([x, np.cross(z, x), z]) @ Rotation.from_euler("z", roll_deg, degrees=True).as_matrix()
+    return Frame.from_rt(axes, eye).inverse()

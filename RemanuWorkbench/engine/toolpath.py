@@ -19,9 +19,18 @@ raster direction, and
 * each pass runs where its strip still misses at least half a bead's cross-section, so it ends at
   an end wall or where a rounded end tapers off, and is never shorter than the minimum length.
 
-A few variants per layer (one pass fewer or more, outer passes pulled to the walls) are laid on
-the predicted surface and the one that leaves the layer's top closest to flat is kept; for the
-last layer the choice is the one with no underfill and the lowest flatness.
+Variants of each layer (:class:`RasterChoice`: a pass fewer or more, outer passes pulled to the
+walls, the passes shifted across by part of a spacing) are laid on the predicted surface; an
+intermediate layer keeps the one whose top is closest to its target. The last layer covers the
+whole footprint (its passes run wherever anything is missing) and is chosen for no underfill
+first, then the least unevenness (flatness and spread from the nominal together, so that a
+surface tilted against the nominal is not preferred), then the least metal; the best few variants of the layer below it
+are each followed through it (``lookahead``), and its passes are finally moved across one at a
+time while that helps (:meth:`_LayerPlanner.refine`). :func:`tune` searches the layer count
+(hence the spacing) and travel speed within a process window for a flatness target.
+
+Layers run along the defect's long axis (or ``angle_deg``), zigzag or one way, each layer started
+from the other side (or turned 90°); islands are welded nearest first to keep air moves short.
 """
 from __future__ import annotations
 
@@ -142,13 +151,16 @@ class RasterChoice:
     run there (0.5 ends it where half a bead would fill what is left; 0 runs it over the whole
     strip, as the last layer must to leave nothing below the nominal); ``phase`` shifts every
     pass across by that share of a pass's cross-section (to set a layer's crests over the valleys
-    of the one below); ``target_offset_mm`` moves the layer's top (below the slice's top when
+    of the one below); ``widen`` scales the passes' spread about the island's middle (above 1
+    the outer passes reach past the last missing metal, so their flanks, not their toes, meet the
+    defect's rim); ``target_offset_mm`` moves the layer's top (below the slice's top when
     negative: leaves room for a denser last layer)."""
 
     extra_passes: int = 0
     edge_share: float = 0.5
     end_share: float = 0.5
     phase: float = 0.0
+    widen: float = 1.0
     target_offset_mm: float = 0.0
 
 
@@ -190,6 +202,9 @@ def raster_island(s, x, missing, cell_mm: float, bead: bead_model.BeadShape, cho
     quantiles = np.array([0.5]) if count == 1 else (np.arange(count) + a) / (count - 1 + 2 * a)
     quantiles = np.clip(quantiles + choice.phase / count, 0.0, 1.0)
     centres = np.interp(quantiles, shares, x_edges)
+    if count > 1 and choice.widen != 1.0:
+        middle = np.interp(0.5, shares, x_edges)
+        centres = middle + (centres - middle) * choice.widen
     bounds = np.r_[x_edges[0], (centres[1:] + centres[:-1]) / 2, x_edges[-1] + cell_mm]
     s_edges = s_lo + np.arange(n_s + 1) * cell_mm
     max_gap = max(1, int(round(pool_length_mm / 2 / cell_mm)))
@@ -263,24 +278,27 @@ def plan_layer(surface, grid, frame: _PassFrame, target_mm: float, bead, choice:
 
 
 def _layer_score(before, after, grid, target_mm: float, last: bool):
-    """How well a laid layer did, smaller is better. The last layer: (underfilled cells, spread of
-    the surface over the footprint in 0.02 mm steps, metal laid); the spread is max − min
-    overbuild, stricter than the flatness (it also counts a tilt against the nominal, as a
-    staircase of too many passes makes). The others: (0, RMS distance of the layer's new top from
-    its target over where it added, metal laid)."""
+    """How well a laid layer did, smaller is better. The last layer: (underfilled cells, unevenness
+    in 0.02 mm steps, metal laid to the mm³, the exact unevenness), the unevenness being the mean
+    of the flatness (from the best-fit plane, as the paper measures it) and the spread max − min
+    over the footprint (from the nominal: it also counts a tilt, as a staircase of passes riding
+    up each other's flanks makes, which the flatness alone would forgive). The others:
+    (0, RMS distance of the layer's new top from its target over where it added, metal). Steps
+    and rounding keep equal plans equal: ties are not left to the last bits of a sum."""
     inside = grid.inside
-    metal = float((after - before).sum())
+    metal = round(float(np.nansum(after - before)) * grid.cell_mm ** 2)
     if last:
         top = after[inside]
-        return (int(np.count_nonzero(top < 0.0)), round(float(np.ptp(top)) / 0.02), metal)
+        uneven = (bead_model.flatness(grid.u, grid.v, after, inside) + float(np.ptp(top))) / 2
+        return (int(np.count_nonzero(top < 0.0)), round(uneven / 0.02), metal, round(uneven, 9))
     region = inside & (before < target_mm)
     dev = after[region] - target_mm
-    return (0, float(np.sqrt(np.mean(dev * dev))) if dev.size else 0.0, metal)
+    return (0, round(float(np.sqrt(np.mean(dev * dev))), 9) if dev.size else 0.0, metal)
 
 
 def plan_beads(layers, process, pattern: str = "zigzag", angle_deg: float | None = None,
                alternate: str = "reverse", choices=None, cell_mm: float = 0.2,
-               lookahead: int = 8) -> list[Bead]:
+               lookahead: int = 5) -> list[Bead]:
     """Beads for one defect's layers, bottom layer first, planned closed-loop (module docstring).
 
     ``pattern``: ``zigzag`` or ``one_way`` passes; ``angle_deg``: raster direction (deg from part
@@ -373,12 +391,14 @@ class _LayerPlanner:
             return min(tried, key=lambda t: t.score).choice
 
         tried: list[_Trial] = []
-        end = 0.0 if last else 0.5
-        shares = (0.5, 0.35, 0.2, 0.05) if last else (0.5, 0.3)
-        extras = (1, 2, -1) if last else (-1, 1)
-        # coordinate descent: edge share, then pass count, then phase
-        best = best_of([RasterChoice(0, a, end) for a in shares], tried)
-        best = best_of([replace(best, extra_passes=e) for e in extras], tried)
+        if last:
+            # pass count and edge share jointly (they trade against each other at the rim), then
+            # the cover's reach and the phase around the best
+            best = best_of([RasterChoice(e, a, 0.0, widen=f) for e in (0, 1, 2, -1) for a in (0.5, 0.3, 0.1)
+                            for f in (1.0, 1.12, 1.25)], tried)
+        else:
+            best = best_of([RasterChoice(0, a) for a in (0.5, 0.3)], tried)
+            best = best_of([replace(best, extra_passes=e) for e in (-1, 1)], tried)
         best_of([replace(best, phase=p) for p in (0.15, -0.15, 0.3, -0.3)], tried)
         if room:
             h = self.layers[k].height_mm
@@ -405,20 +425,32 @@ class _LayerPlanner:
         return _Trial(_layer_score(surface, trial, self.grid, top, k == len(self.layers) - 1), choice, segments, trial)
 
     def refine(self, surface: np.ndarray, k: int, best: _Trial, steps_mm=(0.8, 0.4, 0.2)) -> _Trial:
-        """Move the passes of layer ``k`` across one at a time, each to the better of a step
-        either way if that improves the layer's score, for each of ``steps_mm`` in turn: the last
-        fine-tuning of the cover layer."""
+        """Fine-tune the passes of layer ``k`` across: for each of ``steps_mm`` in turn, move each
+        pass, then spread or gather them all about their middle, to the better of a step either
+        way when that improves the layer's score."""
         across = self.frame(k).across
         for step in steps_mm:
-            for i in range(len(best.segments)):
+            for i in range(len(best.segments) + 1):
                 moves = []
                 for sign in (1.0, -1.0):
-                    segments = list(best.segments)
-                    a, b = segments[i]
-                    segments[i] = (a + sign * step * across, b + sign * step * across)
+                    offsets = _refine_offsets(best.segments, across, i, sign * step)
+                    segments = [(a + d * across, b + d * across) for (a, b), d in zip(best.segments, offsets)]
                     moves.append(self.lay(surface, k, best.choice, segments))
                 best = min([best] + moves, key=lambda t: t.score)
         return best
+
+
+def _refine_offsets(segments, across: np.ndarray, move: int, step_mm: float) -> np.ndarray:
+    """Offsets (mm, along ``across``) of one refinement move: pass ``move`` by ``step_mm``, or for
+    ``move`` = len(segments) all passes spread about their middle so the outermost move by it."""
+    if move < len(segments):
+        offsets = np.zeros(len(segments))
+        offsets[move] = step_mm
+        return offsets
+    x = np.array([np.dot(a, across) for a, _ in segments])
+    middle = (x.max() + x.min()) / 2
+    half = (x.max() - x.min()) / 2
+    return (x - middle) / half * step_mm if half > 0 else np.zeros(len(segments))
 
 
 @dataclass(frozen=True)
@@ -468,3 +500,128 @@ def weld_passes(beads: list[Bead], part_to_program: Frame, process, max_step_mm:
                                weld_speed_mm_s=speed,
                                label=f"defect {bead.defect} layer {bead.layer} bead {bead.index}"))
     return passes
+
+
+# ------------------------------------------------------------------------------------ tuning
+
+@dataclass(frozen=True)
+class TuneCandidate:
+    """One setting tried by :func:`tune` and what the deposition model predicts for it.
+    ``centre_spacing_mm`` is the flat-layer spacing A/h the layer height implies (the planner
+    spaces each layer's passes to its missing cross-section around it)."""
+
+    layers: int
+    layer_height_mm: float
+    centre_spacing_mm: float
+    travel_speed_m_min: float
+    bead_area_mm2: float
+    beads: int
+    flatness_mm: float
+    underfill_area_mm2: float
+    min_overbuild_mm: float
+    max_overbuild_mm: float
+    deposited_mm3: float
+    arc_time_s: float
+
+    def meets(self, flatness_target_mm: float) -> bool:
+        return self.underfill_area_mm2 == 0.0 and self.flatness_mm <= flatness_target_mm
+
+    def to_json(self) -> dict:
+        return {k: (round(v, 4) if isinstance(v, float) else v) for k, v in self.__dict__.items()}
+
+
+@dataclass(frozen=True, eq=False)
+class TuneResult:
+    """The outcome of :func:`tune`: ``feasible`` when some candidate has no underfill and meets
+    the flatness target; ``choice`` is then the one laying the least metal, else the flattest
+    without underfill (None when every candidate underfills); ``reason`` says which in words;
+    ``process`` is the process set to the choice, ``layers``/``beads`` its plan."""
+
+    feasible: bool
+    flatness_target_mm: float
+    choice: TuneCandidate | None
+    candidates: tuple
+    reason: str
+    process: object = None
+    layers: list | None = None
+    beads: list | None = None
+
+
+def _process_at(process, bead: bead_model.BeadShape, travel_speed_m_min: float, layer_height_mm: float):
+    """``process`` welded at ``travel_speed_m_min`` (same wire feed, so the bead area scales as
+    1/TS, the width kept) and sliced at ``layer_height_mm``."""
+    area = bead.area_mm2 * process.travel_speed_m_min / travel_speed_m_min
+    if process.deposition_efficiency > 0:
+        area = bead_model.wire_bead_area(process.wire_diameter_mm, process.wire_feed_speed_m_min,
+                                         travel_speed_m_min, process.deposition_efficiency)
+    spacing = area / layer_height_mm
+    return replace(process, travel_speed_m_min=travel_speed_m_min, centre_spacing_mm=spacing,
+                   layer_height_mm=layer_height_mm, measured_bead_width_mm=bead.width_mm,
+                   measured_bead_height_mm=0.0, deposition_efficiency=0.0,
+                   overlap_ratio=min(max(bead_model.overlap_ratio(bead.width_mm, spacing), 0.0), 0.99))
+
+
+def tune(dmap, defect, process, flatness_target_mm: float = 0.5, spacings_mm=None, travel_speeds_m_min=None,
+         extra_layers=(0, 1), heights: str = "even", **plan_options) -> TuneResult:
+    """Choose the layer count (hence the spacing) and the travel speed for ``defect`` that give no
+    underfill and a predicted flatness ≤ ``flatness_target_mm`` with the least metal.
+
+    The window: ``spacings_mm`` (default the process's ``min/max_centre_spacing_mm``, else 0.55 to
+    0.75 bead widths, the range of stable overlap) and ``travel_speeds_m_min`` (default the
+    process's ``min/max_travel_speed_m_min``, else the nominal speed only). Each spacing L gives
+    the layer height A/L and the count ceil((D + overbuild)·L/A), plus ``extra_layers``; every
+    distinct (count, speed) is sliced, planned (``plan_options`` go to :func:`plan_beads`) and
+    laid with the deposition model."""
+    from .layers import layer_count, slice_defect
+
+    bead = bead_model.process_bead(process)
+    if spacings_mm is None:
+        lo, hi = process.min_centre_spacing_mm, process.max_centre_spacing_mm
+        if not (0 < lo <= hi):
+            lo, hi = 0.55 * bead.width_mm, 0.75 * bead.width_mm
+        spacings_mm = np.linspace(lo, hi, 5)
+    if travel_speeds_m_min is None:
+        lo, hi = process.min_travel_speed_m_min, process.max_travel_speed_m_min
+        travel_speeds_m_min = np.linspace(lo, hi, 3) if 0 < lo < hi else [process.travel_speed_m_min]
+    total = defect.max_depth_mm + process.overbuild_mm
+    settings = []
+    for speed in travel_speeds_m_min:
+        area = _process_at(process, bead, float(speed), 1.0).centre_spacing_mm   # A at this speed
+        counts = {layer_count(defect.max_depth_mm, area / spacing, process.overbuild_mm) + extra
+                  for spacing in spacings_mm for extra in extra_layers}
+        settings += [(count, float(speed)) for count in sorted(counts)]
+    candidates, plans = [], []
+    for count, speed in settings:
+        height = total / count
+        variant = _process_at(process, bead, speed, height)
+        layers = slice_defect(dmap, defect, height, process.overbuild_mm, heights=heights)
+        beads = plan_beads(layers, variant, **plan_options)
+        prediction = bead_model.predict_deposition(dmap, defect, beads, variant)
+        path = sum(b.length_mm for b in beads)
+        candidates.append(TuneCandidate(
+            layers=len(layers), layer_height_mm=height, centre_spacing_mm=variant.centre_spacing_mm,
+            travel_speed_m_min=speed, bead_area_mm2=variant.centre_spacing_mm * height, beads=len(beads),
+            flatness_mm=prediction.flatness_mm, underfill_area_mm2=prediction.underfill_area_mm2,
+            min_overbuild_mm=prediction.min_overbuild_mm, max_overbuild_mm=prediction.max_overbuild_mm,
+            deposited_mm3=prediction.deposited_mm3, arc_time_s=path / variant.travel_speed_mm_s))
+        plans.append((variant, layers, beads))
+    meeting = [i for i, c in enumerate(candidates) if c.meets(flatness_target_mm)]
+    sound = [i for i, c in enumerate(candidates) if c.underfill_area_mm2 == 0.0]
+    if meeting:
+        pick = min(meeting, key=lambda i: (candidates[i].deposited_mm3, candidates[i].arc_time_s))
+        c = candidates[pick]
+        reason = (f"{len(meeting)} of {len(candidates)} settings meet flatness <= {flatness_target_mm} mm with no "
+                  f"underfill; least metal: {c.layers} layers of {c.layer_height_mm:.3f} mm at "
+                  f"{c.travel_speed_m_min:g} m/min, flatness {c.flatness_mm:.3f} mm, {c.deposited_mm3:.0f} mm3")
+    elif sound:
+        pick = min(sound, key=lambda i: (candidates[i].flatness_mm, candidates[i].deposited_mm3))
+        c = candidates[pick]
+        reason = (f"no setting in the window reaches flatness <= {flatness_target_mm} mm; the flattest without "
+                  f"underfill gives {c.flatness_mm:.3f} mm ({c.layers} layers at {c.travel_speed_m_min:g} m/min)")
+    else:
+        return TuneResult(False, flatness_target_mm, None, tuple(candidates),
+                          f"every setting in the window leaves underfill (least: "
+                          f"{min(c.underfill_area_mm2 for c in candidates):.1f} mm2)")
+    variant, layers, beads = plans[pick]
+    return TuneResult(bool(meeting), flatness_target_mm, candidates[pick], tuple(candidates), reason,
+                      variant, layers, beads)

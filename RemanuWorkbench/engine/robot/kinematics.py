@@ -99,6 +99,32 @@ def forward_many(model: RobotModel, axes_deg) -> np.ndarray:
     return (pose @ tail).reshape(*lead, 4, 4)
 
 
+@lru_cache(maxsize=32)
+def _link_tables(model: RobotModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per chain joint: origin (J, 4, 4), axis (J, 3) and the axis index it moves with (-1: fixed)."""
+    origins = np.array([j.origin.matrix for j in model.chain])
+    axes = np.array([j.axis for j in model.chain])
+    moving = np.cumsum([j.kind != "fixed" for j in model.chain]) - 1
+    moving = np.where([j.kind != "fixed" for j in model.chain], moving, -1)
+    return origins, axes, moving
+
+
+def link_poses_many(model: RobotModel, axes_deg) -> np.ndarray:
+    """Poses (..., L, 4, 4) in robot base coordinates (mm) of every link on the chain, in the order
+    of ``model.link_names`` (root link first: identity; flange link last: the flange pose), for
+    axis angles (..., 6) in degrees."""
+    q = np.asarray(axes_deg, float)
+    lead = q.shape[:-1]
+    q = np.radians(q.reshape(-1, 6))
+    origins, axes, moving = _link_tables(model)
+    poses = np.empty((len(q), len(origins) + 1, 4, 4))
+    poses[:, 0] = np.eye(4)
+    for k, (origin, axis, index) in enumerate(zip(origins, axes, moving)):
+        pose = poses[:, k] @ origin
+        poses[:, k + 1] = pose @ _rotations_about(axis, q[:, index]) if index >= 0 else pose
+    return poses.reshape(*lead, len(origins) + 1, 4, 4)
+
+
 def forward(model: RobotModel, axes_deg) -> Frame:
     """Flange pose in robot base coordinates (mm) of one set of axis angles A1..A6 (deg)."""
     return Frame(forward_many(model, np.asarray(axes_deg, float).reshape(6)))
@@ -281,10 +307,10 @@ def configuration(model: RobotModel, axes_deg) -> Configuration:
 
 # model check ----------------------------------------------------------------------------------
 def opw_mismatch(model: RobotModel, tol_deg: float = 1e-6) -> str:
-    """Empty when the OPW parameters reproduce the URDF chain, else what went wrong.
+    """Empty when the OPW parameters reproduce the joint chain, else what went wrong.
 
     Six fixed configurations spread over the joint ranges (away from singularities) go through the
-    URDF forward kinematics and back through the closed form; each must be among the solutions.
+    chain's forward kinematics and back through the closed form; each must be among the solutions.
     """
     fractions = np.array([[0.50, 0.40, 0.45, 0.50, 0.70, 0.50],
                           [0.60, 0.55, 0.30, 0.35, 0.30, 0.65],
@@ -301,5 +327,5 @@ def opw_mismatch(model: RobotModel, tol_deg: float = 1e-6) -> str:
         return ""
     axes = ", ".join(f"{a} {v:.1f}" for a, v in zip(AXES, configurations[worst]))
     if not np.isfinite(best[worst]):
-        return f"no closed-form solution for the URDF pose at {axes}"
-    return f"the closest closed-form solution for the URDF pose at {axes} is {best[worst]:.3g} deg off"
+        return f"no closed-form solution for the chain's pose at {axes}"
+    return f"the closest closed-form solution for the chain's pose at {axes} is {best[worst]:.3g} deg off"

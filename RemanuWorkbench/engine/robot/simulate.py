@@ -1,5 +1,5 @@
 """Robot simulation of a repair program: one joint configuration per pass, reach, joint limits,
-joint speeds and cycle time.
+joint speeds, the motion between the points, collisions and clearance, cycle time, placement.
 
 In: a :class:`~.model.RobotModel` and a :class:`~..program.RobotProgram` (TCP poses in the program
 base frame, tool in flange coordinates; robot-base TCP = ``program.base @ pose``, flange = that
@@ -20,11 +20,20 @@ from the limits and |A5| >= ``wrist_singularity_deg``. Among comfortable branche
 wins, then the one with the larger margin. Welding leaves the rotation about the torch (tool Z)
 free: when no branch of the programmed poses is comfortable, all poses of the pass are rotated
 about tool Z in ``tool_z_step_deg`` steps and the best rotation is kept (written into the returned
-program). Collisions are not checked here.
+program).
+
+Between the programmed points (:mod:`.motion`: LIN moves sampled every ``sample_step_mm``) the
+pass must stay solvable in its branch, clear of the wrist singularity, inside the limit margin and
+within the joint speeds; a candidate that fails there gives way to the next in order of preference
+(other branches and rotations about tool Z, up to 12), else the pass is not valid. Then the whole
+program is run densely -- the passes and the PTP air moves from home, between passes and back home
+-- and at every sample the torch, the links and the cell's obstacles are checked for contact, with
+the minimum clearance of torch and links to the obstacles (:mod:`.collision`). When a pass is out
+of reach, :mod:`.placement` says how far and which way to move the part.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -32,10 +41,17 @@ from scipy.spatial.transform import Rotation
 from ..errors import RemanuError
 from ..frames import Frame
 from ..program import Configuration, RobotProgram, WeldPass
-from .kinematics import inverse_many, joint_margins_deg, status_turn
+from .collision import MotionCheck, check_motion, collision_scene
+from .kinematics import inverse_many, joint_margins_deg, link_poses_many, status_turn
 from .model import AXES, RobotModel
+from .motion import (MotionSamples, lin_samples, pass_name, place_words, sample_motion, segment_speeds,
+                     span_words)
+from .placement import PlacementAdvice, placement_advice
 
 _TURNS_DEG = np.arange(-2, 3) * 360.0       # turn offsets tried for every axis
+_BETWEEN_POINTS_TRIES = 12                   # candidates tried when the preferred fails between points
+_SINGULAR_A5_DEG = 1.0                       # |A5| below this between the points: through the singularity
+_WRIST_FLIP_DEG = 45.0                       # A4 turning more than this within one sample step: a flip
 
 
 @dataclass(frozen=True, eq=False)
@@ -55,6 +71,7 @@ class PassMotion:
     min_abs_a5_deg: float             # closeness to the wrist singularity (NaN when none)
     max_joint_speed_ratio: float      # largest axis speed / its maximum over the pass
     problems: tuple[str, ...]
+    branch: int | None = None         # closed-form branch k of inverse_many (None: no pose solved)
 
 
 @dataclass(frozen=True, eq=False)
@@ -62,7 +79,7 @@ class Simulation:
     """Result of :func:`simulate`; times in s, angles in degrees."""
 
     model: str
-    reachable: bool                   # every pass valid: reach, limits with margin, joint speeds
+    reachable: bool                   # every pass valid: reach, limits with margin, joint speeds, at and between the points
     min_joint_margin_deg: float       # over all passes (inf for a program without passes)
     limits_margin_deg: float
     problems: tuple[str, ...]
@@ -73,6 +90,23 @@ class Simulation:
     air_time_s: float
     dwell_time_s: float
     max_joint_speed_ratio: float
+    collision_free: bool = True       # no contact at any sample (True when not checked)
+    collisions_checked: bool = False
+    collisions: tuple[dict, ...] = ()  # per run of contact: {"where", "bodies", "layer", "bead", "samples", "first_sample"}
+    clearance: dict = field(default_factory=dict)   # "torch", "robot" -> {"mm", "where", "bodies"}
+    samples: int = 0                  # motion samples checked between and at the programmed poses
+    allowed_pairs: tuple[tuple[str, str], ...] = ()
+    placement_advice: PlacementAdvice | None = None
+
+    @property
+    def safe(self) -> bool:
+        """Reachable and collision free: what a controller file needs."""
+        return self.reachable and self.collision_free
+
+    @property
+    def min_clearance_mm(self) -> float:
+        """Nearest approach (mm) of torch or links to an obstacle; inf without obstacles."""
+        return min((c["mm"] for c in self.clearance.values()), default=float("inf"))
 
     @property
     def trajectories(self) -> tuple[np.ndarray, ...]:
@@ -84,13 +118,20 @@ class Simulation:
         def number(v):
             return round(float(v), 4) if v is not None and np.isfinite(v) else None
 
+        checks = ["reach", "joint limits", "joint speeds", "between points"]
         return {
             "model": self.model,
             "reachable": self.reachable,
+            "collision_free": self.collision_free,
             "min_joint_margin_deg": number(self.min_joint_margin_deg),
             "limits_margin_deg": number(self.limits_margin_deg),
-            "checks": ["reach", "joint limits", "joint speeds"],
-            "collisions": [],
+            "checks": checks + (["collisions", "clearance"] if self.collisions_checked else []),
+            "collisions": [dict(c) for c in self.collisions],
+            "min_clearance_mm": number(self.min_clearance_mm),
+            "clearance": {k: {**c, "mm": number(c["mm"])} for k, c in self.clearance.items()},
+            "samples": self.samples,
+            "allowed_pairs": [list(p) for p in self.allowed_pairs],
+            "placement_advice": None if self.placement_advice is None else self.placement_advice.to_json(),
             "problems": list(self.problems),
             "cycle_time_s": number(self.cycle_time_s),
             "arc_time_s": number(self.arc_time_s),
@@ -99,7 +140,7 @@ class Simulation:
             "max_joint_speed_ratio": number(self.max_joint_speed_ratio),
             "passes": [{
                 "layer": p.layer, "bead": p.bead, "label": p.label, "reachable": p.reachable,
-                "status": p.status, "turn": p.turn,
+                "status": p.status, "turn": p.turn, "branch": p.branch,
                 "tool_z_rotation_deg": number(p.tool_z_rotation_deg),
                 "min_joint_margin_deg": number(p.min_joint_margin_deg),
                 "min_abs_a5_deg": number(p.min_abs_a5_deg),
@@ -128,6 +169,10 @@ class _Candidates:
 
     def best(self) -> tuple[int, int]:
         """(r, b) of the preferred candidate (see the module docstring)."""
+        return self.ranking()[0]
+
+    def ranking(self) -> list[tuple[int, int]]:
+        """Every (r, b), preferred first: comfortable, then valid, then the rest."""
         tier = np.where(self.comfortable, 0, np.where(self.valid, 1, 2)).ravel()
         rotated = (self.rotations_deg != 0)[:, None].repeat(8, 1).ravel()
         n_missing = self.missing.sum(-1).ravel()
@@ -139,8 +184,7 @@ class _Candidates:
         first = np.select([tier == 0, tier == 1], [rotated, -self.comfort.ravel()], n_missing)
         second = np.select([tier == 0, tier == 1], [transfer, transfer], n_bad)
         third = -margin
-        k = int(np.lexsort((third, second, first, tier))[0])
-        return divmod(k, 8)
+        return [divmod(int(k), 8) for k in np.lexsort((third, second, first, tier))]
 
 
 def _forward_fill(values: np.ndarray) -> np.ndarray:
@@ -162,16 +206,6 @@ def _continuous(axes_deg: np.ndarray) -> np.ndarray:
 def _ptp_time_s(model: RobotModel, start_deg, end_deg) -> np.ndarray:
     """Synchronous PTP time (s) at full axis speed, no acceleration: max_j |dq_j| / v_max_j."""
     return np.fmax.reduce(np.abs(np.asarray(end_deg) - start_deg) / model.max_joint_speed_deg_s, axis=-1)
-
-
-def _segments(weld_pass: WeldPass, air_speed_mm_s: float) -> tuple[np.ndarray, np.ndarray]:
-    """Length (mm) and TCP speed (mm/s) of the P-1 segments between the poses of a pass: air
-    speed into and out of the bead, weld speed along it."""
-    positions = np.array([f.translation for f in weld_pass.all_poses])
-    lengths = np.linalg.norm(np.diff(positions, axis=0), axis=1)
-    speeds = np.full(len(lengths), float(weld_pass.weld_speed_mm_s))
-    speeds[[0, -1]] = air_speed_mm_s
-    return lengths, speeds
 
 
 def _about_tool_z(angles_deg: np.ndarray) -> np.ndarray:
@@ -204,7 +238,7 @@ def _candidates(model: RobotModel, program: RobotProgram, weld_pass: WeldPass,
 
     missing = np.isnan(axes).any(-1)
     margins = joint_margins_deg(model, axes)
-    lengths, speeds = _segments(weld_pass, program.air_speed_mm_s)
+    lengths, speeds = segment_speeds(weld_pass, program.air_speed_mm_s)
     times = lengths / speeds
     moving = times > 0                       # coincident poses have no travel speed to check
     ratio = np.abs(np.diff(axes, axis=-2)) / np.where(moving, times, np.inf)[:, None]
@@ -227,48 +261,47 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1))
 
 
-def _span(first: int, last: int, n_points: int) -> str:
-    """Pose indices (0 = approach, 1..n = weld points, n+1 = retract) as words."""
-    names = ["approach"] if first == 0 else []
-    p0, p1 = max(first, 1) - 1, min(last, n_points) - 1
-    if p0 <= p1:
-        names.append(f"point {p0}" if p0 == p1 else f"points {p0}-{p1}")
-    if last == n_points + 1:
-        names.append("retract")
-    return ", ".join(names)
-
-
 def _pass_problems(model: RobotModel, weld_pass: WeldPass, cand: _Candidates, r: int, b: int,
                    status: int | None, limits_margin_deg: float, air_speed_mm_s: float) -> list[str]:
-    where = f"layer {weld_pass.layer} bead {weld_pass.bead}"
+    where = pass_name(weld_pass)
     n_points = len(weld_pass.points)
     axes, margins = cand.axes_deg[r, b], cand.margins_deg[r, b]
-    speeds = _segments(weld_pass, air_speed_mm_s)[1]
+    speeds = segment_speeds(weld_pass, air_speed_mm_s)[1]
     lines = []
     nowhere = cand.missing.all(axis=(0, 1))            # no branch at any rotation solves the pose
     for first, last in _runs(cand.missing[r, b] & nowhere):
-        lines.append(f"{where} {_span(first, last, n_points)}: out of reach")
+        lines.append(f"{where} {span_words(first, last, n_points)}: out of reach")
     kept = f"S 'B{status:03b}'" if status is not None else "one configuration"
     for first, last in _runs(cand.missing[r, b] & ~nowhere):
-        lines.append(f"{where} {_span(first, last, n_points)}: not reachable in {kept}, "
+        lines.append(f"{where} {span_words(first, last, n_points)}: not reachable in {kept}, "
                      f"which the rest of the pass needs")
     for j, axis in enumerate(AXES):
         with np.errstate(invalid="ignore"):
             close = margins[:, j] < limits_margin_deg
         for first, last in _runs(close):
-            run = axes[first:last + 1, j]
-            at_upper = np.nanmax(run) - model.upper_deg[j] > model.lower_deg[j] - np.nanmin(run)
-            worst = np.nanmax(run) if at_upper else np.nanmin(run)
-            limit = model.upper_deg[j] if at_upper else model.lower_deg[j]
-            what = (f"{axis} beyond {limit:+g} deg" if margins[first:last + 1, j].min() < 0
-                    else f"{axis} within {limits_margin_deg:g} deg of its limit {limit:+g} deg")
-            lines.append(f"{where} {_span(first, last, n_points)}: {what} (reaches {worst:.1f})")
+            what = _limit_words(model, j, axes[first:last + 1, j], limits_margin_deg)
+            lines.append(f"{where} {span_words(first, last, n_points)}: {what}")
         for first, last in _runs(cand.speed_ratio[r, b, :, j] > 1.0):
             worst = first + int(np.argmax(cand.speed_ratio[r, b, first:last + 1, j]))
-            need = cand.speed_ratio[r, b, worst, j] * model.max_joint_speed_deg_s[j]
-            lines.append(f"{where} {_span(first, last + 1, n_points)}: {axis} needs {need:.0f} deg/s, "
-                         f"over its {model.max_joint_speed_deg_s[j]:g} deg/s, at {speeds[worst]:g} mm/s")
+            what = _speed_words(model, j, cand.speed_ratio[r, b, worst, j])
+            lines.append(f"{where} {span_words(first, last + 1, n_points)}: {what}, at {speeds[worst]:g} mm/s")
     return lines
+
+
+def _limit_words(model: RobotModel, j: int, run_deg: np.ndarray, limits_margin_deg: float) -> str:
+    """Axis j's angles (deg) over a run of poses too near a limit, in words."""
+    at_upper = np.nanmax(run_deg) - model.upper_deg[j] > model.lower_deg[j] - np.nanmin(run_deg)
+    worst = np.nanmax(run_deg) if at_upper else np.nanmin(run_deg)
+    limit = model.upper_deg[j] if at_upper else model.lower_deg[j]
+    beyond = worst > limit if at_upper else worst < limit
+    what = (f"{AXES[j]} beyond {limit:+g} deg" if beyond
+            else f"{AXES[j]} within {limits_margin_deg:g} deg of its limit {limit:+g} deg")
+    return f"{what} (reaches {worst:.1f})"
+
+
+def _speed_words(model: RobotModel, j: int, ratio: float) -> str:
+    return (f"{AXES[j]} needs {ratio * model.max_joint_speed_deg_s[j]:.0f} deg/s, "
+            f"over its {model.max_joint_speed_deg_s[j]:g} deg/s")
 
 
 # the simulation -------------------------------------------------------------------------------
@@ -290,21 +323,33 @@ def _rotated_pass(weld_pass: WeldPass, angle_deg: float, configurations) -> Weld
 
 def simulate(model: RobotModel, program: RobotProgram, limits_margin_deg: float = 5.0,
              comfort_margin_deg: float = 15.0, wrist_singularity_deg: float = 10.0,
-             tool_z_step_deg: float = 15.0) -> Simulation:
-    """Simulate ``program`` on ``model``: one configuration per pass, reach, limits, joint speeds.
+             tool_z_step_deg: float = 15.0, *, environment=(), torch=None,
+             check_collisions: bool = True, sample_step_mm: float = 5.0, sample_step_deg: float = 5.0,
+             advise_placement: bool = True) -> Simulation:
+    """Simulate ``program`` on ``model``: one configuration per pass, reach, limits, joint speeds,
+    the motion between the programmed poses, collisions and clearance, cycle time.
 
     ``limits_margin_deg``: a pose closer than this to a joint limit is a problem.
     ``comfort_margin_deg``, ``wrist_singularity_deg``: below these (joint margin, |A5|) the pass is
     still valid but other branches and tool Z rotations are tried. ``tool_z_step_deg``: step of
-    those rotations. Cycle time = arc time (bead length / weld speed) + air moves (each the longer
-    of its straight-line time at ``program.air_speed_mm_s`` and its PTP time at full axis speed,
-    home -> first approach and last retract -> home by PTP time) + arc-on/off and interpass dwells;
+    those rotations. ``environment``: obstacles in robot base coordinates
+    (:class:`~.collision.Obstacle`, e.g. :func:`~.collision.plate_environment`); ``torch``: a
+    :class:`~.model.TorchShape` or a trimesh mesh in flange coordinates (default: the model's);
+    ``check_collisions``: False skips torch, links and obstacles (reach, limits and speeds between
+    the points are still checked). ``sample_step_mm``, ``sample_step_deg``: sampling of the motion.
+    ``advise_placement``: when a pass is out of reach, search a translation of the part that
+    brings the program within reach with ``comfort_margin_deg`` (confirmed by a simulation).
+    Cycle time = arc time (bead length / weld speed) + air moves (each the longer of its
+    straight-line time at ``program.air_speed_mm_s`` and its PTP time at full axis speed, home ->
+    first approach and last retract -> home by PTP time) + arc-on/off and interpass dwells;
     accelerations are ignored, so it is a lower bound.
     """
     settings = dict(limits_margin_deg=limits_margin_deg, comfort_margin_deg=comfort_margin_deg,
                     wrist_singularity_deg=wrist_singularity_deg)
-    _check_inputs(program, comfort_margin_deg, wrist_singularity_deg, tool_z_step_deg)
+    _check_inputs(program, comfort_margin_deg, wrist_singularity_deg, tool_z_step_deg,
+                  sample_step_mm, sample_step_deg)
     every_rotation = _tool_z_rotations(tool_z_step_deg)
+    sampling = (sample_step_mm, sample_step_deg)
     previous = np.asarray(program.home_axes_deg, float)
     motions, new_passes = [], []
     for weld_pass in program.passes:
@@ -313,14 +358,24 @@ def simulate(model: RobotModel, program: RobotProgram, limits_margin_deg: float 
         if not cand.comfortable[r, b]:
             cand = _candidates(model, program, weld_pass, every_rotation, previous, settings)
             r, b = cand.best()
+        between = _between_points(model, program, weld_pass, cand, r, b, limits_margin_deg, sampling)
+        if between and len(cand.rotations_deg) == 1:      # try the other rotations about tool Z too
+            cand = _candidates(model, program, weld_pass, every_rotation, previous, settings)
+        if between:
+            for r2, b2 in cand.ranking()[:_BETWEEN_POINTS_TRIES]:
+                if not cand.valid[r2, b2]:
+                    break
+                if not _between_points(model, program, weld_pass, cand, r2, b2, limits_margin_deg, sampling):
+                    r, b, between = r2, b2, []
+                    break
         axes = cand.axes_deg[r, b]
         solved = ~cand.missing[r, b]
         status = turn = None
         if solved.any():
             s, t = status_turn(model, axes[solved])
             status, turn = int(s[0]), int(t[0])
-        reachable = bool(cand.valid[r, b])
-        problems = () if reachable else tuple(
+        reachable = bool(cand.valid[r, b]) and not between
+        problems = tuple(between) if cand.valid[r, b] else tuple(
             _pass_problems(model, weld_pass, cand, r, b, status, limits_margin_deg,
                            program.air_speed_mm_s))
         angle = float(cand.rotations_deg[r])
@@ -330,36 +385,126 @@ def simulate(model: RobotModel, program: RobotProgram, limits_margin_deg: float 
             min_joint_margin_deg=float(cand.min_margin_deg[r, b]),
             min_abs_a5_deg=float(cand.min_abs_a5_deg[r, b]),
             max_joint_speed_ratio=float(cand.speed_ratio[r, b].max(initial=0.0)),
-            problems=problems))
+            problems=problems, branch=int(b) if solved.any() else None))
         if reachable:
             statuses, turns = status_turn(model, axes)
             new_passes.append(_rotated_pass(weld_pass, angle, tuple(
                 Configuration(int(s), int(t), tuple(float(v) for v in q))
                 for s, t, q in zip(statuses, turns, axes))))
             previous = axes[-1]
-        else:
+        else:                                        # an unreachable pass is handed back as given
             new_passes.append(replace(weld_pass, configurations=None))
+
+    samples = sample_motion(model, program.with_passes(new_passes),
+                            [m.branch if m.reachable else None for m in motions],
+                            [m.axes_deg for m in motions], *sampling)
+    check = scene = None
+    if check_collisions:
+        scene = collision_scene(model, program.tool, torch, environment)
+        check = check_motion(scene, link_poses_many(model, samples.axes_deg))
+    collisions = _collision_runs(samples, check, program.passes) if check else ()
+    problems = [line for m in motions for line in m.problems]
+    problems += [f"{c['where']}: {c['bodies'][0]} collides with {c['bodies'][1]}" for c in collisions]
+
+    advice = None
+    reachable = all(m.reachable for m in motions)
+    if advise_placement and not reachable:
+        def confirms(moved: RobotProgram) -> bool:
+            return simulate(model, moved, limits_margin_deg, comfort_margin_deg, wrist_singularity_deg,
+                            tool_z_step_deg, check_collisions=False, advise_placement=False).reachable
+
+        advice = placement_advice(model, program, margin_deg=comfort_margin_deg, accept=confirms)
+        if advice is not None:
+            problems.append(advice.text())
 
     arc, air, dwell = _cycle_times(model, program, motions)
     margins = [m.min_joint_margin_deg for m in motions if np.isfinite(m.min_joint_margin_deg)]
     return Simulation(
         model=model.name,
-        reachable=all(m.reachable for m in motions),
+        reachable=reachable,
         min_joint_margin_deg=float(min(margins)) if margins else
         (float("inf") if not motions else float("nan")),
         limits_margin_deg=float(limits_margin_deg),
-        problems=tuple(line for m in motions for line in m.problems),
+        problems=tuple(problems),
         passes=tuple(motions),
         program=program.with_passes(new_passes),
         cycle_time_s=arc + air + dwell, arc_time_s=arc, air_time_s=air, dwell_time_s=dwell,
         max_joint_speed_ratio=max((m.max_joint_speed_ratio for m in motions), default=0.0),
+        collision_free=not collisions,
+        collisions_checked=check is not None,
+        collisions=collisions,
+        clearance=_clearance_json(samples, check, program.passes) if check else {},
+        samples=len(samples),
+        allowed_pairs=scene.allowed_pairs if scene else (),
+        placement_advice=advice,
     )
+
+
+def _between_points(model: RobotModel, program: RobotProgram, weld_pass: WeldPass, cand: _Candidates,
+                    r: int, b: int, limits_margin_deg: float, sampling: tuple[float, float]) -> list[str]:
+    """What goes wrong between the programmed poses of candidate (r, b) of a pass, found on its
+    dense LIN samples: leaving the branch's reach, passing the wrist singularity (|A5| below
+    1 deg, or A4 turning more than 45 deg within one sample step), the limit margin, the joint
+    speeds. Empty for a candidate that is not valid at its poses (those problems come first)."""
+    if not cand.valid[r, b]:
+        return []
+    rotated = _rotated_pass(weld_pass, float(cand.rotations_deg[r]), None)
+    axes, place, step_time = lin_samples(model, program, rotated, b, cand.axes_deg[r, b], *sampling)
+    kept = f"S 'B{int(status_turn(model, cand.axes_deg[r, b][0])[0]):03b}'"
+    lines = []
+
+    def add(first, last, what):
+        lines.append(f"{place_words(weld_pass, place[first], place[last])}: {what} between the programmed points")
+
+    for first, last in _runs(np.isnan(axes).any(axis=1)):
+        add(first, last, f"leaves the reach of {kept}")
+    with np.errstate(invalid="ignore"):
+        flip = np.concatenate([[False], np.abs(np.diff(axes[:, 3])) > _WRIST_FLIP_DEG])
+        singular = (np.abs(axes[:, 4]) < _SINGULAR_A5_DEG) | flip | np.roll(flip, -1)
+        close = joint_margins_deg(model, axes) < limits_margin_deg
+        speed = np.abs(np.diff(axes, axis=0)) / np.where(step_time[1:] > 0, step_time[1:], np.inf)[:, None]
+    for first, last in _runs(singular):
+        add(first, last, f"passes the wrist singularity (|A5| down to {np.nanmin(np.abs(axes[first:last + 1, 4])):.1f} deg)")
+    ratio = np.nan_to_num(speed / model.max_joint_speed_deg_s, nan=0.0)
+    for j in range(6):
+        for first, last in _runs(close[:, j]):
+            add(first, last, _limit_words(model, j, axes[first:last + 1, j], limits_margin_deg))
+        for first, last in _runs(ratio[:, j] > 1.0):           # step k runs from sample k to k + 1
+            add(first, last + 1, _speed_words(model, j, ratio[first:last + 1, j].max()))
+    return lines
+
+
+def _collision_runs(samples: MotionSamples, check: MotionCheck, passes) -> tuple[dict, ...]:
+    """Contacts grouped into runs of consecutive samples of one move and one pair of bodies."""
+    runs = []
+    pairs = sorted(set(check.contact_bodies))
+    for pair in pairs:
+        hits = check.contact_samples[[b == pair for b in check.contact_bodies]]
+        breaks = np.flatnonzero((np.diff(hits) > 1) | (np.diff(samples.move[hits]) != 0))
+        for first, last in zip(np.r_[0, breaks + 1], np.r_[breaks, len(hits) - 1]):
+            move = samples.moves[samples.move[hits[first]]]
+            weld_pass = passes[move.pass_index] if move.kind == "LIN" else None
+            runs.append({"where": samples.where(hits[first], hits[last], passes), "bodies": list(pair),
+                         "layer": weld_pass.layer if weld_pass else None,
+                         "bead": weld_pass.bead if weld_pass else None,
+                         "samples": int(last - first + 1), "first_sample": int(hits[first])})
+    runs.sort(key=lambda r: r["first_sample"])
+    return tuple(runs)
+
+
+def _clearance_json(samples: MotionSamples, check: MotionCheck, passes) -> dict:
+    out = {}
+    for group, c in check.clearance.items():
+        out[group] = {"mm": float(c.distance_mm), "bodies": list(c.bodies) if c.sample >= 0 else [],
+                      "where": samples.where(c.sample, c.sample, passes) if c.sample >= 0 else None}
+    return out
 
 
 def _check_inputs(program: RobotProgram, *positive_settings: float) -> None:
     if min(positive_settings) <= 0:
-        raise RemanuError("simulation: comfort margin, wrist singularity limit and tool Z step "
-                          f"must be positive, got {', '.join(f'{v:g}' for v in positive_settings)}")
+        raise RemanuError("simulation: comfort margin, wrist singularity limit, tool Z step and "
+                          "sampling steps must be positive, got "
+                          f"{', '.join(f'{v:g}' for v in positive_settings)}")
     if not program.air_speed_mm_s > 0:
         raise RemanuError(f"program {program.name!r}: air speed must be positive, "
                           f"got {program.air_speed_mm_s:g} mm/s")

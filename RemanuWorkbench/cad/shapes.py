@@ -1,0 +1,118 @@
+"""FreeCAD geometry of the engine's results: points, Part shapes and Path tool paths.
+
+In: engine data (numpy arrays in the scanner frame, mm; :class:`Frame` objects; shapely regions
+in part-frame u, v; trimesh solids; robot weld passes). Out: FreeCAD ``Points.Points``,
+``Part`` shapes and ``Path.Path`` objects in the document's frame, which is the scanner's.
+Display only: nothing here changes a number the engine computed.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+import FreeCAD
+import Part
+import Path
+import Points
+
+#: At most this many scan points are drawn (every k-th point of the cleaned scan).
+MAX_DISPLAY_POINTS = 200_000
+
+
+def display_points(points: np.ndarray, max_points: int = MAX_DISPLAY_POINTS) -> np.ndarray:
+    """Every k-th of (n, 3) points so that at most ``max_points`` remain."""
+    step = max(1, -(-len(points) // max_points))
+    return np.asarray(points)[::step]
+
+
+def point_kernel(points: np.ndarray) -> Points.Points:
+    return Points.Points([tuple(p) for p in np.asarray(points, float).tolist()])
+
+
+def deviation_colors(deviation_mm: np.ndarray, limit_mm: float, band_mm: float) -> list[tuple]:
+    """RGB per point: blue where material is missing (down to -``limit_mm``), red where it stands
+    proud, light grey within +-``band_mm`` of the nominal."""
+    d = np.clip(np.asarray(deviation_mm, float) / max(limit_mm, 1e-9), -1.0, 1.0)
+    grey = np.array([0.82, 0.84, 0.86])
+    blue, red = np.array([0.05, 0.2, 0.95]), np.array([0.9, 0.15, 0.1])
+    t = np.abs(d)[:, None]
+    rgb = np.where(d[:, None] < 0, grey + (blue - grey) * t, grey + (red - grey) * t)
+    rgb[np.abs(deviation_mm) < band_mm] = grey
+    return [tuple(c) for c in rgb.tolist()]
+
+
+def _vector(p) -> FreeCAD.Vector:
+    return FreeCAD.Vector(*(float(x) for x in p))
+
+
+def plane_face(part_frame, points: np.ndarray, margin_mm: float = 2.0) -> Part.Face:
+    """The nominal plane as a rectangle (part frame Z = 0) covering ``points`` (scanner frame)."""
+    uv = part_frame.inverse().apply(points)[:, :2]
+    (u0, v0), (u1, v1) = uv.min(axis=0) - margin_mm, uv.max(axis=0) + margin_mm
+    corners = part_frame.apply(np.array([[u0, v0, 0], [u1, v0, 0], [u1, v1, 0], [u0, v1, 0], [u0, v0, 0]], float))
+    return Part.Face(Part.makePolygon([_vector(c) for c in corners]))
+
+
+def solid_from_mesh(mesh) -> Part.Shape:
+    """A closed triangle mesh (trimesh, mm) as Part solids (one per connected shell)."""
+    import Mesh
+
+    facets = np.asarray(mesh.vertices, float)[np.asarray(mesh.faces)]
+    fc_mesh = Mesh.Mesh([[tuple(v) for v in tri] for tri in facets.tolist()])
+    shape = Part.Shape()
+    shape.makeShapeFromMesh(fc_mesh.Topology, 0.001, True)
+    solids = [Part.Solid(shell) for shell in shape.Shells]
+    solids = [s if s.Volume > 0 else s.reversed() for s in solids]
+    return solids[0] if len(solids) == 1 else Part.makeCompound(solids)
+
+
+def _rings(region):
+    for polygon in getattr(region, "geoms", [region]):
+        if polygon.is_empty:
+            continue
+        yield np.asarray(polygon.exterior.coords)
+        for interior in polygon.interiors:
+            yield np.asarray(interior.coords)
+
+
+def _ring_points(part_frame, ring_uv: np.ndarray, w_mm: float) -> np.ndarray:
+    return part_frame.apply(np.column_stack([ring_uv, np.full(len(ring_uv), w_mm)]))
+
+
+def outline_shape(part_frame, outlines) -> Part.Shape:
+    """The outlines of (region, w_mm) pairs (shapely (Multi)Polygons in part-frame u, v, at height
+    w_mm) as a compound of closed wires (an empty shape when there are none)."""
+    wires = [Part.makePolygon([_vector(p) for p in _ring_points(part_frame, ring, w_mm)])
+             for region, w_mm in outlines for ring in _rings(region)]
+    return Part.makeCompound(wires) if wires else Part.Shape()
+
+
+def outline_path(part_frame, outlines) -> Path.Path:
+    """Tool path tracing each (region, w_mm) outline: a rapid to its first corner, then G1."""
+    commands = []
+    for region, w_mm in outlines:
+        for ring in _rings(region):
+            pts = _ring_points(part_frame, ring, w_mm)
+            commands.append(Path.Command("G0", dict(zip("XYZ", map(float, pts[0])))))
+            commands += [Path.Command("G1", dict(zip("XYZ", map(float, p)))) for p in pts[1:]]
+    return Path.Path(commands)
+
+
+def _pose_command(name: str, pose, feed_mm_s: float | None = None) -> Path.Command:
+    x, y, z, a, b, c = pose.to_kuka()
+    values = {"X": x, "Y": y, "Z": z, "A": a, "B": b, "C": c}
+    if feed_mm_s is not None:
+        values["F"] = float(feed_mm_s)
+    return Path.Command(name, values)
+
+
+def weld_path(passes) -> Path.Path:
+    """Robot weld passes as a tool path: G0 (air) to the approach pose and down to the first weld
+    point, G1 at the weld speed through the others (the arc burns from the first to the last), G0
+    to the retract pose. X, Y, Z is the TCP (mm), A, B, C its orientation (KUKA degrees: Path's
+    Command.Placement reads them as yaw, pitch, roll), F the speed (mm/s, Path's own unit)."""
+    commands = []
+    for p in passes:
+        commands += [_pose_command("G0", p.approach), _pose_command("G0", p.points[0])]
+        commands += [_pose_command("G1", pose, p.weld_speed_mm_s) for pose in p.points[1:]]
+        commands.append(_pose_command("G0", p.retract))
+    return Path.Path(commands)

@@ -1,0 +1,203 @@
+"""Scan-to-nominal registration: scan points (scanner frame) + a nominal mesh (part frame) -> the
+rigid transform ``scan_to_nominal`` (scanner -> part coordinates) and how well it fits.
+
+Coarse, from an unknown start: the pose given (markers measured in both frames, a fixture), or
+global registration: FPFH features on voxel-thinned copies matched by RANSAC (Open3D), tried in
+both directions (the scan into the nominal; the nominal into the scan, which finds a part in a
+cluttered scene), each candidate refined and the one that puts the most scan points on the
+surface kept.
+
+Fine: trimmed point-to-plane ICP against the exact mesh (closest points on the triangles, not on
+samples of them). Each round keeps the scan points within ``k_sigma`` robust standard deviations
+of the surface and re-solves, so the missing material of a defect, clutter and the parts of the
+scan beyond the nominal do not pull the fit; the band shrinks with the residuals until band and
+pose settle. A fit that puts too few of the nearby scan points on the surface raises
+:class:`DegenerateInputError`.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from .cloud import Cloud, estimate_normals, mean_spacing, to_open3d
+from .errors import DegenerateInputError
+from .frames import Frame
+from .surface import MeshSurface
+
+MIN_KEPT_POINTS = 30
+
+
+@dataclass(frozen=True, eq=False)
+class Registration:
+    """``scan_to_nominal`` maps scanner coordinates to nominal (part) coordinates, mm.
+    ``rms_mm``: RMS distance to the surface of the kept scan points; ``fitness``: the kept share
+    of the scan points near the nominal (within ``near_mm``); ``band_mm``: the final trimming
+    band; ``coarse``: how the start was found."""
+
+    scan_to_nominal: Frame
+    rms_mm: float
+    fitness: float
+    kept_points: int
+    near_points: int
+    band_mm: float
+    near_mm: float
+    coarse: str
+    rounds: int
+
+    @property
+    def nominal_to_scan(self) -> Frame:
+        return self.scan_to_nominal.inverse()
+
+    def to_json(self) -> dict:
+        return {"rms_mm": round(self.rms_mm, 5), "fitness": round(self.fitness, 4),
+                "kept_points": self.kept_points, "band_mm": round(self.band_mm, 5), "coarse": self.coarse,
+                "scan_to_nominal": [[round(float(x), 9) for x in row] for row in self.scan_to_nominal.matrix]}
+
+
+def register(scan_points: np.ndarray, nominal, initial: Frame | None = None, scan_normals=None,
+             voxel_mm: float | None = None, k_sigma: float = 3.0, min_fitness: float = 0.5,
+             max_points: int = 100_000, source: str = "scan", seed: int = 0) -> Registration:
+    """Register (n, 3) scan points (scanner frame, mm) to ``nominal`` (a :class:`MeshSurface` or
+    ``trimesh.Trimesh`` in part coordinates).
+
+    ``initial``: a known scanner -> part pose to start from (skips the global search);
+    ``scan_normals``: (n, 3) outward normals if known (else estimated, towards the scanner);
+    ``voxel_mm``: feature scale of the global search (default: 1/40 of the nominal's diagonal,
+    at least twice the scan's point spacing); ``k_sigma``: trimming band in robust standard
+    deviations; ``min_fitness``: least kept share of the nearby scan points; ``max_points``:
+    scan points used in the fine fit (a random subset; the fit is as accurate as its noise).
+    """
+    surface = nominal if isinstance(nominal, MeshSurface) else MeshSurface.from_trimesh(nominal)
+    scan_points = np.asarray(scan_points, np.float64)
+    if len(scan_points) < MIN_KEPT_POINTS:
+        raise DegenerateInputError(f"{source}: {len(scan_points)} points are too few to register")
+    rng = np.random.default_rng(seed)
+    subset = rng.choice(len(scan_points), min(max_points, len(scan_points)), replace=False)
+    fine_points = scan_points[subset]
+    spacing = mean_spacing(fine_points)
+    if voxel_mm is None:
+        voxel_mm = max(surface.diagonal / 40.0, 2.0 * spacing)
+    near_mm = max(0.05 * surface.diagonal, 2.0 * spacing)
+    if initial is not None:
+        candidates = [("initial", initial)]
+    else:
+        candidates = global_candidates(scan_points, surface, voxel_mm, scan_normals, seed)
+    best = None
+    for name, start in candidates:
+        fit = _trimmed_icp(fine_points, surface, start, min(3.0 * voxel_mm, near_mm), k_sigma, near_mm)
+        # Candidates compete on one yardstick: the scan points they put close to the surface.
+        score = int(np.sum(fit[6] < near_mm / 5))
+        if best is None or score > best[0]:
+            best = (score, name, fit[:6])
+    _, name, (frame, kept, rms, band, near, rounds) = best
+    n_kept, n_near = int(kept.sum()), int(near.sum())
+    fitness = n_kept / max(n_near, 1)
+    if n_kept < MIN_KEPT_POINTS or fitness < min_fitness:
+        raise DegenerateInputError(
+            f"{source}: registration to the nominal failed: {n_kept} of {n_near} scan points near the "
+            f"nominal fit it (fitness {fitness:.2f}, at least {min_fitness:.2f} needed)")
+    _check_constrained(fine_points[kept], surface, frame, source)
+    return Registration(scan_to_nominal=frame, rms_mm=rms, fitness=fitness, kept_points=n_kept,
+                        near_points=n_near, band_mm=band, near_mm=near_mm, coarse=name, rounds=rounds)
+
+
+def global_candidates(scan_points, surface: MeshSurface, voxel_mm: float, scan_normals=None, seed: int = 0):
+    """Coarse scanner -> part poses from FPFH + RANSAC (Open3D), both ways round:
+    [("fpfh-ransac", Frame), ("fpfh-ransac-reverse", Frame)]."""
+    import open3d as o3d
+
+    reg = o3d.pipelines.registration
+    scan = _features_cloud(scan_points, scan_normals, voxel_mm)
+    nominal_points, nominal_normals = surface.sample(voxel_mm / 4.0, seed)
+    part = _features_cloud(nominal_points, nominal_normals, voxel_mm)
+    features = {id(c): reg.compute_fpfh_feature(c, o3d.geometry.KDTreeSearchParamHybrid(radius=5 * voxel_mm, max_nn=100))
+                for c in (scan, part)}
+    out = []
+    for name, a, b in (("fpfh-ransac", scan, part), ("fpfh-ransac-reverse", part, scan)):
+        o3d.utility.random.seed(seed)
+        result = reg.registration_ransac_based_on_feature_matching(
+            a, b, features[id(a)], features[id(b)], True, 1.5 * voxel_mm,
+            reg.TransformationEstimationPointToPoint(False), 3,
+            [reg.CorrespondenceCheckerBasedOnEdgeLength(0.9),
+             reg.CorrespondenceCheckerBasedOnDistance(1.5 * voxel_mm)],
+            reg.RANSACConvergenceCriteria(200_000, 0.9995))
+        frame = Frame(np.asarray(result.transformation))
+        out.append((name, frame if a is scan else frame.inverse()))
+    return out
+
+
+def _features_cloud(points, normals, voxel_mm):
+    """Voxel-thinned copy with normals: given, or estimated within 2 voxels and oriented outward
+    (:func:`cloud.estimate_normals`, ``auto``)."""
+    pcd = to_open3d(points, normals).voxel_down_sample(voxel_mm)
+    if pcd.has_normals():
+        pcd.normalize_normals()
+        return pcd
+    thin = estimate_normals(Cloud(points=np.asarray(pcd.points)), k=30, radius_mm=2 * voxel_mm, orient="auto")
+    return to_open3d(thin.points, thin.normals)
+
+
+def _trimmed_icp(points, surface: MeshSurface, start: Frame, band: float, k_sigma: float, near_mm: float,
+                 max_rounds: int = 60, band_floor: float = 1e-4):
+    """Point-to-plane ICP on the points within ``band`` of the surface, the band re-estimated
+    each round as ``k_sigma`` robust sigma of the kept residuals.
+    Returns (frame, kept mask, rms, band, near mask, rounds, distances)."""
+    frame = start
+    rounds = 0
+    for rounds in range(1, max_rounds + 1):
+        moved = frame.apply(points)
+        foot, triangle, _ = surface.closest(moved)
+        offset = moved - foot
+        distance = np.linalg.norm(offset, axis=1)
+        kept = distance < band
+        if kept.sum() < MIN_KEPT_POINTS:
+            break
+        normal = surface.face_normals[triangle[kept]]
+        residual = np.einsum("ij,ij->i", offset[kept], normal)
+        step = _point_to_plane_step(moved[kept], normal, residual)
+        frame = step @ frame
+        # Robust sigma from the lower quartile of |residual| (0.3186 sigma for Gaussian noise):
+        # right while up to three quarters of the points in the band are clutter or defect.
+        sigma = np.quantile(np.abs(residual), 0.25) / 0.3186
+        new_band = min(band, max(k_sigma * sigma, band_floor))
+        moved_by = (np.linalg.norm(step.translation)
+                    + np.linalg.norm(Rotation.from_matrix(step.rotation).as_rotvec()) * surface.diagonal)
+        settled = new_band > 0.99 * band and moved_by < 1e-5
+        band = new_band
+        if settled:
+            break
+    moved = frame.apply(points)
+    foot, _, _ = surface.closest(moved)
+    distance = np.linalg.norm(moved - foot, axis=1)
+    kept = distance < band
+    rms = float(np.sqrt(np.mean(distance[kept] ** 2))) if kept.any() else float("inf")
+    return frame, kept, rms, float(band), distance < near_mm, rounds, distance
+
+
+def _point_to_plane_step(points, normals, residual) -> Frame:
+    """The small rigid motion that best moves ``points`` onto the planes through their feet with
+    ``normals`` (signed distances ``residual``): linearised least squares in the rotation vector
+    and translation, about the points' centroid, applied as an exact rotation."""
+    centroid = points.mean(axis=0)
+    p = points - centroid
+    a = np.hstack([np.cross(p, normals), normals])
+    x, *_ = np.linalg.lstsq(a, -residual, rcond=None)
+    rotation = Rotation.from_rotvec(x[:3]).as_matrix()
+    return Frame.from_rt(rotation, centroid - rotation @ centroid + x[3:])
+
+
+def _check_constrained(points, surface: MeshSurface, frame: Frame, source: str) -> None:
+    """Refuse a fit that the surface does not pin down (a plane slides, a cylinder turns): the
+    point-to-plane system then has a near-zero singular value."""
+    moved = frame.apply(points)
+    _, triangle, _ = surface.closest(moved)
+    normals = surface.face_normals[triangle]
+    p = (moved - moved.mean(axis=0)) / max(surface.diagonal, 1e-9)
+    a = np.hstack([np.cross(p, normals), normals])
+    s = np.linalg.svd(a / np.sqrt(len(a)), compute_uv=False)
+    if s[-1] < 1e-3 * s[0]:
+        raise DegenerateInputError(f"{source}: the scanned part of the nominal does not fix the scan's "
+                                   "pose (a plane, a cylinder or a sphere alone can slide or turn): "
+                                   "give the pose (markers) or a nominal with more faces")

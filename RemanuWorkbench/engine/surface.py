@@ -1,0 +1,201 @@
+"""Surfaces as triangle meshes: reconstruction from a scan, clean-up, and point-to-surface queries.
+
+In: a :class:`~.cloud.Cloud` (mm, scanner frame) with or without normals, or a triangle mesh.
+Out: ``trimesh.Trimesh`` display meshes in the same frame (Open3D screened Poisson with trimming of
+the low-density, extrapolated parts; ball pivoting), and :class:`MeshSurface`, the exact
+closest-point and ray queries on a mesh (Open3D's BVH ``RaycastingScene``) that registration and
+mesh nominals measure against.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .cloud import Cloud, estimate_normals, mean_spacing, to_open3d
+from .errors import DegenerateInputError
+
+
+# --- reconstruction --------------------------------------------------------------------------------
+def poisson_mesh(cloud: Cloud, depth: int = 9, density_trim: float = 0.1, scale: float = 1.1):
+    """Watertight-where-sampled surface through the points (screened Poisson, Kazhdan & Hoppe
+    2013, Open3D), as a ``trimesh.Trimesh`` (mm, the cloud's frame). Poisson closes every hole
+    and extends past open borders; vertices whose sample density is below ``density_trim``
+    times the median density are those guesses and are removed. Normals are estimated (oriented
+    outward) when the cloud has none; ``depth`` is the octree depth (2^depth cells across)."""
+    import open3d as o3d
+
+    cloud = _with_normals(cloud)
+    pcd = to_open3d(cloud.points, cloud.normals)
+    with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
+        mesh, densities = o3d.geometry.TriangleMesh.create_from_point_cloud_poisson(
+            pcd, depth=depth, scale=scale, linear_fit=False)
+    densities = np.asarray(densities)
+    mesh.remove_vertices_by_mask(densities < density_trim * np.median(densities))
+    return clean_mesh(mesh)
+
+
+def ball_pivoting_mesh(cloud: Cloud, radii_mm=None):
+    """Interpolating surface through the points (ball pivoting, Bernardini et al. 1999, Open3D) as
+    a ``trimesh.Trimesh``: keeps the measured points as vertices, leaves holes where the scan has
+    none. ``radii_mm``: ball radii, default 1, 2 and 4 times the median point spacing."""
+    import open3d as o3d
+
+    cloud = _with_normals(cloud)
+    if radii_mm is None:
+        spacing = mean_spacing(cloud.points)
+        radii_mm = [spacing, 2 * spacing, 4 * spacing]
+    pcd = to_open3d(cloud.points, cloud.normals)
+    mesh = o3d.geometry.TriangleMesh.create_from_point_cloud_ball_pivoting(
+        pcd, o3d.utility.DoubleVector([float(r) for r in radii_mm]))
+    return clean_mesh(mesh)
+
+
+def clean_mesh(mesh):
+    """Open3D (or trimesh) mesh -> ``trimesh.Trimesh`` without duplicated, degenerate or
+    unreferenced elements and non-manifold edges."""
+    import open3d as o3d
+    import trimesh
+
+    if isinstance(mesh, trimesh.Trimesh):
+        mesh = to_open3d_mesh(mesh)
+    mesh = o3d.geometry.TriangleMesh(mesh)
+    mesh.remove_duplicated_vertices()
+    mesh.remove_duplicated_triangles()
+    mesh.remove_degenerate_triangles()
+    mesh.remove_non_manifold_edges()
+    mesh.remove_unreferenced_vertices()
+    if len(mesh.triangles) == 0:
+        raise DegenerateInputError("the reconstruction produced no surface (too few or too scattered points)")
+    return trimesh.Trimesh(np.asarray(mesh.vertices), np.asarray(mesh.triangles), process=False)
+
+
+def to_open3d_mesh(mesh):
+    """``trimesh.Trimesh`` -> ``open3d.geometry.TriangleMesh``."""
+    import open3d as o3d
+
+    return o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(np.asarray(mesh.vertices, np.float64)),
+                                     o3d.utility.Vector3iVector(np.asarray(mesh.faces, np.int32)))
+
+
+def _with_normals(cloud: Cloud) -> Cloud:
+    return cloud if cloud.normals is not None else estimate_normals(cloud, orient="auto")
+
+
+# --- queries ---------------------------------------------------------------------------------------
+class MeshSurface:
+    """Closest-point and ray queries on a triangle mesh (mm, the mesh's frame).
+
+    ``vertices`` (n, 3), ``triangles`` (m, 3) with counter-clockwise winding seen from outside, so
+    the face normals point out of the material; ``vertex_normals`` (n, 3) optional (exact surface
+    normals, e.g. from the CAD surface), else area-weighted from the faces.
+    """
+
+    def __init__(self, vertices, triangles, vertex_normals=None):
+        import open3d as o3d
+
+        self.vertices = np.ascontiguousarray(vertices, np.float64)
+        self.triangles = np.ascontiguousarray(triangles, np.int64)
+        edge1 = self.vertices[self.triangles[:, 1]] - self.vertices[self.triangles[:, 0]]
+        edge2 = self.vertices[self.triangles[:, 2]] - self.vertices[self.triangles[:, 0]]
+        cross = np.cross(edge1, edge2)
+        double_area = np.linalg.norm(cross, axis=1)
+        self.face_areas = double_area / 2
+        self.face_normals = cross / np.maximum(double_area, 1e-300)[:, None]
+        if vertex_normals is None:
+            vertex_normals = np.zeros_like(self.vertices)
+            for corner in range(3):
+                np.add.at(vertex_normals, self.triangles[:, corner], cross)
+        length = np.linalg.norm(vertex_normals, axis=1, keepdims=True)
+        self.vertex_normals = np.asarray(vertex_normals, np.float64) / np.maximum(length, 1e-300)
+        # Open3D queries in float32: keep coordinates small by working relative to the centre.
+        self._centre = self.vertices.mean(axis=0)
+        self._scene = o3d.t.geometry.RaycastingScene()
+        self._scene.add_triangles(o3d.core.Tensor((self.vertices - self._centre).astype(np.float32)),
+                                  o3d.core.Tensor(self.triangles.astype(np.uint32)))
+
+    @classmethod
+    def from_trimesh(cls, mesh) -> "MeshSurface":
+        return cls(mesh.vertices, mesh.faces)
+
+    @property
+    def area(self) -> float:
+        return float(self.face_areas.sum())
+
+    @property
+    def diagonal(self) -> float:
+        return float(np.linalg.norm(np.ptp(self.vertices, axis=0)))
+
+    def transformed(self, frame) -> "MeshSurface":
+        """The same surface with its vertices mapped by ``frame`` (a :class:`Frame`)."""
+        return MeshSurface(frame.apply(self.vertices), self.triangles, frame.apply_vector(self.vertex_normals))
+
+    def closest(self, points: np.ndarray):
+        """For (k, 3) points: the closest surface point (k, 3), its triangle (k,) and barycentric
+        weights (k, 3) of the triangle's three vertices. The query runs in float32 (Open3D); the
+        foot is recomputed here in float64 from the barycentric weights."""
+        import open3d as o3d
+
+        local = (np.asarray(points, np.float64) - self._centre).astype(np.float32)
+        result = self._scene.compute_closest_points(o3d.core.Tensor(local))
+        triangle = result["primitive_ids"].numpy().astype(np.int64)
+        uv = result["primitive_uvs"].numpy().astype(np.float64)
+        weights = np.column_stack([1.0 - uv.sum(axis=1), uv[:, 0], uv[:, 1]])
+        corners = self.vertices[self.triangles[triangle]]
+        foot = np.einsum("kj,kjd->kd", weights, corners)
+        return foot, triangle, weights
+
+    def normals_at(self, triangle: np.ndarray, weights: np.ndarray) -> np.ndarray:
+        """(k, 3) unit normals interpolated from the vertex normals at barycentric ``weights``."""
+        n = np.einsum("kj,kjd->kd", weights, self.vertex_normals[self.triangles[triangle]])
+        return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+
+    def cast(self, origins: np.ndarray, directions: np.ndarray):
+        """First hit of each ray: distance along the unit direction (inf: none) and the triangle."""
+        import open3d as o3d
+
+        rays = np.hstack([np.asarray(origins) - self._centre, directions]).astype(np.float32)
+        hit = self._scene.cast_rays(o3d.core.Tensor(rays))
+        return hit["t_hit"].numpy().astype(np.float64), hit["primitive_ids"].numpy().astype(np.int64)
+
+    def sample(self, spacing_mm: float, seed: int = 0):
+        """Points spread over the surface about ``spacing_mm`` apart, with their face normals:
+        ((k, 3), (k, 3))."""
+        rng = np.random.default_rng(seed)
+        count = int(np.clip(self.area / spacing_mm ** 2, 100, 2_000_000))
+        triangle = rng.choice(len(self.triangles), count, p=self.face_areas / self.face_areas.sum())
+        a, b = rng.random((2, count))
+        flip = a + b > 1
+        a, b = np.where(flip, 1 - a, a), np.where(flip, 1 - b, b)
+        weights = np.column_stack([1 - a - b, a, b])
+        points = np.einsum("kj,kjd->kd", weights, self.vertices[self.triangles[triangle]])
+        return points, self.face_normals[triangle]
+
+
+def virtual_scan(surface: MeshSurface, viewpoints, spacing_mm: float, noise_mm: float = 0.0, seed: int = 0):
+    """What a scanner at each of ``viewpoints`` ((k, 3) mm, the mesh's frame) would measure: the
+    first surface hit of rays aimed over the mesh's bounding sphere, about ``spacing_mm`` apart on
+    the part, each displaced along its ray by Gaussian noise of sigma ``noise_mm``. Occluded
+    surface is not seen. Returns (m, 3) points and (m,) the index of the view that saw each."""
+    rng = np.random.default_rng(seed)
+    centre = (surface.vertices.min(axis=0) + surface.vertices.max(axis=0)) / 2
+    radius = surface.diagonal / 2
+    points, views = [], []
+    for index, eye in enumerate(np.atleast_2d(np.asarray(viewpoints, float))):
+        axis = centre - eye
+        distance = np.linalg.norm(axis)
+        axis /= distance
+        side = np.cross(axis, [0.0, 0.0, 1.0] if abs(axis[2]) < 0.9 else [1.0, 0.0, 0.0])
+        side /= np.linalg.norm(side)
+        up = np.cross(side, axis)
+        half = radius / distance                      # tangent of the half field of view
+        steps = int(np.ceil(2 * half * distance / spacing_mm)) + 1
+        s, t = np.meshgrid(np.linspace(-half, half, steps), np.linspace(-half, half, steps))
+        s = s.ravel() + rng.uniform(-0.5, 0.5, s.size) * (2 * half / steps)
+        t = t.ravel() + rng.uniform(-0.5, 0.5, t.size) * (2 * half / steps)
+        directions = axis + s[:, None] * side + t[:, None] * up
+        directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+        hit, _ = surface.cast(np.broadcast_to(eye, directions.shape), directions)
+        seen = np.isfinite(hit)
+        depth = hit[seen] + rng.normal(0.0, noise_mm, seen.sum())
+        points.append(eye + depth[:, None] * directions[seen])
+        views.append(np.full(seen.sum(), index))
+    return np.vstack(points), np.concatenate(views)

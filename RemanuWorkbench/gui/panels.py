@@ -1,0 +1,765 @@
+"""Task panels of the Remanu workbench (FreeCAD's combo view), loaded from resources/ui/*.ui.
+
+One base class owns the task-dialog protocol (OK / Cancel, close, undo of what Cancel discards)
+and the binding of widgets to object properties (:class:`Bind`: widget name, the job object's
+class name, property name). A panel class declares its .ui file and bindings and adds what is
+particular to it: a live preview, a table of poses or markers. Panels call the engine only
+through the objects, except for the calibration previews, which call the calibration functions
+directly (nothing else computes them) and keep no state besides the table.
+
+No panel opens a modal dialog on its own: errors go to the report view and the panel's message
+label; file dialogs open only when the user presses a "…" button.
+"""
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import FreeCAD
+import FreeCADGui
+from PySide import QtCore, QtGui
+
+from .. import RESOURCES
+from ..engine.errors import RemanuError
+from .base import Defaults
+from .objects import CellFrame, RepairJob, Scan, Tool, build_job, find_job
+
+ERROR_STYLE = "color: #b00020"
+HIGHLIGHT = QtGui.QColor(255, 200, 120)
+OUTLIER = QtGui.QColor(255, 150, 150)
+
+_active = None
+
+
+def active():
+    """The task panel on screen (None when none is): what tests and macros drive."""
+    return _active
+
+
+def ui_path(name: str) -> str:
+    return str(RESOURCES / "ui" / name)
+
+
+def presets() -> list[str]:
+    from ..engine.process import PRESETS
+
+    return sorted(p.stem for p in PRESETS.glob("*.json"))
+
+
+def robots() -> list[str]:
+    from ..engine.robot.model import bundled_robots
+
+    return bundled_robots()
+
+
+@dataclass(frozen=True)
+class Bind:
+    """Widget ``widget`` shows property ``prop`` of the job's object of class ``role``."""
+
+    widget: str
+    role: str
+    prop: str
+
+
+# --- widget <-> property values (engine units: mm, deg, m/min where the Prop says so) -------------
+def property_value(obj, prop: str):
+    value = getattr(obj, prop)
+    if isinstance(value, FreeCAD.Units.Quantity):
+        declared = obj.Proxy.prop(prop)
+        return float(value.getValueAs(declared.unit)) if declared is not None and declared.unit else value.Value
+    return value
+
+
+def widget_value(widget):
+    if isinstance(widget, QtGui.QComboBox):
+        return widget.currentText()
+    if isinstance(widget, (QtGui.QDoubleSpinBox, QtGui.QSpinBox)):
+        return widget.value()
+    if isinstance(widget, QtGui.QCheckBox):
+        return widget.isChecked()
+    return widget.text()
+
+
+def set_widget(widget, value) -> None:
+    if isinstance(widget, QtGui.QComboBox):
+        text = str(value)
+        if widget.findText(text) < 0:
+            widget.addItem(text)
+        widget.setCurrentIndex(widget.findText(text))
+    elif isinstance(widget, QtGui.QDoubleSpinBox):
+        widget.setValue(float(value))
+    elif isinstance(widget, QtGui.QSpinBox):
+        widget.setValue(int(value))
+    elif isinstance(widget, QtGui.QCheckBox):
+        widget.setChecked(bool(value))
+    else:
+        widget.setText(str(value))
+
+
+def fill_combo(widget, items) -> None:
+    current = widget.currentText()
+    widget.clear()
+    widget.addItems(list(items))
+    if current:
+        set_widget(widget, current)
+
+
+def choose_file(parent, title: str, pattern: str) -> str:
+    path, _ = QtGui.QFileDialog.getOpenFileName(parent, title, "", pattern)
+    return path
+
+
+def choose_folder(parent, title: str) -> str:
+    return QtGui.QFileDialog.getExistingDirectory(parent, title)
+
+
+def numbers(text: str) -> list[str]:
+    """The fields of one pasted line: separated by tabs, commas, semicolons or spaces."""
+    for sep in ("\t", ";", ","):
+        text = text.replace(sep, " ")
+    return text.split()
+
+
+# --- the base panel -----------------------------------------------------------------------------------
+class TaskPanel:
+    UI = ""
+    ROLES: tuple[str, ...] = ()
+    BINDINGS: tuple[Bind, ...] = ()
+
+    def __init__(self, job, obj=None, created=()):
+        self.job = job
+        self.doc = job.Document if job is not None else FreeCAD.ActiveDocument
+        self.objects = {role: (obj if obj is not None and type(obj.Proxy).__name__ == role
+                               else job.Proxy.member(job, role) if job is not None else None)
+                        for role in self.ROLES}
+        self.created = list(created)
+        self.form = FreeCADGui.PySideUic.loadUi(ui_path(self.UI))
+        self._snapshot = {(b.role, b.prop): getattr(self.objects[b.role], b.prop)
+                          for b in self.BINDINGS if self.objects.get(b.role) is not None}
+        self.prepare()
+        self.load()
+        self.setup()
+
+    def w(self, name: str):
+        return self.form.findChild(QtCore.QObject, name)
+
+    def prepare(self) -> None:
+        """Fill combo boxes (enumerations of the bound properties)."""
+        for b in self.BINDINGS:
+            obj, widget = self.objects.get(b.role), self.w(b.widget)
+            if obj is not None and isinstance(widget, QtGui.QComboBox) and obj.getTypeIdOfProperty(b.prop) == \
+                    "App::PropertyEnumeration":
+                fill_combo(widget, obj.getEnumerationsOfProperty(b.prop))
+
+    def setup(self) -> None:
+        """Connect signals (after the widgets were loaded)."""
+
+    def load(self) -> None:
+        for b in self.BINDINGS:
+            if self.objects.get(b.role) is not None:
+                set_widget(self.w(b.widget), property_value(self.objects[b.role], b.prop))
+
+    def store(self) -> set[str]:
+        """Write the widgets into the properties that differ; returns the roles changed."""
+        changed = set()
+        for b in self.BINDINGS:
+            obj = self.objects.get(b.role)
+            if obj is None:
+                continue
+            value = widget_value(self.w(b.widget))
+            current = property_value(obj, b.prop)
+            if value != current and not (isinstance(value, float) and abs(value - current) < 1e-9):
+                obj.Proxy.set(obj, b.prop, value)
+                changed.add(b.role)
+        return changed
+
+    def message(self, label: str, text: str, error: bool = False) -> None:
+        widget = self.w(label)
+        widget.setText(text)
+        widget.setStyleSheet(ERROR_STYLE if error else "")
+        if error:
+            FreeCAD.Console.PrintError(f"Remanu: {text}\n")
+
+    # task dialog protocol ----------------------------------------------------------------------
+    def getStandardButtons(self):
+        return int(QtGui.QDialogButtonBox.Ok | QtGui.QDialogButtonBox.Cancel)
+
+    def apply(self) -> None:
+        """OK: store the widgets and recompute what depends on them."""
+        self.store()
+        for obj in self.objects.values():
+            if obj is not None:
+                obj.touch()   # a preview recomputed the object alone: let its dependents follow
+        self.doc.recompute()
+
+    def accept(self):
+        try:
+            self.apply()
+        except RemanuError as exc:
+            self.message(self.MESSAGE, str(exc), error=True)
+            return False
+        self.close()
+        return True
+
+    MESSAGE = "result"
+
+    def reject(self):
+        for (role, prop), value in self._snapshot.items():
+            obj = self.objects[role]
+            if obj is not None and obj.Document is not None and getattr(obj, prop) != value:
+                setattr(obj, prop, value)
+        for obj in reversed(self.created):
+            if self.doc.getObject(obj.Name) is not None:
+                self.doc.removeObject(obj.Name)
+        if self.doc is not None:
+            self.doc.recompute()
+        self.close()
+        return True
+
+    def close(self) -> None:
+        global _active
+        _active = None
+        FreeCADGui.Control.closeDialog()
+        if FreeCADGui.ActiveDocument is not None:
+            FreeCADGui.ActiveDocument.resetEdit()
+
+
+def show(panel_class, job, obj=None, created=()) -> TaskPanel | None:
+    """Open a panel (None, with a message, when another task panel is open)."""
+    global _active
+    if FreeCADGui.Control.activeDialog():
+        FreeCAD.Console.PrintError("Remanu: close the open task panel first\n")
+        return None
+    panel = panel_class(job, obj, created)
+    FreeCADGui.Control.showDialog(panel)
+    _active = panel
+    return panel
+
+
+# --- new job ---------------------------------------------------------------------------------------------
+class JobPanel(TaskPanel):
+    """A new RepairJob from a scan file: the Scan alone, or every stage computed."""
+
+    UI = "job.ui"
+    MESSAGE = "message"
+
+    def prepare(self):
+        defaults = Defaults.from_preferences()
+        fill_combo(self.w("units"), Scan.prop("Units").choices)
+        fill_combo(self.w("preset"), presets())
+        fill_combo(self.w("robot"), robots())
+        set_widget(self.w("preset"), defaults.preset)
+        set_widget(self.w("robot"), defaults.robot)
+        self.w("outputFolder").setText(defaults.output_folder)
+
+    def setup(self):
+        from ..engine.cloud import MESH_SUFFIXES, TEXT_SUFFIXES
+
+        pattern = " ".join(f"*{s}" for s in sorted({".ply", ".pcd"} | TEXT_SUFFIXES | MESH_SUFFIXES))
+        self.w("browseScan").clicked.connect(
+            lambda: self.w("scanFile").setText(choose_file(self.form, "Scan file", f"Scans ({pattern})")
+                                               or self.w("scanFile").text()))
+        self.w("browseOutput").clicked.connect(
+            lambda: self.w("outputFolder").setText(choose_folder(self.form, "Output folder")
+                                                   or self.w("outputFolder").text()))
+
+    def apply(self):
+        from ..engine.job import JobSpec
+
+        scan = self.w("scanFile").text().strip()
+        if not os.path.isfile(scan):
+            raise RemanuError(f"no scan file {scan!r}: choose one with …")
+        if self.doc is None:
+            self.doc = FreeCAD.newDocument("Repair")
+        units = self.w("units").currentText()
+        out = self.w("outputFolder").text().strip() or os.path.dirname(os.path.abspath(scan))
+        defaults = Defaults.from_preferences(self.w("preset").currentText(), self.w("robot").currentText(), out)
+        if self.w("planAll").isChecked():
+            spec = JobSpec(scan=Path(scan), units=None if units == "auto" else units,
+                           process=defaults.preset, robot=defaults.robot, out=Path(out))
+            with wait_cursor():
+                self.job = build_job(self.doc, spec, defaults=defaults)
+        else:
+            self.job = RepairJob.create(self.doc, label=f"Repair {Path(scan).stem}")
+            Scan.create(self.job, defaults, File=os.path.abspath(scan), Units=units)
+        with wait_cursor():
+            self.doc.recompute()
+        FreeCADGui.SendMsgToActiveView("ViewFit")
+
+
+class wait_cursor:
+    def __enter__(self):
+        QtGui.QApplication.setOverrideCursor(QtCore.Qt.WaitCursor)
+
+    def __exit__(self, *exc):
+        QtGui.QApplication.restoreOverrideCursor()
+
+
+# --- defects -----------------------------------------------------------------------------------------
+class DefectsPanel(TaskPanel):
+    """Threshold, minimum area, margin and map cell, with the defects found shown as they change."""
+
+    UI = "defects.ui"
+    ROLES = ("Deviation", "Defects")
+    BINDINGS = (Bind("threshold", "Defects", "Threshold"), Bind("minArea", "Defects", "MinArea"),
+                Bind("margin", "Defects", "Margin"), Bind("cellSize", "Deviation", "CellSize"))
+    MESSAGE = "summary"
+
+    def setup(self):
+        self.timer = QtCore.QTimer(self.form)
+        self.timer.setSingleShot(True)
+        self.timer.setInterval(300)
+        self.timer.timeout.connect(self.preview)
+        for b in self.BINDINGS:
+            self.w(b.widget).valueChanged.connect(self.changed)
+        table = self.w("defects")
+        table.horizontalHeader().setSectionResizeMode(QtGui.QHeaderView.ResizeToContents)
+        self.show_defects()
+
+    def changed(self, *args):
+        if self.w("livePreview").isChecked():
+            self.timer.start()
+
+    def preview(self):
+        """Recompute the deviation map (when its cell changed) and the defects, nothing else."""
+        changed = self.store()
+        with wait_cursor():
+            for role in self.ROLES:
+                if role in changed or (role == "Defects" and changed):
+                    self.objects[role].recompute()
+        self.show_defects()
+
+    def show_defects(self):
+        defects = self.objects["Defects"]
+        table = self.w("defects")
+        try:
+            found = defects.Proxy.result(defects).inspection.defects
+        except RemanuError as exc:
+            table.setRowCount(0)
+            self.message("summary", str(exc), error=True)
+            return
+        table.setRowCount(len(found))
+        for row, d in enumerate(found):
+            for col, text in enumerate((str(d.id), f"{d.volume_mm3:.1f}", f"{d.max_depth_mm:.3f}", f"{d.area_mm2:.1f}")):
+                item = QtGui.QTableWidgetItem(text)
+                item.setFlags(QtCore.Qt.ItemIsEnabled | QtCore.Qt.ItemIsSelectable)
+                table.setItem(row, col, item)
+        total = sum(d.volume_mm3 for d in found)
+        self.message("summary", f"{len(found)} defect(s), {total:.0f} mm³ missing in all")
+
+    def apply(self):
+        super().apply()
+        defects = self.objects["Defects"]
+        defects.Proxy.sync(defects)
+        self.doc.recompute()
+
+
+# --- layers and beads ------------------------------------------------------------------------------------
+class LayersPanel(TaskPanel):
+    """Preset, layer height, pattern, spacing...; Predict plans the beads and shows the predicted
+    flatness before OK."""
+
+    UI = "layers.ui"
+    ROLES = ("Layers", "Beads")
+    BINDINGS = (Bind("preset", "Layers", "Preset"), Bind("layerHeight", "Layers", "LayerHeight"),
+                Bind("overbuild", "Layers", "Overbuild"), Bind("heightRule", "Layers", "HeightRule"),
+                Bind("pattern", "Beads", "Pattern"), Bind("alternate", "Beads", "Alternate"),
+                Bind("centreSpacing", "Beads", "CentreSpacing"), Bind("overlapRatio", "Beads", "OverlapRatio"),
+                Bind("travelSpeed", "Beads", "TravelSpeed"))
+    MESSAGE = "prediction"
+
+    def prepare(self):
+        super().prepare()
+        fill_combo(self.w("preset"), presets())
+
+    def setup(self):
+        self.w("preset").currentTextChanged.connect(self.take_preset)
+        self.w("predict").clicked.connect(self.predict)
+        self.show_prediction()
+
+    def take_preset(self, name: str):
+        """The preset's values in every widget whose property defaults to one (not yet stored)."""
+        from ..engine.process import load_process
+
+        try:
+            defaults = Defaults(process=load_process(name), preset=name, robot="", output_folder="")
+        except RemanuError as exc:
+            self.message("prediction", str(exc), error=True)
+            return
+        for b in self.BINDINGS:
+            declared = self.objects[b.role].Proxy.prop(b.prop)
+            if b.prop != "Preset" and callable(declared.default):
+                set_widget(self.w(b.widget), declared.default(defaults))
+
+    def predict(self):
+        self.store()
+        with wait_cursor():
+            for role in self.ROLES:
+                self.objects[role].recompute()
+        self.show_prediction()
+
+    def show_prediction(self):
+        layers, beads = self.objects["Layers"], self.objects["Beads"]
+        failed = next((o for o in (layers, beads) if o.Status), None)
+        if failed is not None:
+            self.message("prediction", f"{failed.Label}: {failed.Status}", error=True)
+            return
+        self.message("prediction",
+                     f"{layers.LayerCount} layers, {beads.BeadCount} beads, {beads.PathLength.Value:.0f} mm of weld, "
+                     f"arc time {beads.ArcTime:.0f} s\npredicted flatness {beads.Flatness.Value:.3f} mm; lowest point "
+                     f"{beads.MinOverbuild.Value:.3f} mm above the nominal; underfill {beads.UnderfillArea.Value:.1f} mm²")
+
+
+# --- calibration tables --------------------------------------------------------------------------------
+class TablePanel(TaskPanel):
+    """A panel around a table of numbers typed, pasted or read from CSV, recalculated on every
+    edit; the last column shows each row's residual."""
+
+    TABLE = ""
+    COLUMNS = 0            # editable columns (the residual column follows)
+    TEXT_COLUMNS = 0       # leading columns that hold text (a marker id)
+
+    def setup(self):
+        table = self.w(self.TABLE)
+        table.horizontalHeader().setSectionResizeMode(QtGui.QHeaderView.Stretch)
+        table.itemChanged.connect(self.edited)
+        self.w("addRow").clicked.connect(lambda: self.add_rows([[""] * self.COLUMNS]))
+        self.w("removeRows").clicked.connect(self.remove_selected)
+        self.w("paste").clicked.connect(lambda: self.paste(QtGui.QApplication.clipboard().text()))
+        self._updating = False
+        self.recalculate()
+
+    def add_rows(self, rows) -> None:
+        table = self.w(self.TABLE)
+        self._updating = True
+        for values in rows:
+            row = table.rowCount()
+            table.insertRow(row)
+            for col in range(self.COLUMNS + 1):
+                item = QtGui.QTableWidgetItem(str(values[col]) if col < len(values) else "")
+                if col == self.COLUMNS:
+                    item.setFlags(QtCore.Qt.ItemIsEnabled)
+                table.setItem(row, col, item)
+        self._updating = False
+        self.recalculate()
+
+    def remove_selected(self) -> None:
+        table = self.w(self.TABLE)
+        for row in sorted({i.row() for i in table.selectedIndexes()}, reverse=True):
+            table.removeRow(row)
+        self.recalculate()
+
+    def paste(self, text: str) -> None:
+        """Rows from text: one per line; lines that are not numbers (headers) are skipped."""
+        rows = []
+        for line in text.splitlines():
+            fields = numbers(line)
+            if len(fields) < self.COLUMNS:
+                continue
+            try:
+                [float(f) for f in fields[self.TEXT_COLUMNS:self.COLUMNS]]
+            except ValueError:
+                continue
+            rows.append(fields[:self.COLUMNS])
+        self.add_rows(rows)
+
+    def rows(self) -> list[tuple[int, list]]:
+        """(row index, values) of the complete rows (text columns as text, then numbers)."""
+        table, complete = self.w(self.TABLE), []
+        for row in range(table.rowCount()):
+            cells = [(table.item(row, c).text().strip() if table.item(row, c) else "") for c in range(self.COLUMNS)]
+            try:
+                values = cells[:self.TEXT_COLUMNS] + [float(c) for c in cells[self.TEXT_COLUMNS:]]
+            except ValueError:
+                continue
+            if all(str(v) for v in values[:self.TEXT_COLUMNS]):
+                complete.append((row, values))
+        return complete
+
+    def edited(self, item) -> None:
+        if not self._updating and item.column() < self.COLUMNS:
+            self.recalculate()
+
+    def show_residuals(self, residuals: dict[int, float], marked: dict[int, QtGui.QColor]) -> None:
+        table = self.w(self.TABLE)
+        self._updating = True
+        for row in range(table.rowCount()):
+            item = table.item(row, self.COLUMNS)
+            item.setText(f"{residuals[row]:.4f}" if row in residuals else "")
+            for col in range(self.COLUMNS + 1):
+                cell = table.item(row, col)
+                if cell is not None:
+                    cell.setBackground(marked.get(row, QtGui.QColor(0, 0, 0, 0)))
+        self._updating = False
+
+    def recalculate(self) -> None:
+        raise NotImplementedError
+
+
+class TcpPanel(TablePanel):
+    """TCP from flange poses touching one tip; OK makes (or updates) the job's Tool."""
+
+    UI = "tcp.ui"
+    ROLES = ("Tool",)
+    TABLE, COLUMNS = "poses", 6
+
+    def load(self):
+        tool = self.objects["Tool"]
+        self._initial = json.loads(tool.Poses or "[]") if tool is not None else []
+        if tool is not None and tool.PlanePose:
+            self.w("planePose").setText(", ".join(str(v) for v in json.loads(tool.PlanePose)))
+
+    def setup(self):
+        super().setup()
+        self.add_rows(self._initial)
+        self.w("readCsv").clicked.connect(lambda: self.read_csv(choose_file(self.form, "Flange poses", "CSV (*.csv)")))
+        self.w("planePose").textChanged.connect(lambda *_: self.recalculate())
+
+    def read_csv(self, path: str) -> None:
+        from ..engine.calibration import read_poses_csv
+
+        if not path:
+            return
+        try:
+            self.add_rows([[f"{v:.6g}" for v in f.to_kuka()] for f in read_poses_csv(path)])
+        except RemanuError as exc:
+            self.message("result", str(exc), error=True)
+
+    def plane_pose(self):
+        text = self.w("planePose").text().strip()
+        if not text:
+            return None
+        values = [float(v) for v in numbers(text)]
+        if len(values) != 6:
+            raise RemanuError("the plane pose is six numbers x, y, z, a, b, c")
+        return values
+
+    def recalculate(self):
+        from ..engine.calibration import calibrate_tcp
+        from ..engine.frames import Frame
+
+        rows = self.rows()
+        if len(rows) < 3:
+            self.show_residuals({}, {})
+            self.message("result", f"{len(rows)} complete pose(s): at least 3 are needed")
+            return
+        try:
+            plane = self.plane_pose()
+            cal = calibrate_tcp([Frame.from_kuka(*v) for _, v in rows],
+                                plane_pose=Frame.from_kuka(*plane) if plane else None)
+        except (RemanuError, ValueError) as exc:
+            self.show_residuals({}, {})
+            self.message("result", str(exc), error=True)
+            return
+        residuals = {row: float(r) for (row, _), r in zip(rows, cal.residuals_mm)}
+        marked = {rows[cal.suspect_pose - 1][0]: HIGHLIGHT} if cal.suspect_pose else {}
+        self.show_residuals(residuals, marked)
+        x, y, z, a, b, c = cal.tool.to_kuka()
+        orientation = f"; A {a:.3f}  B {b:.3f}  C {c:.3f} deg" if cal.orientation_known else " (orientation not calibrated)"
+        lines = [f"TCP X {x:.3f}  Y {y:.3f}  Z {z:.3f} mm{orientation}",
+                 f"RMS {cal.rms_mm:.4f} mm, max {cal.max_residual_mm:.4f} mm over {int(cal.used.sum())} poses",
+                 cal.conditioning_words()]
+        if cal.suspect_pose:
+            lines.append(f"pose {cal.suspect_pose} looks bad: left out")
+        self.message("result", "\n".join(lines + list(cal.notes)))
+
+    def apply(self):
+        rows = self.rows()
+        if len(rows) < 3:
+            raise RemanuError("TCP calibration needs at least 3 complete poses")
+        plane = self.plane_pose()
+        values = {"Poses": json.dumps([v for _, v in rows]), "PlanePose": json.dumps(plane) if plane else ""}
+        tool = self.objects["Tool"]
+        if tool is None:
+            tool = Tool.create(self.job, **values)
+            self.created.append(tool)
+            self.objects["Tool"] = tool
+        else:
+            for key, value in values.items():
+                setattr(tool, key, value)
+        self.doc.recompute()
+        if tool.Status:
+            raise RemanuError(tool.Status)
+
+
+class FramePanel(TablePanel):
+    """Scanner-to-robot frame from markers; outliers highlighted, the expected error at each
+    defect shown; OK makes (or updates) the job's Base."""
+
+    UI = "frame.ui"
+    ROLES = ("CellFrame", "Defects")
+    TABLE, COLUMNS, TEXT_COLUMNS = "markers", 7, 1
+
+    def load(self):
+        base = self.objects["CellFrame"]
+        markers = json.loads(base.Markers or "{}") if base is not None else {}
+        scanner, robot = markers.get("scanner", {}), markers.get("robot", {})
+        self._initial = [[i, *scanner[i], *robot[i]] for i in scanner if i in robot]
+        if base is not None:
+            self.w("fle").setValue(base.Fle.Value)
+
+    def setup(self):
+        super().setup()
+        self.add_rows(self._initial)
+        self.w("readScanner").clicked.connect(
+            lambda: self.read_csv(choose_file(self.form, "Scanner markers", "CSV (*.csv)"), robot=False))
+        self.w("readRobot").clicked.connect(
+            lambda: self.read_csv(choose_file(self.form, "Robot markers", "CSV (*.csv)"), robot=True))
+        self.w("fle").valueChanged.connect(lambda *_: self.recalculate())
+
+    def read_csv(self, path: str, robot: bool) -> None:
+        """Markers (id,x,y,z) into the scanner or the robot columns, matched by id."""
+        from ..engine.calibration import read_markers_csv
+
+        if not path:
+            return
+        try:
+            markers = read_markers_csv(path)
+        except RemanuError as exc:
+            self.message("result", str(exc), error=True)
+            return
+        table = self.w(self.TABLE)
+        rows = {table.item(r, 0).text(): r for r in range(table.rowCount()) if table.item(r, 0)}
+        offset = 4 if robot else 1
+        new = []
+        self._updating = True
+        for marker_id, xyz in markers.items():
+            if marker_id in rows:
+                for k, v in enumerate(xyz):
+                    table.item(rows[marker_id], offset + k).setText(f"{v:.6g}")
+            else:
+                row = [marker_id] + [""] * 6
+                row[offset:offset + 3] = [f"{v:.6g}" for v in xyz]
+                new.append(row)
+        self._updating = False
+        self.add_rows(new)
+
+    def markers(self) -> dict:
+        rows = self.rows()
+        return {"scanner": {v[0]: v[1:4] for _, v in rows}, "robot": {v[0]: v[4:7] for _, v in rows}}
+
+    def defect_centroids(self):
+        defects = self.objects["Defects"]
+        if defects is None:
+            return []
+        try:
+            return [d.centroid for d in defects.Proxy.result(defects).inspection.defects]
+        except RemanuError:
+            return []
+
+    def recalculate(self):
+        from ..engine.calibration import calibrate_frame
+
+        rows, markers = self.rows(), self.markers()
+        if len(rows) < 3:
+            self.show_residuals({}, {})
+            self.message("result", f"{len(rows)} complete marker(s): at least 3 are needed")
+            return
+        centroids = self.defect_centroids()
+        try:
+            cal = calibrate_frame(markers["scanner"], markers["robot"], target=centroids[0] if centroids else None,
+                                  fle_mm=self.w("fle").value() or None)
+        except RemanuError as exc:
+            self.show_residuals({}, {})
+            self.message("result", str(exc), error=True)
+            return
+        residuals = {row: float(r) for (row, _), r in zip(rows, cal.residuals_mm)}
+        marked = {row: OUTLIER for (row, _), keep in zip(rows, cal.inliers) if not keep}
+        self.show_residuals(residuals, marked)
+        x, y, z, a, b, c = cal.frame.to_kuka()
+        lines = [f"BASE X {x:.3f}  Y {y:.3f}  Z {z:.3f} mm; A {a:.3f}  B {b:.3f}  C {c:.3f} deg",
+                 f"RMS {cal.rms_mm:.4f} mm over {int(cal.inliers.sum())} markers"
+                 + (f"; left out as wrong: {', '.join(cal.outliers)}" if cal.outliers else "")]
+        for k, tre in enumerate(cal.tre_at(centroids) if centroids else []):
+            lines.append(f"expected error at defect {k + 1}: {float(tre):.4f} mm RMS")
+        self.message("result", "\n".join(lines + list(cal.notes)))
+
+    def apply(self):
+        if len(self.rows()) < 3:
+            raise RemanuError("frame calibration needs at least 3 markers measured in both")
+        values = {"Markers": json.dumps(self.markers()), "Fle": self.w("fle").value()}
+        base = self.objects["CellFrame"]
+        if base is None:
+            base = CellFrame.create(self.job, **values)
+            self.created.append(base)
+            self.objects["CellFrame"] = base
+        else:
+            for key, value in values.items():
+                base.Proxy.set(base, key, value)
+        self.doc.recompute()
+        if base.Status:
+            raise RemanuError(base.Status)
+
+
+# --- post --------------------------------------------------------------------------------------------------
+class PostPanel(TaskPanel):
+    """Program name, tool and base numbers, weld I/O; the KRL text as it will be written."""
+
+    UI = "post.ui"
+    ROLES = ("Program", "Simulation")
+    BINDINGS = (Bind("programName", "Program", "ProgramName"), Bind("toolNumber", "Program", "ToolNumber"),
+                Bind("baseNumber", "Program", "BaseNumber"), Bind("arcMode", "Program", "ArcMode"),
+                Bind("arcOnOutput", "Program", "ArcOnOutput"), Bind("arcOkInput", "Program", "ArcOkInput"),
+                Bind("outputFolder", "Program", "OutputFolder"))
+    MESSAGE = "status"
+
+    def setup(self):
+        self.timer = QtCore.QTimer(self.form)
+        self.timer.setSingleShot(True)
+        self.timer.setInterval(300)
+        self.timer.timeout.connect(self.preview)
+        for b in self.BINDINGS:
+            widget = self.w(b.widget)
+            signal = widget.textChanged if isinstance(widget, QtGui.QLineEdit) else (
+                widget.currentTextChanged if isinstance(widget, QtGui.QComboBox) else widget.valueChanged)
+            signal.connect(lambda *_: self.timer.start())
+        self.w("browseOutput").clicked.connect(
+            lambda: self.w("outputFolder").setText(choose_folder(self.form, "Output folder")
+                                                   or self.w("outputFolder").text()))
+        self.show_program()
+
+    def preview(self):
+        self.store()
+        self.objects["Program"].recompute()
+        self.show_program()
+
+    def show_program(self):
+        program, sim = self.objects["Program"], self.objects["Simulation"]
+        self.w("source").setPlainText(program.Source)
+        if program.Status:
+            self.message("status", program.Status, error=True)
+        elif not program.Safe:
+            self.message("status", "not safe to run, no program: " + "; ".join(sim.Problems), error=True)
+        else:
+            self.message("status", f"{', '.join(program.Files)}: {sim.Passes} passes, cycle time "
+                                   f"{sim.CycleTime:.0f} s, joint margin {sim.MinJointMargin.Value:.1f} deg")
+
+    def apply(self):
+        super().apply()
+        program = self.objects["Program"]
+        if program.Status:
+            raise RemanuError(program.Status)
+        if self.w("writeFiles").isChecked():
+            written = program.Proxy.write(program)
+            if written:
+                FreeCAD.Console.PrintMessage(f"Remanu: wrote {', '.join(written)}\n")
+            else:
+                FreeCAD.Console.PrintWarning("Remanu: the plan is not safe to run: no program written\n")
+
+
+#: The panel a double-click on an object opens, by the object's class name.
+EDITORS = {"Defects": DefectsPanel, "Layers": LayersPanel, "Beads": LayersPanel, "Tool": TcpPanel,
+           "CellFrame": FramePanel, "Program": PostPanel}
+
+
+def editor_for(obj):
+    return EDITORS.get(type(getattr(obj, "Proxy", None)).__name__)
+
+
+def edit(obj) -> bool:
+    panel_class = editor_for(obj)
+    if panel_class is None:
+        return False
+    return show(panel_class, find_job(obj), obj) is not None

@@ -1,0 +1,210 @@
+"""View providers of the Remanu objects: icons, tree nesting, looks, double-click to edit.
+
+One class serves every object: the icon comes from the object's proxy (``ICON``), the task panel
+opened by a double-click from :data:`panels.EDITORS`, the looks from :data:`LOOKS`. The bead
+path has its own drawing (:class:`TorchPathView`): Path's view provider reads A, B, C as the
+angles of a rotary table and would turn the points, whereas here they are the torch's
+orientation. Persisted state: none (JSON-safe ``None``).
+"""
+from __future__ import annotations
+
+import FreeCAD
+import FreeCADGui
+
+from .. import RESOURCES
+
+#: Default looks per proxy class name: view properties set when the view provider is attached.
+LOOKS = {
+    "Scan": {"PointSize": 1.0, "ShapeColor": (0.55, 0.57, 0.6)},
+    "Nominal": {"ShapeColor": (0.75, 0.8, 0.85), "Transparency": 75, "DisplayMode": "Flat Lines"},
+    "Deviation": {"PointSize": 2.0},
+    "Defects": {"LineColor": (0.1, 0.1, 0.1), "LineWidth": 2.0},
+    "Defect": {"ShapeColor": (0.95, 0.55, 0.1), "Transparency": 60, "DisplayMode": "Shaded"},
+    "Layers": {"LineWidth": 1.0},
+}
+
+#: Torch drawn at the start of each weld pass (mm along the torch axis, from the TCP back).
+TORCH_LENGTH_MM = 15.0
+
+
+def icon(name: str) -> str:
+    return str(RESOURCES / "icons" / name)
+
+
+def attach(obj) -> None:
+    """Give ``obj`` a Remanu view provider unless it has one (a document written headless)."""
+    vobj = getattr(obj, "ViewObject", None)
+    if vobj is None or isinstance(vobj.Proxy, ViewProvider):
+        return
+    VIEWS.get(type(obj.Proxy).__name__, ViewProvider)(vobj)
+    for prop, value in LOOKS.get(type(obj.Proxy).__name__, {}).items():
+        if prop in vobj.PropertiesList:
+            try:
+                setattr(vobj, prop, value)
+            except (ValueError, TypeError):   # a display mode this FreeCAD lacks
+                pass
+
+
+class ViewProvider:
+    def __init__(self, vobj):
+        vobj.Proxy = self
+        self.ViewObject = vobj
+
+    def attach(self, vobj):
+        self.ViewObject = vobj
+
+    def getIcon(self):
+        return icon(getattr(self.ViewObject.Object.Proxy, "ICON", "remanu.svg"))
+
+    def claimChildren(self):
+        from .objects import Defects, is_job
+
+        obj = self.ViewObject.Object
+        if is_job(obj):
+            # Objects shown under another member (the defect solids under Defects) are not repeated.
+            nested = {c.Name for o in obj.Group if o.ViewObject and o.ViewObject.Proxy is not self
+                      and hasattr(o.ViewObject.Proxy, "claimChildren") for c in o.ViewObject.Proxy.claimChildren()}
+            return [o for o in obj.Group if o.Name not in nested]
+        if isinstance(obj.Proxy, Defects):
+            return obj.Proxy.solids(obj)
+        return []
+
+    def updateData(self, obj, prop):
+        if prop == "Path" and obj.Path.Commands and "StartPosition" in self.ViewObject.PropertiesList:
+            # Path draws from StartPosition (the origin) to the first point: start at the first point
+            self.ViewObject.StartPosition = obj.Path.Commands[0].Placement.Base
+        elif prop == "Colors" and len(obj.Colors) == obj.Points.CountPoints and obj.Colors:
+            # the scan coloured by its deviation replaces the plain scan in the view
+            self.ViewObject.DisplayMode = "Color"
+            scan = getattr(getattr(obj, "Nominal", None), "Scan", None)
+            if scan is not None and scan.ViewObject is not None:
+                scan.ViewObject.Visibility = False
+        elif prop == "Count" and hasattr(obj.Proxy, "sync"):
+            schedule_sync(obj)
+
+    def onChanged(self, vobj, prop):
+        pass
+
+    def setEdit(self, vobj, mode=0):
+        if mode != 0:
+            return None
+        from . import panels
+
+        return panels.edit(vobj.Object)
+
+    def unsetEdit(self, vobj, mode=0):
+        if mode != 0:
+            return None
+        FreeCADGui.Control.closeDialog()
+        return True
+
+    def doubleClicked(self, vobj):
+        from . import panels
+
+        if panels.editor_for(vobj.Object) is None:
+            return False
+        FreeCADGui.ActiveDocument.setEdit(vobj.Object.Name, 0)
+        return True
+
+    def __getstate__(self):
+        return None
+
+    def __setstate__(self, state):
+        return None
+
+    def dumps(self):
+        return None
+
+    def loads(self, state):
+        return None
+
+
+class TorchPathView(ViewProvider):
+    """The weld path as the torch moves: welds thick, air moves thin, and the torch (its axis
+    from A, B, C) at the start of every weld."""
+
+    MODE = "Torch"
+    STYLE = {"weld": ((0.1, 0.6, 0.15), 3.0), "air": ((0.85, 0.3, 0.25), 1.0), "torch": ((0.15, 0.15, 0.2), 4.0)}
+
+    def attach(self, vobj):
+        from pivy import coin
+
+        self.ViewObject = vobj
+        self.root = coin.SoSeparator()
+        self.parts = {}
+        for key, (color, width) in self.STYLE.items():
+            sep, style, base, coords, lines = (coin.SoSeparator(), coin.SoDrawStyle(), coin.SoBaseColor(),
+                                               coin.SoCoordinate3(), coin.SoLineSet())
+            style.lineWidth = width
+            base.rgb = color
+            for node in (style, base, coords, lines):
+                sep.addChild(node)
+            self.root.addChild(sep)
+            self.parts[key] = (coords, lines)
+        vobj.addDisplayMode(self.root, self.MODE)
+        if vobj.Object.Path.Commands:
+            self.updateData(vobj.Object, "Path")
+
+    def getDisplayModes(self, vobj):
+        return [self.MODE]
+
+    def getDefaultDisplayMode(self):
+        return self.MODE
+
+    def setDisplayMode(self, mode):
+        return mode
+
+    def updateData(self, obj, prop):
+        if prop != "Path" or not hasattr(self, "parts"):
+            return
+        segments = {key: [] for key in self.STYLE}
+        last, last_name = None, None
+        for cmd in obj.Path.Commands:
+            if cmd.Name not in ("G0", "G1"):
+                continue
+            placement = cmd.Placement
+            here = placement.Base
+            if last is not None:
+                segments["weld" if cmd.Name == "G1" else "air"].append((last, here))
+            if cmd.Name == "G1" and last_name == "G0":   # the weld starts at the last air move's end
+                axis = placement.Rotation.multVec(FreeCAD.Vector(0, 0, 1))
+                segments["torch"].append((last, last - axis * TORCH_LENGTH_MM))
+            last, last_name = here, cmd.Name
+        for key, (coords, lines) in self.parts.items():
+            points = [tuple(p) for pair in segments[key] for p in pair]
+            coords.point.setValues(0, len(points), points)
+            coords.point.setNum(len(points))
+            lines.numVertices.setValues(0, len(segments[key]), [2] * len(segments[key]))
+            lines.numVertices.setNum(len(segments[key]))
+
+
+VIEWS = {"Beads": TorchPathView}
+
+_pending_sync: set[str] = set()
+
+
+def schedule_sync(obj) -> None:
+    """Make or remove Defect solids after the recompute that changed the defect count (objects
+    cannot be added while FreeCAD recomputes)."""
+    from PySide import QtCore
+
+    key = f"{obj.Document.Name}/{obj.Name}"
+    if key in _pending_sync:
+        return
+    _pending_sync.add(key)
+
+    def run():
+        _pending_sync.discard(key)
+        doc = FreeCAD.listDocuments().get(obj.Document.Name) if obj.Document else None
+        if doc is None or doc.getObject(obj.Name) is None or "Invalid" in obj.State:
+            return
+        try:
+            before = {o.Name for o in obj.Proxy.solids(obj)}
+            after = {o.Name for o in obj.Proxy.sync(obj)}
+        except Exception as exc:   # a failed upstream object: its error is on it already
+            FreeCAD.Console.PrintLog(f"Remanu: defect solids not updated: {exc}\n")
+            return
+        if before != after:
+            doc.recompute()
+
+    QtCore.QTimer.singleShot(0, run)

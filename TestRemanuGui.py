@@ -1,0 +1,249 @@
+"""Remanu GUI test: the real FreeCAD under Xvfb (tests/test_gui.py runs it; registered in InitGui.py).
+
+    xvfb-run -a freecad -u <user.cfg> -t TestRemanuGui
+
+Activates the workbench and runs the demo job (the paper's plate, fewer scan points) through the
+commands and task panels, driven from here as a user would fill them: import the scan, fit the
+nominal, map the deviation, detect defects with a live preview, layers and beads with the
+predicted flatness, TCP calibration from pasted poses, frame calibration from marker files (one
+wrong marker), simulation and the KRL post. Saves, reopens, and writes screenshots to
+docs/images/ (or $REMANU_SCREENSHOTS).
+"""
+import os
+import shutil
+import tempfile
+import unittest
+
+import FreeCAD
+import FreeCADGui as Gui
+
+SCAN_POINTS = 300_000
+
+
+def settle(rounds=5):
+    from PySide import QtGui
+
+    for _ in range(rounds):
+        QtGui.QApplication.processEvents()
+        Gui.updateGui()
+
+
+def screenshot_folder():
+    import RemanuWorkbench
+
+    folder = os.environ.get("REMANU_SCREENSHOTS") or str(RemanuWorkbench.RESOURCES.parent / "docs" / "images")
+    os.makedirs(folder, exist_ok=True)
+    return folder
+
+
+def tcp_poses(tool, tip, noise_mm, rng):
+    """Flange poses (KUKA x, y, z, a, b, c) whose TCP ``tool`` touches ``tip`` (robot base), torch
+    tilted 25-35 deg in different directions, and the plane pose (torch perpendicular to base XY)."""
+    import numpy as np
+    from scipy.spatial.transform import Rotation
+
+    from RemanuWorkbench.engine.frames import Frame
+
+    down = np.diag([1.0, -1.0, -1.0])            # tool Z pointing down
+    rows = []
+    for k, (tilt_x, tilt_y, spin) in enumerate([(30, 0, 0), (-25, 10, 40), (0, 30, 90), (15, -30, 150),
+                                                 (-30, -20, 220), (20, 25, 300)]):
+        tool_in_base = Rotation.from_euler("zxy", [spin, tilt_x, tilt_y], degrees=True).as_matrix() @ down
+        flange = tool_in_base @ tool.rotation.T
+        position = tip - flange @ tool.translation + rng.normal(0, noise_mm, 3)
+        rows.append(Frame.from_rt(flange, position).to_kuka())
+    plane = Frame.from_rt(down @ tool.rotation.T, tip + np.array([0, 0, 40.0]) - down @ tool.rotation.T @ tool.translation)
+    return rows, plane.to_kuka()
+
+
+class RemanuGuiCase(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        import numpy as np
+
+        from RemanuWorkbench.engine import cloud, sample
+
+        cls.tmp = tempfile.mkdtemp(prefix="remanu-gui-")
+        cls.case = sample.make_sample(n_points=SCAN_POINTS)
+        cls.scan = os.path.join(cls.tmp, "sample_scan.ply")
+        cloud.write_ply(cls.scan, cls.case.points)
+        rng = np.random.default_rng(7)
+        # Markers on the plate's top face, measured by the scanner and touched by the robot; M6 is
+        # touched 2.5 mm off (the panel must single it out).
+        plate = np.array([[-140, -90, 0], [140, -90, 0], [140, 90, 0], [-140, 90, 0], [0, 95, 0], [10, -95, 0]], float)
+        scanner = cls.case.plate_in_scanner.apply(plate) + rng.normal(0, 0.02, plate.shape)
+        robot = cls.case.plate_in_base.apply(plate) + rng.normal(0, 0.02, plate.shape)
+        robot[5] += [2.5, 0.0, 0.0]
+        for name, points in (("scanner", scanner), ("robot", robot)):
+            with open(os.path.join(cls.tmp, f"{name}_markers.csv"), "w") as fh:
+                fh.write("id,x,y,z\n" + "".join(f"M{i + 1},{x:.4f},{y:.4f},{z:.4f}\n" for i, (x, y, z) in enumerate(points)))
+        from RemanuWorkbench.engine.robot.model import load_robot
+
+        cls.tool = load_robot("kr5_arc").default_tool
+        cls.poses, cls.plane_pose = tcp_poses(cls.tool, np.array([850.0, 150.0, 320.0]), 0.02, rng)
+        cls.images = screenshot_folder()
+        Gui.activateWorkbench("RemanuWorkbench")
+        settle()
+
+    @classmethod
+    def tearDownClass(cls):
+        for doc in list(FreeCAD.listDocuments().values()):
+            FreeCAD.closeDocument(doc.Name)
+        shutil.rmtree(cls.tmp, ignore_errors=True)
+
+    def show_only(self, visible, tilt_deg=35.0, zoom=1.0):
+        """Only ``visible`` shown, looking at the plate from above, tilted by ``tilt_deg``."""
+        import numpy as np
+        from scipy.spatial.transform import Rotation
+
+        doc = FreeCAD.ActiveDocument
+        for obj in doc.Objects:
+            if obj.ViewObject is not None:
+                obj.ViewObject.Visibility = obj.Name in visible
+        nominal = doc.getObject("Nominal")
+        frame = nominal.Proxy.result(nominal).nominal.part_frame
+        r = frame.rotation @ Rotation.from_euler("x", tilt_deg, degrees=True).as_matrix()
+        matrix = FreeCAD.Matrix(*np.r_[r[0], 0, r[1], 0, r[2], 0, 0, 0, 0, 1])
+        view3d = Gui.ActiveDocument.ActiveView
+        view3d.setCameraOrientation(FreeCAD.Rotation(matrix))
+        settle()
+        view3d.fitAll()
+        camera = view3d.getCameraNode()
+        if hasattr(camera, "height"):
+            camera.height.setValue(camera.height.getValue() / zoom)
+        settle()
+        return view3d
+
+    def save_view(self, name, visible, tilt_deg=35.0, zoom=1.0):
+        view3d = self.show_only(visible, tilt_deg, zoom)
+        path = os.path.join(self.images, name)
+        view3d.saveImage(path, 1200, 800, "White")
+        self.assertGreater(os.path.getsize(path), 10000)
+        return path
+
+    def test_demo_job_through_commands_and_panels(self):
+        from PySide import QtCore, QtGui
+
+        from RemanuWorkbench.gui import panels
+
+        self.assertEqual(Gui.activeWorkbench().name(), "RemanuWorkbench")
+        doc = FreeCAD.newDocument("Demo")
+        settle()
+
+        # New job: the scan only; the stages follow with the toolbar.
+        Gui.runCommand("Remanu_Job")
+        panel = panels.active()
+        self.assertIsInstance(panel, panels.JobPanel)
+        panel.w("scanFile").setText(self.scan)
+        panel.w("planAll").setChecked(False)
+        panel.w("outputFolder").setText(self.tmp)
+        self.assertTrue(panel.accept())
+        job = next(o for o in doc.Objects if o.Name.startswith("RepairJob"))
+        self.assertEqual(doc.getObject("Scan").PointsRead, len(self.case.points))
+
+        for command in ("Remanu_Nominal", "Remanu_Deviation"):
+            Gui.runCommand(command)
+            settle()
+        deviation = doc.getObject("Deviation")
+        self.assertEqual(deviation.ViewObject.DisplayMode, "Color")
+        self.save_view("deviation.png", {"Deviation"}, zoom=1.6)
+
+        # Defects: the live preview follows the threshold.
+        Gui.runCommand("Remanu_Defects")
+        panel = panels.active()
+        self.assertIsInstance(panel, panels.DefectsPanel)
+        self.assertEqual(panel.w("defects").rowCount(), 2)
+        panel.w("threshold").setValue(6.0)          # deeper than both grooves: none left
+        panel.preview()
+        self.assertEqual(panel.w("defects").rowCount(), 0)
+        panel.w("threshold").setValue(0.2)
+        panel.preview()
+        self.assertEqual(panel.w("defects").rowCount(), 2)
+        self.assertTrue(panel.accept())
+        self.assertEqual(sorted(o.Name for o in doc.Objects if o.Name.startswith("Defect") and o.Name != "Defects"),
+                         ["Defect1", "Defect2"])
+
+        # Layers and beads: predicted flatness before OK.
+        Gui.runCommand("Remanu_Layers")
+        panel = panels.active()
+        self.assertIsInstance(panel, panels.LayersPanel)
+        panel.w("layerHeight").setValue(1.0)
+        panel.predict()
+        self.assertIn("predicted flatness", panel.w("prediction").text())
+        panel.w("layerHeight").setValue(0.9)
+        self.assertTrue(panel.accept())
+        self.assertGreater(doc.getObject("Beads").BeadCount, 10)
+
+        # TCP: poses pasted, residuals shown as they come, the TCP found, a Tool made.
+        Gui.runCommand("Remanu_CalibrateTcp")
+        panel = panels.active()
+        self.assertIsInstance(panel, panels.TcpPanel)
+        panel.paste("x\ty\tz\ta\tb\tc\n" + "\n".join("\t".join(f"{v:.4f}" for v in row) for row in self.poses))
+        panel.w("planePose").setText(", ".join(f"{v:.4f}" for v in self.plane_pose))
+        residuals = [panel.w("poses").item(r, 6).text() for r in range(panel.w("poses").rowCount())]
+        self.assertTrue(all(residuals), residuals)
+        self.assertIn("TCP X 350.0", panel.w("result").text())
+        window = Gui.getMainWindow()
+        combo = window.findChild(QtGui.QDockWidget, "Combo View")
+        window.resizeDocks([combo], [640], QtCore.Qt.Horizontal)
+        panel.w("poses").resizeColumnsToContents()
+        settle()
+        combo.grab().save(os.path.join(self.images, "tcp_panel.png"))
+        self.assertTrue(panel.accept())
+        tool = doc.getObject("Tool")
+        self.assertAlmostEqual(tool.X.Value, 350.0, delta=0.1)
+        self.assertAlmostEqual(tool.B.Value, 90.0, delta=0.05)
+
+        # Frame: markers from the scanner's and the robot's files; the wrong one is singled out.
+        Gui.runCommand("Remanu_CalibrateFrame")
+        panel = panels.active()
+        self.assertIsInstance(panel, panels.FramePanel)
+        panel.read_csv(os.path.join(self.tmp, "scanner_markers.csv"), robot=False)
+        panel.read_csv(os.path.join(self.tmp, "robot_markers.csv"), robot=True)
+        self.assertIn("left out as wrong: M6", panel.w("result").text())
+        self.assertIn("expected error at defect 1", panel.w("result").text())
+        self.assertEqual(panel.w("markers").item(5, 0).background().color().name(), panels.OUTLIER.name())
+        self.assertTrue(panel.accept())
+        base = doc.getObject("Base")
+        self.assertEqual(list(base.Outliers), ["M6"])
+        self.assertTrue(self.case.scanner_to_base.is_close(base.Proxy.result(base)[0], tol_mm=0.2, tol_deg=0.05))
+
+        # Simulation (linked to the Tool and the Base made above) and the post.
+        Gui.runCommand("Remanu_Simulate")
+        simulation = doc.getObject("Simulation")
+        self.assertEqual((simulation.Tool, simulation.Base), (tool, base))
+        self.assertTrue(simulation.Safe, list(simulation.Problems))
+        Gui.runCommand("Remanu_Post")
+        panel = panels.active()
+        self.assertIsInstance(panel, panels.PostPanel)
+        panel.w("programName").setText("PLATE")
+        panel.w("outputFolder").setText(self.tmp)
+        panel.preview()
+        self.assertTrue(panel.w("source").toPlainText().startswith("&ACCESS"))
+        self.assertTrue(panel.accept())
+        for name in ("PLATE.src", "PLATE.dat"):
+            self.assertTrue(os.path.isfile(os.path.join(self.tmp, name)), name)
+        self.assertIsNone(panels.active())
+        self.assertEqual([o.Name for o in doc.Objects if "Invalid" in o.State], [])
+
+        self.save_view("beads.png", {"Beads", "Defect1", "Defect2"}, tilt_deg=25.0, zoom=1.2)
+
+        # Save, reopen: same objects, same looks, numbers kept.
+        path = os.path.join(self.tmp, "demo.FCStd")
+        doc.saveAs(path)
+        beads_count, cycle_time = doc.getObject("Beads").BeadCount, simulation.CycleTime
+        FreeCAD.closeDocument(doc.Name)
+        settle()
+        doc = FreeCAD.openDocument(path)
+        settle()
+        self.assertEqual(doc.getObject("Beads").BeadCount, beads_count)
+        self.assertEqual(doc.getObject("Simulation").CycleTime, cycle_time)
+        self.assertEqual(type(doc.getObject("Beads").ViewObject.Proxy).__name__, "TorchPathView")
+        self.assertEqual(doc.getObject("Beads").ViewObject.DisplayMode, "Torch")
+        self.assertEqual(doc.getObject("Deviation").ViewObject.DisplayMode, "Color")
+        job = next(o for o in doc.Objects if o.Name.startswith("RepairJob"))
+        children = job.ViewObject.Proxy.claimChildren()
+        self.assertNotIn(doc.getObject("Defect1"), children)
+        self.assertIn(doc.getObject("Defect1"), doc.getObject("Defects").ViewObject.Proxy.claimChildren())
+        self.save_view("reopened.png", {"Layers", "Deviation", "Defects"}, tilt_deg=0.0, zoom=1.5)
+        QtGui.QApplication.processEvents()

@@ -1,0 +1,142 @@
+"""Bead planning inside layers (closed-loop over the deposition model), robot weld passes and
+the tuning of spacing and layer count, on small synthetic defects with exact geometry."""
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from shapely.geometry import box
+
+from RemanuWorkbench.engine import beads, layers, toolpath
+from RemanuWorkbench.engine.errors import RemanuError
+from RemanuWorkbench.engine.frames import Frame
+from RemanuWorkbench.engine.process import load_process
+from test_layers import depth_map, slot
+
+
+@pytest.fixture(scope="module")
+def process():
+    return load_process("paw-a3")
+
+
+def plan(depth, process, size_mm=(100.0, 60.0), **options):
+    dmap, found = depth_map(depth, size_mm=size_mm)
+    defect = found[0]
+    sliced = layers.slice_defect(dmap, defect, process.layer_height_mm, process.overbuild_mm)
+    planned = toolpath.plan_beads(sliced, process, **options)
+    return dmap, defect, sliced, planned
+
+
+def per_layer(sliced, planned):
+    return [[b for b in planned if b.layer == layer.index] for layer in sliced]
+
+
+def test_slot_layers_get_their_cross_section_in_passes_along_the_slot(process):
+    dmap, defect, sliced, planned = plan(slot(40, 20, 1.8), process)
+    area = beads.process_bead(process).area_mm2
+    first = per_layer(sliced, planned)[0]
+    # the bottom layer misses 20 mm x its height: that many bead areas, rounded
+    assert len(first) == round(20 * sliced[0].height_mm / area)
+    for bead in planned:
+        assert abs(bead.direction[1]) < 1e-9                      # along u, the long axis
+        assert bead.start[2] == pytest.approx(next(l.base_mm for l in sliced if l.index == bead.layer))
+    for bead in first:                                            # from end wall to end wall
+        assert sorted([bead.start[0], bead.end[0]]) == pytest.approx([-20.0, 20.0], abs=0.6)
+    centres = sorted(b.start[1] for b in first)
+    assert np.diff(centres) == pytest.approx(np.full(len(centres) - 1, 20 / len(first)), abs=0.3)
+    prediction = beads.predict_deposition(dmap, defect, planned, process)
+    assert prediction.underfill_area_mm2 == 0.0
+    # the prediction lays the planned metal: the beads' length times the bead area
+    laid = sum(b.length_mm for b in planned) * area
+    assert prediction.deposited_mm3 == pytest.approx(laid, rel=0.01)
+
+
+def test_narrow_defect_still_gets_a_bead(process):
+    dmap, defect, sliced, planned = plan(slot(30, 2, 0.4), process)
+    assert len(sliced) == 1 and len(planned) >= 1
+    assert all(abs(b.start[1]) < 1.0 and abs(b.end[1]) < 1.0 for b in planned)    # on the slot
+    assert beads.predict_deposition(dmap, defect, planned, process).underfill_area_mm2 == 0.0
+
+
+def test_short_pit_gets_a_bead_of_the_minimum_length(process):
+    dmap, defect, sliced, planned = plan(slot(4, 4, 0.6), process, size_mm=(40.0, 40.0))
+    assert planned and all(b.length_mm >= process.min_bead_length_mm - 1e-9 for b in planned)
+
+
+def test_islands_are_welded_apart(process):
+    pits = lambda u, v: np.maximum(np.maximum(slot(14, 10, 3.0, (-18, 0))(u, v), slot(14, 10, 3.0, (18, 0))(u, v)),
+                                   slot(50, 4, 0.6)(u, v))
+    dmap, defect, sliced, planned = plan(pits, process)
+    for layer, layer_beads in zip(sliced, per_layer(sliced, planned)):
+        if len(layer.islands) == 2:
+            for bead in layer_beads:       # no deep-layer bead bridges the 22 mm between the pits
+                u = sorted([bead.start[0], bead.end[0]])
+                assert u[1] < -10.0 or u[0] > 10.0
+            assert {np.sign(b.start[0]) for b in layer_beads} == {-1.0, 1.0}
+    assert beads.predict_deposition(dmap, defect, planned, process).underfill_area_mm2 == 0.0
+
+
+@pytest.mark.parametrize("pattern", toolpath.PATTERNS)
+def test_pass_patterns(process, pattern):
+    _, _, sliced, planned = plan(slot(40, 20, 0.9), process, pattern=pattern)
+    directions = [np.sign(b.direction[0]) for b in per_layer(sliced, planned)[0]]
+    if pattern == "zigzag":
+        assert all(a == -b for a, b in zip(directions, directions[1:]))
+    else:
+        assert len(set(directions)) == 1
+
+
+def test_raster_angle_and_layer_alternation(process):
+    _, _, sliced, planned = plan(slot(40, 20, 1.8), process, angle_deg=90.0, alternate="none")
+    assert all(abs(b.direction[0]) < 1e-9 for b in planned)                   # across the slot
+    _, _, sliced, planned = plan(slot(40, 20, 1.8), process, alternate="cross")
+    along = [all(abs(b.direction[1]) < 1e-9 for b in layer_beads) for layer_beads in per_layer(sliced, planned)]
+    assert along == [k % 2 == 0 for k in range(len(sliced))]
+    with pytest.raises(RemanuError, match="pattern"):
+        toolpath.plan_beads(sliced, process, pattern="spiral")
+
+
+def test_groove_running_off_the_plate_edge(process):
+    # the plate ends at u = 30; a slot runs from u = 0 past it
+    edge = lambda u, v: np.where(u > 30.0, np.nan, slot(60, 12, 1.5, (30, 0))(u, v))
+    dmap, defect, sliced, planned = plan(edge, process)
+    assert max(max(b.start[0], b.end[0]) for b in planned) <= 30.0 + 0.6
+    prediction = beads.predict_deposition(dmap, defect, planned, process)
+    assert prediction.underfill_area_mm2 == 0.0
+    assert np.isnan(prediction.predicted[:, prediction.u > 30.0]).all()     # no metal off the plate
+
+
+def test_layers_built_by_hand_are_planned_on_their_terraced_floor(process):
+    region = box(-15, -6, 15, 6)
+    hand = [layers.Layer(index=i + 1, defect=1, level=i, base_mm=-1.6 + 0.8 * i, height_mm=0.8, region=region)
+            for i in range(2)]
+    planned = toolpath.plan_beads(hand, process)
+    assert {b.layer for b in planned} == {1, 2}
+    for bead in planned:
+        assert region.buffer(1.0).contains(box(*np.minimum(bead.start[:2], bead.end[:2]),
+                                               *np.maximum(bead.start[:2], bead.end[:2])).buffer(1e-6))
+
+
+def test_weld_passes_run_on_off_and_speed(process):
+    p = replace(process, run_on_mm=3.0, run_off_mm=2.0)
+    bead = toolpath.Bead(layer=1, defect=1, index=1, start=np.array([0.0, 0.0, -1.0]), end=np.array([20.0, 0.0, -1.0]))
+    slow = replace(bead, index=2, area_mm2=2 * beads.process_bead(p).area_mm2)
+    fast, half = toolpath.weld_passes([bead, slow], Frame.identity(), p, max_step_mm=4.0)
+    assert fast.length_mm == pytest.approx(25.0)
+    assert fast.points[0].translation == pytest.approx([-3.0, 0.0, -1.0])
+    assert fast.points[-1].translation == pytest.approx([22.0, 0.0, -1.0])
+    assert np.max(np.diff([f.translation[0] for f in fast.points])) <= 4.0 + 1e-9
+    assert fast.approach.translation == pytest.approx([-3.0, 0.0, -1.0 + p.approach_height_mm])
+    assert fast.weld_speed_mm_s == pytest.approx(p.travel_speed_mm_s)
+    assert half.weld_speed_mm_s == pytest.approx(p.travel_speed_mm_s / 2)      # twice the metal per mm
+
+
+def test_tune_picks_the_least_metal_that_meets_the_target(process):
+    dmap, (defect,) = depth_map(slot(30, 15, 1.5), size_mm=(60.0, 40.0))
+    result = toolpath.tune(dmap, defect, process, flatness_target_mm=0.6, spacings_mm=[4.5, 5.5], extra_layers=(0,))
+    assert result.feasible and result.choice.meets(0.6)
+    meeting = [c for c in result.candidates if c.meets(0.6)]
+    assert result.choice.deposited_mm3 == min(c.deposited_mm3 for c in meeting)
+    assert result.beads and result.layers and result.process.layer_height_mm == pytest.approx(result.choice.layer_height_mm)
+    impossible = toolpath.tune(dmap, defect, process, flatness_target_mm=0.01, spacings_mm=[5.0], extra_layers=(0,))
+    assert not impossible.feasible and "no setting" in impossible.reason
+    assert impossible.choice is not None and impossible.choice.underfill_area_mm2 == 0.0
