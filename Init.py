@@ -20,6 +20,6 @@ def _remanu_python_path():
 
 _remanu_python_path()
 # File > Open / Import of every scan format the engine reads: a RepairJob with a Scan object.
-FreeCAD.addImportType("Remanu repair scan (*.ply *.pcd *.xyz *.asc *.csv *.txt *.pts *.stl *.obj)",
+FreeCAD.addImportType("Remanu repair scan (*.ply *.pcd *.xyz *.asc *.csv *.txt *.pts *.e57 *.stl *.obj *.off)",
                       "RemanuWorkbench.gui.importer")
 FreeCAD.__unit_test__ += ["TestRemanu"]

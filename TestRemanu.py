@@ -5,6 +5,7 @@ the same job as RepairJob objects, recompute, save, reopen and change parameters
 objects' numbers against the engine's and which objects FreeCAD recomputed.
 """
 import json
+import math
 import os
 import shutil
 import tempfile
@@ -88,6 +89,9 @@ class RepairJobCase(unittest.TestCase):
         self.assertEqual(sim.Passes, len(the_plan.program.passes))
         self.assertAlmostEqual(sim.CycleTime, the_plan.simulation.cycle_time_s, places=6)
         self.assertAlmostEqual(sim.MinJointMargin.Value, the_plan.simulation.min_joint_margin_deg, places=6)
+        self.assertEqual(sim.CollisionFree, the_plan.simulation.collision_free)
+        if math.isfinite(the_plan.simulation.min_clearance_mm):
+            self.assertAlmostEqual(sim.Clearance.Value, the_plan.simulation.min_clearance_mm, places=6)
         program = doc.getObject("Program")
         src, _ = krl.render_program(the_plan.program)
         self.assertEqual(program.Source, src)

@@ -246,4 +246,16 @@ class RemanuGuiCase(unittest.TestCase):
         self.assertNotIn(doc.getObject("Defect1"), children)
         self.assertIn(doc.getObject("Defect1"), doc.getObject("Defects").ViewObject.Proxy.claimChildren())
         self.save_view("reopened.png", {"Layers", "Deviation", "Defects"}, tilt_deg=0.0, zoom=1.5)
-        QtGui.QApplication.processEvents()
+
+    def test_preference_page_keeps_the_defaults(self):
+        from RemanuWorkbench.gui.base import PREFERENCES, Defaults
+        from RemanuWorkbench.gui.preferences import PreferencePage
+
+        page = PreferencePage()
+        page.loadSettings()
+        self.assertEqual(page.w("preset").currentText(), Defaults.from_preferences().preset)
+        page.w("outputFolder").setText(self.tmp)
+        page.saveSettings()
+        self.assertEqual(FreeCAD.ParamGet(PREFERENCES).GetString("OutputFolder"), self.tmp)
+        self.assertEqual(Defaults.from_preferences().output_folder, self.tmp)
+        FreeCAD.ParamGet(PREFERENCES).RemString("OutputFolder")

@@ -50,6 +50,9 @@ def test_demo_summary_has_every_interface_field(demo):
     assert {"flatness_mm", "min_overbuild_mm", "underfill_area_mm2"} <= set(s["prediction"])
     assert {"model", "reachable", "min_joint_margin_deg", "collisions", "problems", "tool", "base"} <= set(s["robot"])
     assert set(s["robot"]["tool"]) == set("xyzabc") and set(s["robot"]["base"]) == set("xyzabc")
+    # The simulation checked collisions with the plate and the table, and reports clearance and cycle time.
+    assert "collisions" in s["robot"]["checks"] and s["robot"]["collisions"] == []
+    assert s["robot"]["min_clearance_mm"] > 0 and s["robot"]["cycle_time_s"] > s["totals"]["arc_time_s"]
     for name in s["files"]:
         assert (out / name).is_file(), name
     assert {"report.html", "repair.FCStd", "REPAIR.src", "REPAIR.dat"} <= set(s["files"])

@@ -50,6 +50,6 @@ def test_gui_suite_passes(tmp_path):
         out, _ = proc.communicate()
         pytest.fail(f"the FreeCAD GUI test did not finish in {TIMEOUT_S} s:\n{out[-3000:]}")
     assert proc.returncode == 0, out[-6000:]
-    assert "Ran 1 test" in out and "\nOK" in out, out[-3000:]
+    assert "Ran 2 tests" in out and "\nOK" in out, out[-3000:]
     for name in ("deviation.png", "beads.png", "tcp_panel.png"):
         assert (REPO / "docs" / "images" / name).stat().st_size > 10000

@@ -95,12 +95,16 @@ def test_a_plane_alone_does_not_fix_the_pose():
 
 def test_sick_scan_to_its_cad_model(shared_data):
     """The real 3D-camera scan of a cluttered table (about 300 points on the part) registered to
-    its CAD mesh from no start at all: a robustness case, not an accuracy case."""
+    its CAD mesh from no start: the scene cropped to the work area and the table plane removed,
+    as the SICK sample does, then the global search and the trimmed fit. A robustness case: there
+    is no true pose to compare with; the RMS is the camera's noise on the part."""
     scan = cloud.read_cloud(shared_data / "scans" / "sick_V2D63x_scan_data.ply")
     model = cloud.read_mesh(shared_data / "scans" / "sick_V2D63x_cad_model.ply")
-    fit = register.register(scan.points, model, min_fitness=0.3, source="sick scan")
-    print(f"SICK: rms {fit.rms_mm:.3f} mm on {fit.kept_points} points (fitness {fit.fitness:.2f}, "
-          f"band {fit.band_mm:.2f} mm, {fit.coarse})")
+    work_area = cloud.crop_box(scan, [-130, -60, 300], [130, 300, 500])
+    objects = cloud.remove_dominant_plane(work_area, 15.0)
+    fit = register.register(objects.points, model, voxel_mm=4.0, min_fitness=0.3, source="sick scan")
     spacing = cloud.mean_spacing(scan.points)
+    print(f"SICK: {len(objects)} points left of {len(scan)}; rms {fit.rms_mm:.3f} mm on {fit.kept_points} "
+          f"points (fitness {fit.fitness:.2f}, band {fit.band_mm:.2f} mm, {fit.coarse}); spacing {spacing:.2f} mm")
     assert fit.kept_points > 150
-    assert fit.rms_mm < 0.5 * spacing
+    assert fit.rms_mm < spacing

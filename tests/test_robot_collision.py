@@ -96,7 +96,7 @@ def test_torch_folded_into_the_arm_and_the_allowed_pairs(kr5):
     assert check.clearance["torch"].distance_mm == np.inf      # no obstacles: nothing to be near
 
 
-def test_torch_as_a_mesh_and_as_a_bent_torch(kr5):
+def test_torch_as_a_mesh_and_as_a_bent_torch(kr5, tmp_path):
     tool = kr5.default_tool
     built = torch_mesh(tool, kr5.torch)
     # the checked part: from the flange to 15 mm before the TCP along flange X, body radius 20 mm
@@ -107,6 +107,10 @@ def test_torch_as_a_mesh_and_as_a_bent_torch(kr5):
     rod = trimesh.creation.cylinder(radius=15.0, segment=[[0, 0, 0], [350.0, 0, 0]])
     sim = simulate(kr5, plate_program(kr5), environment=cell(kr5), torch=rod)
     assert sim.collision_free and sim.clearance["torch"]["mm"] == pytest.approx(15.0, abs=1e-6)
+    rod.export(tmp_path / "rod.stl")                          # the same, named in robot.json's torch.mesh
+    from_file = torch_mesh(tool, TorchShape(mesh_path=tmp_path / "rod.stl"))
+    np.testing.assert_allclose(from_file.bounds[:, 0], [0.0, 350.0 - 15.0], atol=1e-6)
+    assert from_file.is_watertight                            # capped at the cut
     # a bent torch: TCP 200 mm off the flange axis gets a neck from the flange to the torch axis
     bent = Frame.from_kuka(300, 0, 200, 0, 90, 0)
     names = [b.name for b in collision_scene(kr5, bent).robot]
@@ -130,3 +134,33 @@ def test_tilted_torch_program_keeps_clear_of_the_plate(kr5):
     sim = simulate(kr5, program, environment=cell(kr5))
     assert sim.collision_free and 0.0 < sim.clearance["torch"]["mm"] < 15.0
     assert verify_program(kr5, sim.program) == []
+
+
+def test_robot_json_collision_shapes_a_user_fills_in(tmp_path):
+    """A user's robot.json with every kind of collision shape (box, cylinder, capsule between two
+    points, sphere, an STL in mm) on the KR 16-2's chain: loaded, posed and checked."""
+    from RemanuWorkbench import RESOURCES
+
+    spec = json.loads((RESOURCES / "robots" / "kr16_2" / "robot.json").read_text())
+    trimesh.creation.box(extents=[60, 60, 40]).export(tmp_path / "flange_block.stl")
+    spec["collision"] = {"segment_radius_mm": {"base_link": 170.0}, "shapes": [
+        {"link": "link_2", "box": [680, 120, 150], "origin": {"x": 340, "y": 0, "z": 0, "a": 0, "b": 0, "c": 0}},
+        {"link": "link_3", "capsule": {"radius_mm": 90, "from_mm": [80, 0, -35], "to_mm": [600, 0, -35]}},
+        {"link": "link_4", "cylinder": {"radius_mm": 70, "length_mm": 100},     # along A4, behind the wrist
+         "origin": {"x": -70, "y": 0, "z": 0, "a": 0, "b": 90, "c": 0}},
+        {"link": "link_5", "sphere": 75},
+        {"link": "link_6", "mesh": "flange_block.stl", "origin": {"x": 100, "y": 0, "z": 0, "a": 0, "b": 0, "c": 0}},
+    ]}
+    (tmp_path / "robot.json").write_text(json.dumps(spec))
+    model = load_robot(tmp_path / "robot.json")
+    kinds = [(s.link, s.kind) for s in model.link_shapes]
+    assert kinds == [("base_link", "capsule"), ("link_2", "box"), ("link_3", "capsule"), ("link_4", "cylinder"),
+                     ("link_5", "sphere"), ("link_6", "mesh")]
+    capsule = model.link_shapes[2]
+    assert capsule.size_mm == pytest.approx((90.0, 520.0))
+    np.testing.assert_allclose(capsule.origin.translation, [340.0, 0.0, -35.0], atol=1e-9)
+    np.testing.assert_allclose(capsule.origin.rotation[:, 2], [1.0, 0.0, 0.0], atol=1e-12)
+    scene = collision_scene(model, model.default_tool, environment=cell(model))
+    assert [b.name for b in scene.robot][:6] == [link for link, _ in kinds]
+    sim = simulate(model, plate_program(model), environment=cell(model))
+    assert sim.reachable and sim.collision_free and sim.clearance["robot"]["mm"] > 50.0

@@ -146,18 +146,18 @@ def test_inverse_round_trip_on_random_configurations(kr5):
 
 @pytest.mark.parametrize("robot", ["kr5_arc", "kr6_r900_2", "kr16_2", "kr150_r3100_2"])
 def test_inverse_round_trip_on_ten_thousand_reachable_poses(robot):
-    """10,000 random flange poses the robot reaches (FK of random axes within the limits): every
-    closed-form solution reaches its pose within 1e-6 mm and 1e-6 deg, and the axes it came from
-    are among them (modulo 360 deg)."""
+    """10,000 random flange poses the robot reaches (FK of random axes within the limits): the
+    closed form, unfiltered (no FK check of its own), returns the axes the pose came from (modulo
+    360 deg) and every real solution reaches its pose within 1e-6 mm and 1e-6 deg."""
     model = load_robot(robot)
     q = np.random.default_rng(10_000).uniform(model.lower_deg, model.upper_deg, (10_000, 6))
     poses = forward_many(model, q)
-    solutions = inverse_many(model, poses)
-    solved = ~np.isnan(solutions).any(-1)
-    assert solved.sum(axis=1).min() >= 1
-    d_pos, d_rot = pose_errors(forward_many(model, solutions[solved]), np.repeat(poses, solved.sum(1), axis=0))
+    raw = inverse_many(model, poses, tol_mm=np.inf, tol_deg=np.inf)         # every real branch
+    real = ~np.isnan(raw).any(-1)
+    d_pos, d_rot = pose_errors(forward_many(model, raw[real]), np.repeat(poses, real.sum(1), axis=0))
     assert d_pos.max() < 1e-6 and d_rot.max() < 1e-6
-    assert np.nanmin(np.abs(wrap_deg(solutions - q[:, None])).max(-1), axis=1).max() < 1e-6
+    assert np.nanmin(np.abs(wrap_deg(raw - q[:, None])).max(-1), axis=1).max() < 1e-6
+    np.testing.assert_array_equal(inverse_many(model, poses), raw)          # the FK check drops none
 
 
 def test_inverse_lists_branches_then_turn_variants_within_limits(kr5):
@@ -289,6 +289,10 @@ def test_unreadable_or_unknown_robot(tmp_path):
     (lambda s: s.update(collision={"shapes": [{"link": "link_2", "box": [1, 2]}]}), "collision.shapes[0].box"),
     (lambda s: s.update(collision={"shapes": [{"link": "link_2", "box": [1, 2, 3], "sphere": 4}]}),
      "exactly one of"),
+    (lambda s: s.update(collision={"shapes": [{"link": "link_2", "capsule": {"radius_mm": 5}}]}),
+     "missing key 'collision.shapes[0].capsule.length_mm'"),
+    (lambda s: s.update(torch={"radius_mm": 20}), "torch: unknown key(s) radius_mm"),
+    (lambda s: s["opw"].update(a3_mm=1.0), "opw: unknown key(s) a3_mm"),
 ])
 def test_bad_extended_robot_json(tmp_path, change, words):
     path = _write_robot(tmp_path, change)
@@ -306,6 +310,7 @@ def _extra_robot_spec(name):
     (lambda s: s["chain"].pop(3), "chain[3]: parent 'link_4'"),
     (lambda s: s["chain"][3].update(type="fixed"), "expected six revolute joints, found 5"),
     (lambda s: s["chain"][4].update(xyz_mm=[1, 2]), "chain[4].xyz_mm: expected 3 numbers"),
+    (lambda s: s["chain"][4].update(xyz=[1, 2, 3]), "chain[4]: unknown key(s) xyz"),
     (lambda s: s["opw"].update(a2_mm=-35.0), "OPW parameters do not match the robot.json joint chain"),
 ])
 def test_bad_typed_chain(tmp_path, change, words):

@@ -37,11 +37,12 @@ def reprogram(plate_plan, robot, base):
 
 
 def cell_of(plate_plan, program):
-    """The scanned plate (its deviation map's extent, 20 mm thick) and a table, in robot base."""
+    """The scanned plate (its deviation map's extent, 20 mm thick) and a table, in robot base:
+    the part frame is at the program base (no calibrated base given), as job.robot_program puts it."""
+    assert plate_plan.spec.base is None
     dmap = plate_plan.inspection.deviation
     ny, nx = dmap.deviation.shape
-    part_in_base = program.base @ (dmap.part_frame if program.base is not None else Frame.identity())
-    return plate_environment(part_in_base, (dmap.u0, dmap.v0),
+    return plate_environment(program.base, (dmap.u0, dmap.v0),
                              (dmap.u0 + nx * dmap.cell_mm, dmap.v0 + ny * dmap.cell_mm))
 
 

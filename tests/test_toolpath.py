@@ -13,6 +13,10 @@ from RemanuWorkbench.engine.process import load_process
 from test_layers import depth_map, slot
 
 
+# one variant per layer and no lookahead: for the tests about geometry, not about flatness
+QUICK = dict(choices=[toolpath.RasterChoice(end_share=0.0)], lookahead=1)
+
+
 @pytest.fixture(scope="module")
 def process():
     return load_process("paw-a3")
@@ -77,7 +81,7 @@ def test_islands_are_welded_apart(process):
 
 @pytest.mark.parametrize("pattern", toolpath.PATTERNS)
 def test_pass_patterns(process, pattern):
-    _, _, sliced, planned = plan(slot(40, 20, 0.9), process, pattern=pattern)
+    _, _, sliced, planned = plan(slot(40, 20, 0.9), process, pattern=pattern, **QUICK)
     directions = [np.sign(b.direction[0]) for b in per_layer(sliced, planned)[0]]
     if pattern == "zigzag":
         assert all(a == -b for a, b in zip(directions, directions[1:]))
@@ -86,9 +90,9 @@ def test_pass_patterns(process, pattern):
 
 
 def test_raster_angle_and_layer_alternation(process):
-    _, _, sliced, planned = plan(slot(40, 20, 1.8), process, angle_deg=90.0, alternate="none")
+    _, _, sliced, planned = plan(slot(40, 20, 1.8), process, angle_deg=90.0, alternate="none", **QUICK)
     assert all(abs(b.direction[0]) < 1e-9 for b in planned)                   # across the slot
-    _, _, sliced, planned = plan(slot(40, 20, 1.8), process, alternate="cross")
+    _, _, sliced, planned = plan(slot(40, 20, 1.8), process, alternate="cross", **QUICK)
     along = [all(abs(b.direction[1]) < 1e-9 for b in layer_beads) for layer_beads in per_layer(sliced, planned)]
     assert along == [k % 2 == 0 for k in range(len(sliced))]
     with pytest.raises(RemanuError, match="pattern"):
@@ -98,7 +102,7 @@ def test_raster_angle_and_layer_alternation(process):
 def test_groove_running_off_the_plate_edge(process):
     # the plate ends at u = 30; a slot runs from u = 0 past it
     edge = lambda u, v: np.where(u > 30.0, np.nan, slot(60, 12, 1.5, (30, 0))(u, v))
-    dmap, defect, sliced, planned = plan(edge, process)
+    dmap, defect, sliced, planned = plan(edge, process, lookahead=1)
     assert max(max(b.start[0], b.end[0]) for b in planned) <= 30.0 + 0.6
     prediction = beads.predict_deposition(dmap, defect, planned, process)
     assert prediction.underfill_area_mm2 == 0.0
@@ -131,7 +135,7 @@ def test_weld_passes_run_on_off_and_speed(process):
 
 
 def test_tune_picks_the_least_metal_that_meets_the_target(process):
-    dmap, (defect,) = depth_map(slot(30, 15, 1.5), size_mm=(60.0, 40.0))
+    dmap, (defect,) = depth_map(slot(20, 12, 1.2), size_mm=(50.0, 36.0))
     result = toolpath.tune(dmap, defect, process, flatness_target_mm=0.6, spacings_mm=[4.5, 5.5], extra_layers=(0,))
     assert result.feasible and result.choice.meets(0.6)
     meeting = [c for c in result.candidates if c.meets(0.6)]

@@ -1,7 +1,7 @@
 """FreeCAD geometry of the engine's results: points, Part shapes and Path tool paths.
 
-In: engine data (numpy arrays in the scanner frame, mm; :class:`Frame` objects; shapely regions
-in part-frame u, v; trimesh solids; robot weld passes). Out: FreeCAD ``Points.Points``,
+In: engine data (numpy arrays in the scanner frame, mm; nominal surfaces and shapely regions in
+their surface coordinates u, v; trimesh solids; robot weld passes). Out: FreeCAD ``Points.Points``,
 ``Part`` shapes and ``Path.Path`` objects in the document's frame, which is the scanner's.
 Display only: nothing here changes a number the engine computed.
 """
@@ -44,12 +44,19 @@ def _vector(p) -> FreeCAD.Vector:
     return FreeCAD.Vector(*(float(x) for x in p))
 
 
-def plane_face(part_frame, points: np.ndarray, margin_mm: float = 2.0) -> Part.Face:
-    """The nominal plane as a rectangle (part frame Z = 0) covering ``points`` (scanner frame)."""
-    uv = part_frame.inverse().apply(points)[:, :2]
+def nominal_shape(nominal, points: np.ndarray, margin_mm: float = 2.0, lines: int = 12) -> Part.Shape:
+    """The nominal over the scanned area: a plane as a rectangle, a curved surface as a net of
+    ``lines`` u and v lines (surface coordinates of ``points``, scanner frame, widened by
+    ``margin_mm``)."""
+    uv = nominal.to_surface(points)[:, :2]
     (u0, v0), (u1, v1) = uv.min(axis=0) - margin_mm, uv.max(axis=0) + margin_mm
-    corners = part_frame.apply(np.array([[u0, v0, 0], [u1, v0, 0], [u1, v1, 0], [u0, v1, 0], [u0, v0, 0]], float))
-    return Part.Face(Part.makePolygon([_vector(c) for c in corners]))
+    if nominal.kind == "plane":
+        corners = nominal.from_surface(np.array([[u0, v0, 0], [u1, v0, 0], [u1, v1, 0], [u0, v1, 0], [u0, v0, 0]]))
+        return Part.Face(Part.makePolygon([_vector(c) for c in corners]))
+    t = np.linspace(0.0, 1.0, 48)
+    net = [np.column_stack([np.full_like(t, u), v0 + (v1 - v0) * t, 0 * t]) for u in np.linspace(u0, u1, lines)]
+    net += [np.column_stack([u0 + (u1 - u0) * t, np.full_like(t, v), 0 * t]) for v in np.linspace(v0, v1, lines)]
+    return Part.makeCompound([Part.makePolygon([_vector(p) for p in nominal.from_surface(uvw)]) for uvw in net])
 
 
 def solid_from_mesh(mesh) -> Part.Shape:
@@ -74,24 +81,24 @@ def _rings(region):
             yield np.asarray(interior.coords)
 
 
-def _ring_points(part_frame, ring_uv: np.ndarray, w_mm: float) -> np.ndarray:
-    return part_frame.apply(np.column_stack([ring_uv, np.full(len(ring_uv), w_mm)]))
+def _ring_points(nominal, ring_uv: np.ndarray, w_mm: float) -> np.ndarray:
+    return nominal.from_surface(np.column_stack([ring_uv, np.full(len(ring_uv), w_mm)]))
 
 
-def outline_shape(part_frame, outlines) -> Part.Shape:
-    """The outlines of (region, w_mm) pairs (shapely (Multi)Polygons in part-frame u, v, at height
-    w_mm) as a compound of closed wires (an empty shape when there are none)."""
-    wires = [Part.makePolygon([_vector(p) for p in _ring_points(part_frame, ring, w_mm)])
+def outline_shape(nominal, outlines) -> Part.Shape:
+    """The outlines of (region, w_mm) pairs (shapely (Multi)Polygons in the nominal's surface
+    coordinates u, v, at offset w_mm) as a compound of closed wires (an empty shape for none)."""
+    wires = [Part.makePolygon([_vector(p) for p in _ring_points(nominal, ring, w_mm)])
              for region, w_mm in outlines for ring in _rings(region)]
     return Part.makeCompound(wires) if wires else Part.Shape()
 
 
-def outline_path(part_frame, outlines) -> Path.Path:
+def outline_path(nominal, outlines) -> Path.Path:
     """Tool path tracing each (region, w_mm) outline: a rapid to its first corner, then G1."""
     commands = []
     for region, w_mm in outlines:
         for ring in _rings(region):
-            pts = _ring_points(part_frame, ring, w_mm)
+            pts = _ring_points(nominal, ring, w_mm)
             commands.append(Path.Command("G0", dict(zip("XYZ", map(float, pts[0])))))
             commands += [Path.Command("G1", dict(zip("XYZ", map(float, p)))) for p in pts[1:]]
     return Path.Path(commands)

@@ -7,14 +7,17 @@ stage, so that a job built as objects gives the numbers ``plan`` gives (TestRema
 :func:`from_plan` turns a computed plan back into the stages, so a document can be written from a
 plan without computing again.
 
-Nothing here imports FreeCAD. These functions are meant to move into ``engine/job.py`` (with
-``plan`` composed of them); until then they are kept to the exact calls ``plan`` makes.
+Nothing here imports FreeCAD. The robot stage is the engine's own ``job.robot_program``; the
+others repeat the few lines of ``job.inspect`` and ``job.plan_defects`` that they cut apart
+(these take no pattern, raster angle or height rule yet), kept to the exact calls those make.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
 from pathlib import Path
+
+import numpy as np
 
 from ..engine import beads as beads_mod
 from ..engine import cloud as cloud_mod
@@ -26,7 +29,6 @@ from ..engine.errors import RemanuError
 from ..engine.frames import Frame
 from ..engine.job import DefectPlan, Inspection, JobSpec, Plan
 from ..engine.process import Process, load_process
-from ..engine.program import RobotProgram, WeldIO
 
 
 @dataclass(frozen=True, eq=False)
@@ -38,6 +40,7 @@ class Stage:
     spec: JobSpec
     scan: cloud_mod.Cloud | None = None
     points_read: int = 0
+    markers: tuple = ()              # tooling balls found in the scan (their points left out)
     nominal: nominal_mod.PlaneNominal | None = None
     deviation: defect_mod.DeviationMap | None = None
     inspection: Inspection | None = None
@@ -57,10 +60,23 @@ def with_values(process: Process, **values) -> Process:
 
 
 # --- scan -> nominal -> deviation -> defects (job.inspect, one call each) ---------------------------
-def read_scan(path, units: str | None = None, nb_neighbors: int = 16, std_ratio: float = 3.0) -> Stage:
+def read_scan(path, units: str | None = None, nb_neighbors: int = 16, std_ratio: float = 3.0,
+              marker_diameter_mm: float | None = None) -> Stage:
+    """The scan read and cleaned; with ``marker_diameter_mm``, the cell's tooling balls found
+    and their points left out first (they are not part of the part)."""
     raw = cloud_mod.read_cloud(path, units=units)
-    cleaned = cloud_mod.remove_statistical_outliers(raw, nb_neighbors=nb_neighbors, std_ratio=std_ratio)
-    return Stage(spec=JobSpec(scan=Path(path), units=units), scan=cleaned, points_read=len(raw))
+    scan, markers = raw, []
+    if marker_diameter_mm:
+        from ..engine.markers import find_markers
+
+        markers = find_markers(raw.points, marker_diameter_mm)
+        keep = np.ones(len(raw), bool)
+        for m in markers:
+            keep &= np.linalg.norm(raw.points - m.centre, axis=1) > marker_diameter_mm / 2 + 2.0
+        scan = raw.subset(keep)
+    cleaned = cloud_mod.remove_statistical_outliers(scan, nb_neighbors=nb_neighbors, std_ratio=std_ratio)
+    return Stage(spec=JobSpec(scan=Path(path), units=units, marker_diameter_mm=marker_diameter_mm or None),
+                 scan=cleaned, points_read=len(raw), markers=tuple(markers))
 
 
 def fit_nominal(stage: Stage, kind: str = "plane") -> Stage:
@@ -79,7 +95,8 @@ def find_defects(stage: Stage, threshold_mm: float, min_area_mm2: float, rim_mm:
     defects = defect_mod.find_defects(stage.deviation, threshold_mm=threshold_mm,
                                       min_area_mm2=min_area_mm2, rim_mm=rim_mm)
     inspection = Inspection(source=str(stage.spec.scan), cloud=stage.scan, nominal=stage.nominal,
-                            deviation=stage.deviation, defects=defects, points_read=stage.points_read)
+                            deviation=stage.deviation, defects=defects, points_read=stage.points_read,
+                            markers=list(stage.markers))
     return replace(stage, inspection=inspection, spec=replace(stage.spec, threshold_mm=threshold_mm))
 
 
@@ -110,44 +127,19 @@ def plan_beads(stage: Stage, pattern: str = "zigzag", alternate: str = "reverse"
     return replace(stage, process=process, defect_plans=tuple(plans))
 
 
-# --- robot program and simulation (job.plan's frames, program and "simulation") ---------------------
+# --- robot program and simulation (job.plan's "robot") -----------------------------------------------
 def plan_program(stage: Stage, robot: str = "kr5_arc", tool: Frame | None = None,
                  base: Frame | None = None, name: str = "REPAIR") -> Stage:
+    from ..engine.job import robot_program
     from ..engine.robot.model import load_robot
-    from ..engine.robot.simulate import simulate
 
-    model = load_robot(robot)
-    process, inspection, defect_plans = stage.process, stage.inspection, list(stage.defect_plans)
-    # Frames: with a base (scanner -> robot base) the program's points are in scanner coordinates;
-    # without one they are in the part frame, placed at the robot's work position.
-    part_frame = inspection.nominal.part_frame
-    if base is not None:
-        program_base, part_to_program, placement = base, part_frame, "calibrated base frame (scanner to robot)"
-    else:
-        program_base, part_to_program = model.work_position, Frame.identity()
-        placement = "assumed: part frame at the robot's work position (no --base given)"
-    passes = [p for dp in defect_plans for p in toolpath.weld_passes(dp.beads, part_to_program, process)]
-    program = RobotProgram(
-        name=name, tool=tool or model.default_tool, base=program_base, passes=tuple(passes),
-        home_axes_deg=tuple(float(a) for a in model.home_axes_deg),
-        air_speed_mm_s=process.air_speed_mm_s, interpass_dwell_s=process.interpass_dwell_s,
-        weld_io=WeldIO(arc_on_delay_s=process.arc_on_delay_s, arc_off_delay_s=process.arc_off_delay_s),
-        comment=f"Remanu repair of {Path(stage.spec.scan).name}, process {process.name}")
-    problems, simulation = [], None
-    if passes:
-        simulation = simulate(model, program)
-        program = simulation.program
-        problems += list(simulation.problems)
-        if not simulation.reachable and not simulation.problems:
-            problems.append("the robot cannot reach the path")
-    for dp in defect_plans:
-        if dp.prediction.underfill_area_mm2 > 0:
-            problems.append(f"defect {dp.defect.id}: predicted underfill {dp.prediction.underfill_area_mm2:.1f} mm2 "
-                            f"(surface {-dp.prediction.min_overbuild_mm:.2f} mm below nominal)")
+    program, placement, simulation, problems = robot_program(
+        stage.inspection, list(stage.defect_plans), stage.process, load_robot(robot), tool=tool, base=base,
+        name=name, source=Path(stage.spec.scan).name)
     spec = replace(stage.spec, robot=robot, tool=tool, base=base, name=name)
-    the_plan = Plan(spec=spec, inspection=inspection, process=process, defect_plans=defect_plans,
-                    program=program, simulation=simulation, placement=placement, problems=problems,
-                    timings={})
+    the_plan = Plan(spec=spec, inspection=stage.inspection, process=stage.process,
+                    defect_plans=list(stage.defect_plans), program=program, simulation=simulation,
+                    placement=placement, problems=problems, timings={})
     return replace(stage, plan=the_plan, spec=spec)
 
 
@@ -179,7 +171,8 @@ def from_plan(plan: Plan) -> dict[str, Stage]:
     "scan", "nominal", "deviation", "defects", "layers", "beads", "simulation"."""
     ins = plan.inspection
     spec = plan.spec
-    scan = Stage(spec=JobSpec(scan=Path(spec.scan), units=spec.units), scan=ins.cloud, points_read=ins.points_read)
+    scan = Stage(spec=JobSpec(scan=Path(spec.scan), units=spec.units, marker_diameter_mm=spec.marker_diameter_mm),
+                 scan=ins.cloud, points_read=ins.points_read, markers=tuple(ins.markers))
     nominal = replace(scan, nominal=ins.nominal, spec=replace(scan.spec, nominal=spec.nominal))
     deviation = replace(nominal, deviation=ins.deviation)
     threshold = plan.process.defect_threshold_mm if spec.threshold_mm is None else spec.threshold_mm

@@ -222,13 +222,23 @@ def _fill_from_neighbours(values: np.ndarray, inside: np.ndarray, closed: bool =
 def _label(mask: np.ndarray, closed: bool):
     """Connected regions (8-neighbourhood) of ``mask``, across the seam of a closed map: labels
     (ny, nx) numbered 1.. and their count."""
-    structure = np.ones((3, 3))
-    if not closed:
-        return ndimage.label(mask, structure=structure)
-    nx = mask.shape[1]
-    labels, _ = ndimage.label(np.tile(mask, (1, 3)), structure=structure)
-    present, renumbered = np.unique(labels[:, nx:2 * nx], return_inverse=True)
-    return renumbered.reshape(mask.shape), int(np.count_nonzero(present))
+    labels, count = ndimage.label(mask, structure=np.ones((3, 3)))
+    if not closed or count < 2:
+        return labels, count
+    from scipy.sparse import coo_array
+    from scipy.sparse.csgraph import connected_components
+
+    # Cell (i, nx - 1) touches cells (i - 1 .. i + 1, 0) across the seam: join their regions.
+    last, first = labels[:, -1], labels[:, 0]
+    a = np.r_[last, last[:-1], last[1:]]
+    b = np.r_[first, first[1:], first[:-1]]
+    joined = (a > 0) & (b > 0)
+    graph = coo_array((np.ones(joined.sum()), (a[joined], b[joined])), shape=(count + 1, count + 1))
+    _, component = connected_components(graph, directed=False)
+    # Renumber 1.. in order of each region's first label; the background stays 0.
+    _, first_seen, renumbered = np.unique(component[1:], return_index=True, return_inverse=True)
+    order = np.argsort(np.argsort(first_seen))
+    return np.r_[0, order[renumbered] + 1][labels], len(first_seen)
 
 
 def _nearest_set_cell(empty: np.ndarray, closed: bool):

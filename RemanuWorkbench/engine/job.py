@@ -47,11 +47,12 @@ class JobSpec:
     out: Path = Path("remanu-out")
     name: str = "REPAIR"
     marker_diameter_mm: float | None = None
+    part_thickness_mm: float = 20.0
 
     @classmethod
     def from_options(cls, scan, nominal="plane", threshold_mm=None, units=None, process="paw-a3",
                      robot="kr5_arc", tool=None, base=None, calibration=None, out=Path("remanu-out"),
-                     name="REPAIR", marker_diameter_mm=None) -> "JobSpec":
+                     name="REPAIR", marker_diameter_mm=None, part_thickness_mm=20.0) -> "JobSpec":
         """From command-line style options: tool/base as "X,Y,Z,A,B,C" text, a calibration record."""
         tool_frame = parse_kuka_frame(tool, "--tool") if isinstance(tool, str) else tool
         base_frame = parse_kuka_frame(base, "--base") if isinstance(base, str) else base
@@ -63,7 +64,8 @@ class JobSpec:
             base_frame = base_frame or cal_base
         return cls(scan=Path(scan), nominal=nominal or "plane", threshold_mm=threshold_mm,
                    units=units, process=process, robot=robot, tool=tool_frame, base=base_frame,
-                   out=Path(out), name=name, marker_diameter_mm=marker_diameter_mm)
+                   out=Path(out), name=name, marker_diameter_mm=marker_diameter_mm,
+                   part_thickness_mm=float(part_thickness_mm))
 
     @classmethod
     def from_toml(cls, path: Path) -> "JobSpec":
@@ -77,7 +79,7 @@ class JobSpec:
         except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
             raise InputFileError(path, f"not a TOML job file: {exc}") from None
         known = {"scan", "nominal", "threshold", "units", "process", "robot", "tool", "base",
-                 "calibration", "out", "name", "marker_diameter"}
+                 "calibration", "out", "name", "marker_diameter", "part_thickness"}
         unknown = sorted(set(data) - known)
         if unknown:
             raise InputFileError(path, f"unknown key(s) {', '.join(unknown)} (known: {', '.join(sorted(known))})")
@@ -97,7 +99,8 @@ class JobSpec:
                                 tool=data.get("tool"), base=data.get("base"),
                                 calibration=rel(data.get("calibration")),
                                 out=rel(data.get("out", "remanu-out")), name=data.get("name", "REPAIR"),
-                                marker_diameter_mm=data.get("marker_diameter"))
+                                marker_diameter_mm=data.get("marker_diameter"),
+                                part_thickness_mm=data.get("part_thickness", 20.0))
 
     def with_out(self, out: Path) -> "JobSpec":
         return replace(self, out=Path(out))
@@ -259,7 +262,7 @@ def plan(spec: JobSpec, report: Callable[[str], None] = lambda s: None) -> Plan:
     with _timer(timings, "robot"):
         program, placement, simulation, problems = robot_program(
             inspection, defect_plans, process, robot, tool=spec.tool, base=spec.base, name=spec.name,
-            source=Path(spec.scan).name)
+            source=Path(spec.scan).name, part_thickness_mm=spec.part_thickness_mm)
     return Plan(spec=spec, inspection=inspection, process=process, defect_plans=defect_plans,
                 program=program, simulation=simulation, placement=placement, problems=problems,
                 timings=timings)
@@ -280,7 +283,8 @@ def plan_defects(inspection: Inspection, process: Process) -> list[DefectPlan]:
 
 
 def robot_program(inspection: Inspection, defect_plans: list, process: Process, robot, tool: Frame | None = None,
-                  base: Frame | None = None, name: str = "REPAIR", source: str = "scan"):
+                  base: Frame | None = None, name: str = "REPAIR", source: str = "scan",
+                  part_thickness_mm: float = 20.0):
     """The robot program of the planned beads, simulated, and every reason it is not safe to run.
 
     Frames: with ``base`` (scanner -> robot base) the program's points are in scanner coordinates;
@@ -304,7 +308,9 @@ def robot_program(inspection: Inspection, defect_plans: list, process: Process, 
         comment=f"Remanu repair of {source}, process {process.name}")
     problems, simulation = [], None
     if passes:
-        simulation = simulate(robot, program)
+        simulation = simulate(robot, program, environment=cell_environment(inspection, program_base @ part_to_program,
+                                                                           part_thickness_mm),
+                              torch=torch_for(robot, defect_plans))
         program = simulation.program
         problems += list(simulation.problems)
         if not simulation.reachable and not simulation.problems:
@@ -314,6 +320,28 @@ def robot_program(inspection: Inspection, defect_plans: list, process: Process, 
             problems.append(f"defect {dp.defect.id}: predicted underfill {dp.prediction.underfill_area_mm2:.1f} mm2 "
                             f"(surface {-dp.prediction.min_overbuild_mm:.2f} mm below nominal)")
     return program, placement, simulation, problems
+
+
+def cell_environment(inspection: Inspection, part_in_base: Frame, part_thickness_mm: float) -> tuple:
+    """What the robot must not hit, in robot base coordinates: for a flat part, a plate of the
+    scanned extent under the nominal surface (``part_thickness_mm`` thick: a scan of the face does
+    not show it) and the table under it."""
+    from .robot.collision import plate_environment
+
+    if inspection.nominal.kind != "plane":
+        return ()
+    dmap = inspection.deviation
+    ny, nx = dmap.shape
+    return plate_environment(part_in_base, (dmap.u0, dmap.v0),
+                             (dmap.u0 + nx * dmap.cell_mm, dmap.v0 + ny * dmap.cell_mm),
+                             thickness_mm=part_thickness_mm)
+
+
+def torch_for(robot, defect_plans: list):
+    """The robot's torch with its tip zone (left out of the part check, since the tip works inside
+    the groove, below the plate's top face) reaching 10 mm past the deepest defect."""
+    deepest = max((dp.defect.max_depth_mm for dp in defect_plans), default=0.0)
+    return replace(robot.torch, tip_exclusion_mm=max(robot.torch.tip_exclusion_mm, deepest + 10.0))
 
 
 @dataclass(frozen=True)

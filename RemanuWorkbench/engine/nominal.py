@@ -68,9 +68,10 @@ MIN_NORMAL_ANGLE_DEG = 5.0      # two normals closer than this define no axis or
 LSQ_POINTS = 30000              # points (at most) the least-squares passes work on
 FREEFORM_POINTS = 60000         # points (at most) the free-form spline is fitted to
 ROBUST_ITERATIONS = 8
-LSQ_EVALUATIONS = 200           # residual evaluations per least-squares pass, at most
+LSQ_EVALUATIONS = 120           # residual evaluations per least-squares pass, at most
 AUTO_KINDS = ("plane", "sphere", "cylinder", "cone", "freeform")     # by number of parameters
 AUTO_IMPROVEMENT = 0.2
+AUTO_POINTS = 50000             # points (at most) the kinds are told apart on
 BACK_FACE_COS = -0.5            # a scan normal turned more than 120 deg away: the wall's far face
 MODEL_SUFFIXES = {".step", ".stp", ".iges", ".igs", ".brep", ".stl", ".ply", ".obj", ".off"}
 
@@ -452,24 +453,27 @@ def fit_nominal(points: np.ndarray, kind: str = "plane", source: str = "scan",
 
 
 def rank_nominals(points: np.ndarray, source: str = "scan", normals: np.ndarray | None = None,
-                  kinds=AUTO_KINDS, sample: int = 50000) -> list:
-    """[(nominal, scale_mm)] for each of ``kinds`` that fits at all, in the order given;
-    ``scale_mm`` is the robust spread 1.4826·median|deviation| over one common random sample of
-    the points (all of them: a defect below half of the surface does not move it)."""
+                  kinds=AUTO_KINDS, sample: int = AUTO_POINTS) -> list:
+    """[(nominal, scale_mm)] for each of ``kinds`` that fits at all, in the order given, each
+    fitted to one random sample of at most ``sample`` of the points (telling the kinds apart
+    needs no more); ``scale_mm`` is the robust spread 1.4826·median|deviation| over that sample,
+    all of it (a defect on less than half of the surface does not move it)."""
     points = _checked(points, "surface", source)
     rng = np.random.default_rng(RANSAC_SEED)
-    common = points[rng.choice(len(points), min(sample, len(points)), replace=False)]
+    index = rng.choice(len(points), min(sample, len(points)), replace=False)
+    subset = points[index]
+    subset_normals = None if normals is None or len(normals) != len(points) else np.asarray(normals)[index]
     ranked, oriented = [], None
     for kind in kinds:
         try:
             if kind in SHAPES:
-                oriented = oriented or _oriented_sample(points)
-                nominal = _fit_primitive(points, kind, source, normals, oriented)
+                oriented = oriented or _oriented_sample(subset)
+                fitted = _fit_primitive(subset, kind, source, subset_normals, oriented)
             else:
-                nominal = FITTERS[kind](points, source=source, normals=normals)
+                fitted = FITTERS[kind](subset, source=source, normals=subset_normals)
         except DegenerateInputError:
             continue
-        ranked.append((nominal, float(1.4826 * np.median(np.abs(nominal.signed_deviation(common))))))
+        ranked.append((fitted, float(1.4826 * np.median(np.abs(fitted.signed_deviation(subset))))))
     return ranked
 
 
@@ -477,7 +481,8 @@ def fit_auto(points: np.ndarray, source: str = "scan", normals: np.ndarray | Non
              improvement: float = AUTO_IMPROVEMENT) -> Nominal:
     """The simplest nominal that fits: each kind of :data:`AUTO_KINDS` (fewest parameters first)
     replaces the one kept so far only if it lowers the robust residual spread by more than
-    ``improvement`` (a fraction). So a plate stays a plane (a cylinder of huge radius fits it no
+    ``improvement`` (a fraction), as :func:`rank_nominals` measures it; the kind kept is then
+    fitted to all the points. So a plate stays a plane (a cylinder of huge radius fits it no
     better), a shaft becomes a cylinder, not a cone of zero angle, and the free-form surface is
     taken only where no primitive comes near it."""
     ranked = rank_nominals(points, source=source, normals=normals)
@@ -485,10 +490,10 @@ def fit_auto(points: np.ndarray, source: str = "scan", normals: np.ndarray | Non
         raise DegenerateInputError(f"{source}: no plane, sphere, cylinder, cone or free-form surface "
                                    "fits the points")
     best, best_scale = ranked[0]
-    for nominal, scale in ranked[1:]:
+    for fitted, scale in ranked[1:]:
         if scale < (1.0 - improvement) * best_scale:
-            best, best_scale = nominal, scale
-    return best
+            best, best_scale = fitted, scale
+    return FITTERS[best.kind](points, source=source, normals=normals)
 
 
 def _checked(points, what: str, source: str) -> np.ndarray:
@@ -787,7 +792,8 @@ class _Cone(_Cylinder):
     def flatness(x, diag):
         if abs(x[5]) > math.radians(85.0):
             return f"has opened to a half-angle of {math.degrees(abs(x[5])):.1f} deg"
-        return _too_large_radius(x[4], diag)
+        # Across its generators the cone curves with radius r / cos(half-angle).
+        return _too_large_radius(x[4] / math.cos(x[5]), diag)
 
     @staticmethod
     def build(frame, x, q_in, sense, rms, fraction, source):

@@ -79,14 +79,16 @@ def register(scan_points: np.ndarray, nominal, initial: Frame | None = None, sca
     spacing = mean_spacing(fine_points)
     if voxel_mm is None:
         voxel_mm = max(surface.diagonal / 40.0, 2.0 * spacing)
-    near_mm = max(0.05 * surface.diagonal, 2.0 * spacing)
+    # "Near" the nominal: the zone the fit is judged in. The trimming band starts at a third of
+    # it, so points scattered evenly around the surface (no fit) keep at most about a third.
+    near_mm = max(0.05 * surface.diagonal, 3.0 * spacing)
     if initial is not None:
         candidates = [("initial", initial)]
     else:
         candidates = global_candidates(scan_points, surface, voxel_mm, scan_normals, seed)
     best = None
     for name, start in candidates:
-        fit = _trimmed_icp(fine_points, surface, start, min(3.0 * voxel_mm, near_mm), k_sigma, near_mm)
+        fit = _trimmed_icp(fine_points, surface, start, min(3.0 * voxel_mm, near_mm / 3), k_sigma, near_mm)
         # Candidates compete on one yardstick: the scan points they put close to the surface.
         score = int(np.sum(fit[6] < near_mm / 5))
         if best is None or score > best[0]:
@@ -164,7 +166,7 @@ def _trimmed_icp(points, surface: MeshSurface, start: Frame, band: float, k_sigm
         new_band = min(band, max(k_sigma * sigma, band_floor))
         moved_by = (np.linalg.norm(step.translation)
                     + np.linalg.norm(Rotation.from_matrix(step.rotation).as_rotvec()) * surface.diagonal)
-        settled = new_band > 0.99 * band and moved_by < 1e-5
+        settled = new_band > 0.99 * band and moved_by < 1e-3 * band
         band = new_band
         if settled:
             break

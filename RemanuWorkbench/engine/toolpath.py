@@ -74,15 +74,6 @@ class Bead:
         return d / np.linalg.norm(d)
 
 
-def long_axis_angle(region) -> float:
-    """Angle (deg, from part u) of the region's long axis: the principal axis of its outline."""
-    rect = region.minimum_rotated_rectangle
-    xy = np.asarray(rect.exterior.coords)[:4]
-    edges = np.diff(np.vstack([xy, xy[:1]]), axis=0)
-    longest = edges[np.argmax(np.linalg.norm(edges, axis=1))]
-    return math.degrees(math.atan2(longest[1], longest[0])) % 180.0
-
-
 def principal_angle(grid) -> float:
     """Angle (deg, from part u, in [0, 180)) of the long axis of a defect's footprint: the
     principal axis of its cells weighted by their depth."""
@@ -298,15 +289,18 @@ def _layer_score(before, after, grid, target_mm: float, last: bool):
 
 def plan_beads(layers, process, pattern: str = "zigzag", angle_deg: float | None = None,
                alternate: str = "reverse", choices=None, cell_mm: float = 0.2,
-               lookahead: int = 5) -> list[Bead]:
+               lookahead: int = 3) -> list[Bead]:
     """Beads for one defect's layers, bottom layer first, planned closed-loop (module docstring).
 
     ``pattern``: ``zigzag`` or ``one_way`` passes; ``angle_deg``: raster direction (deg from part
     u), default the long axis of the defect's footprint; ``alternate`` between layers:
     ``reverse`` (start each layer from the other side), ``cross`` (also turn the raster 90°) or
-    ``none``; ``choices``: the :class:`RasterChoice` variants tried per layer (default: a search
-    over pass count, edge share and phase); ``lookahead``: how many of the best variants of the
-    last-but-one layer are followed through the last layer, whose result decides between them."""
+    ``none``; ``choices``: the :class:`RasterChoice` variants tried per layer (default: the
+    search of :meth:`_LayerPlanner.search`); ``lookahead``: how many of the best variants of the
+    last-but-one layer are followed through the last layer, whose result decides between them
+    (1: none); ``cell_mm``: the deposition model's grid (the prediction's default is 0.2 mm, so
+    that plan and prediction agree exactly). The last layer's passes are fine-tuned across
+    (:meth:`_LayerPlanner.refine`)."""
     if not layers:
         return []
     if pattern not in PATTERNS:
@@ -379,10 +373,11 @@ class _LayerPlanner:
                    base_angle, pattern, alternate, list(choices) if choices else None)
 
     def search(self, surface: np.ndarray, k: int, room: bool = False) -> list[_Trial]:
-        """The variants of layer ``k`` laid on ``surface``, best first. The default search: pass
-        count and edge share first, then the phase around the best of them; with ``room`` also
-        tops lowered by a third and two thirds of the layer height (variants scored each
-        against its own top)."""
+        """The variants of layer ``k`` laid on ``surface``, best first. The default search, for an
+        intermediate layer: edge share, then pass count, then phase, each around the best so far;
+        for the last layer: pass count, edge share and reach jointly, then phase. With ``room``
+        also the layer with its top lowered by a third and by two thirds of its height (each
+        variant scored against its own top), to leave room for a denser last layer."""
         last = k == len(self.layers) - 1
         if self.choices is not None:
             return sorted((self.attempt(surface, k, c) for c in self.choices), key=lambda t: t.score)
@@ -455,6 +450,8 @@ def _refine_offsets(segments, across: np.ndarray, move: int, step_mm: float) -> 
 
 @dataclass(frozen=True)
 class _Segment:
+    """A pass being planned, in the form :func:`beads.lay_beads` reads: part-frame (u, v) mm."""
+
     start: np.ndarray
     end: np.ndarray
 

@@ -53,6 +53,10 @@ class Prop:
     def group(self) -> str:
         return "Result" if self.output else "Parameters"
 
+    def values(self) -> tuple:
+        """The enumeration's values."""
+        return tuple(self.choices() if callable(self.choices) else self.choices)
+
 
 @dataclass(frozen=True)
 class Input:
@@ -162,9 +166,8 @@ class StageObject:
         for prop in self.PROPERTIES + (STATUS,):
             if prop.name not in obj.PropertiesList:
                 obj.addProperty(prop.type, prop.name, prop.group, prop.doc)
-                choices = prop.choices() if callable(prop.choices) else prop.choices
-                if choices:
-                    setattr(obj, prop.name, list(choices))
+                if prop.values():
+                    setattr(obj, prop.name, list(prop.values()))
                 value = prop.default(defaults) if callable(prop.default) else prop.default
                 if value is not None:
                     self.set(obj, prop.name, value)

@@ -11,6 +11,7 @@ The proxy classes' module path is stored in saved documents: keep this module wh
 from __future__ import annotations
 
 import json
+import math
 import os
 from pathlib import Path
 
@@ -31,6 +32,18 @@ def _frame_props(what: str, output_when: str) -> tuple[Prop, ...]:
     return tuple(Prop(length if k in "XYZ" else angle, k, doc, default=0.0, arg=k.lower()) for k in FRAME_KEYS)
 
 
+def _units() -> tuple[str, ...]:
+    from ..engine.cloud import UNIT_SCALE
+
+    return tuple(UNIT_SCALE)
+
+
+def _nominal_kinds() -> tuple[str, ...]:
+    from ..engine.nominal import FITTERS
+
+    return tuple(FITTERS)
+
+
 def frame_values(frame: Frame | None) -> dict:
     """{"X": .., "C": ..} of a frame (for the factories)."""
     return {} if frame is None else dict(zip(FRAME_KEYS, frame.to_kuka()))
@@ -49,8 +62,11 @@ class Scan(StageObject):
              _tr("App::Property", "Scan file: PLY, PCD, XYZ/ASC/CSV/TXT/PTS point lists, STL or OBJ meshes"),
              default="", arg="path"),
         Prop("App::PropertyEnumeration", "Units",
-             _tr("App::Property", "Length unit of the file (auto: mm unless the part would be under 2 mm)"),
-             default="auto", arg="units", choices=("auto", "mm", "m", "in")),
+             _tr("App::Property", "Length unit of the file (auto: mm unless the format or the part's size says else)"),
+             default="auto", arg="units", choices=lambda: ("auto", *_units())),
+        Prop("App::PropertyLength", "MarkerDiameter",
+             _tr("App::Property", "Diameter of the cell's tooling balls, whose points are left out (0: none)"),
+             default=0.0, arg="marker_diameter_mm"),
         Prop("App::PropertyInteger", "Neighbours",
              _tr("App::Property", "Outlier removal: neighbours whose mean distance is compared"),
              default=16, arg="nb_neighbors"),
@@ -62,16 +78,19 @@ class Scan(StageObject):
              default=0, output=True),
         Prop("App::PropertyString", "UnitsNote", _tr("App::Property", "How the units were decided"),
              default="", output=True),
+        Prop("App::PropertyInteger", "Markers", _tr("App::Property", "Tooling balls found and left out"),
+             default=0, output=True),
     )
 
     def compute(self, obj, args, **inputs):
         units = None if args["units"] == "auto" else args["units"]
-        return stages.read_scan(self.path(obj), units, args["nb_neighbors"], args["std_ratio"])
+        return stages.read_scan(self.path(obj), units, args["nb_neighbors"], args["std_ratio"],
+                                args["marker_diameter_mm"] or None)
 
     def show(self, obj, result, **inputs):
         obj.Points = shapes.point_kernel(shapes.display_points(result.scan.points))
         self.put(obj, PointsRead=int(result.points_read), PointsKept=len(result.scan),
-                 UnitsNote=result.scan.units_note)
+                 UnitsNote=result.scan.units_note, Markers=len(result.markers))
 
     def fingerprint(self, obj):
         return file_stamp(self.path(obj))
@@ -95,8 +114,9 @@ class Nominal(StageObject):
     TYPE, NAME, ICON = "Part::FeaturePython", "Nominal", "nominal.svg"
     INPUTS = (Input("Scan", _tr("App::Property", "The scan the nominal is fitted to")),)
     PROPERTIES = (
-        Prop("App::PropertyEnumeration", "Kind", _tr("App::Property", "Nominal surface type"),
-             default="plane", arg="kind", choices=("plane", "auto")),
+        Prop("App::PropertyEnumeration", "Kind",
+             _tr("App::Property", "Nominal surface: plane, cylinder, sphere, cone, freeform or auto (the simplest that fits)"),
+             default="plane", arg="kind", choices=lambda: tuple(_nominal_kinds())),
         Prop("App::PropertyLength", "Rms", _tr("App::Property", "RMS distance of the inliers from the fit"),
              default=0.0, output=True),
         Prop("App::PropertyFloat", "InlierFraction", _tr("App::Property", "Share of the points used in the fit"),
@@ -112,7 +132,7 @@ class Nominal(StageObject):
 
     def show(self, obj, result, **inputs):
         n = result.nominal
-        obj.Shape = shapes.plane_face(n.part_frame, shapes.display_points(result.scan.points))
+        obj.Shape = shapes.nominal_shape(n, shapes.display_points(result.scan.points, 20_000))
         self.put(obj, Rms=n.rms_mm, InlierFraction=n.inlier_fraction,
                  Origin=FreeCAD.Vector(*map(float, n.origin)), Normal=FreeCAD.Vector(*map(float, n.normal)))
 
@@ -181,7 +201,7 @@ class Defects(StageObject):
         from ..engine.layers import cells_to_region
 
         ins = result.inspection
-        obj.Shape = shapes.outline_shape(ins.nominal.part_frame, [
+        obj.Shape = shapes.outline_shape(ins.nominal, [
             (cells_to_region(ins.deviation, d.rows[d.core], d.cols[d.core]), 0.0) for d in ins.defects])
         self.put(obj, Count=len(ins.defects), TotalVolume=sum(d.volume_mm3 for d in ins.defects),
                  Summary=ins.summary_lines()[3:])
@@ -264,7 +284,7 @@ class Layers(StageObject):
 
     def show(self, obj, result, **inputs):
         layers = [layer for _, ls in result.sliced for layer in ls]
-        obj.Path = shapes.outline_path(result.nominal.part_frame, [(L.region, L.top_mm) for L in layers])
+        obj.Path = shapes.outline_path(result.nominal, [(L.region, L.top_mm) for L in layers])
         self.put(obj, LayerCount=len(layers), Heights=[float(L.height_mm) for L in layers])
 
 
@@ -423,7 +443,8 @@ def _robots() -> tuple[str, ...]:
 
 
 class Simulation(StageObject):
-    """The robot program on the robot: reach, joint limits and speeds, cycle time."""
+    """The robot program on the robot: reach, joint limits and speeds, collisions and clearance,
+    cycle time."""
 
     NAME, ICON = "Simulation", "simulation.svg"
     INPUTS = (Input("Beads", _tr("App::Property", "The beads to weld")),
@@ -447,6 +468,13 @@ class Simulation(StageObject):
         Prop("App::PropertyFloat", "AirTime", _tr("App::Property", "Air moves (s)"), default=0.0, output=True),
         Prop("App::PropertyFloat", "DwellTime", _tr("App::Property", "Arc on/off and interpass dwells (s)"),
              default=0.0, output=True),
+        Prop("App::PropertyBool", "CollisionFree", _tr("App::Property", "No contact of torch, links and obstacles"),
+             default=True, output=True),
+        Prop("App::PropertyLength", "Clearance",
+             _tr("App::Property", "Smallest distance of torch and links from the obstacles (0: not checked)"),
+             default=0.0, output=True),
+        Prop("App::PropertyStringList", "ClearanceAt", _tr("App::Property", "Smallest clearance of each body and where"),
+             default=[], output=True),
         Prop("App::PropertyInteger", "Passes", _tr("App::Property", "Weld passes"), default=0, output=True),
         Prop("App::PropertyString", "FramePlacement", _tr("App::Property", "Which base frame the program uses"),
              default="", output=True),
@@ -464,12 +492,14 @@ class Simulation(StageObject):
                  Passes=len(plan.program.passes))
         if sim is None:
             self.put(obj, Reachable=True, MinJointMargin=0.0, MaxJointSpeedRatio=0.0, CycleTime=0.0, ArcTime=0.0,
-                     AirTime=0.0, DwellTime=0.0)
+                     AirTime=0.0, DwellTime=0.0, CollisionFree=True, Clearance=0.0, ClearanceAt=[])
             return
-        finite = sim.min_joint_margin_deg if abs(sim.min_joint_margin_deg) < 1e9 else 0.0
-        self.put(obj, Reachable=sim.reachable, MinJointMargin=finite, MaxJointSpeedRatio=sim.max_joint_speed_ratio,
+        margin = sim.min_joint_margin_deg if math.isfinite(sim.min_joint_margin_deg) else 0.0
+        clearance = sim.min_clearance_mm if math.isfinite(sim.min_clearance_mm) else 0.0
+        self.put(obj, Reachable=sim.reachable, MinJointMargin=margin, MaxJointSpeedRatio=sim.max_joint_speed_ratio,
                  CycleTime=sim.cycle_time_s, ArcTime=sim.arc_time_s, AirTime=sim.air_time_s,
-                 DwellTime=sim.dwell_time_s)
+                 DwellTime=sim.dwell_time_s, CollisionFree=sim.collision_free, Clearance=clearance,
+                 ClearanceAt=[f"{body}: {c['mm']:.1f} mm at {c.get('where', '?')}" for body, c in sim.clearance.items()])
 
 
 class Program(StageObject):
@@ -621,7 +651,8 @@ def build_job(doc, spec, plan=None, defaults: Defaults | None = None):
                                                      output_folder=str(spec.out))
     job = RepairJob.create(doc, label=f"Repair {Path(spec.scan).stem}")
     threshold = {} if spec.threshold_mm is None else {"Threshold": spec.threshold_mm}
-    scan = Scan.create(job, defaults, File=str(Path(spec.scan).resolve()), Units=spec.units or "auto")
+    scan = Scan.create(job, defaults, File=str(Path(spec.scan).resolve()), Units=spec.units or "auto",
+                       MarkerDiameter=spec.marker_diameter_mm or 0.0)
     nominal = Nominal.create(job, defaults, Kind=spec.nominal)
     deviation = Deviation.create(job, defaults)
     defects = Defects.create(job, defaults, **threshold)

@@ -247,7 +247,7 @@ class JobPanel(TaskPanel):
 
     def prepare(self):
         defaults = Defaults.from_preferences()
-        fill_combo(self.w("units"), Scan.prop("Units").choices)
+        fill_combo(self.w("units"), Scan.prop("Units").values())
         fill_combo(self.w("preset"), presets())
         fill_combo(self.w("robot"), robots())
         set_widget(self.w("preset"), defaults.preset)

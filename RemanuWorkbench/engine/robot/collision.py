@@ -18,7 +18,9 @@ box's corners, posed); pairs whose boxes are apart cannot touch, and the gap bet
 lower bound on their distance. Narrow phase, FCL (python-fcl): a collision query for each pair
 whose boxes overlap, and exact distances taken in increasing order of that lower bound until no
 remaining pair can beat the nearest found, which makes the minimum clearance exact with few
-distance queries.
+distance queries. Convex meshes (most coarse collision meshes, the torch) are FCL convex solids
+(GJK: fast, and a body inside another is a contact); other meshes are triangle sets (slower),
+whose convex hull's distance is tried first as a second, closer lower bound.
 """
 from __future__ import annotations
 
@@ -42,8 +44,9 @@ TORCH_SIDES = 24
 class Obstacle:
     """A fixed solid of the cell in robot base coordinates (mm): the part, the table, a fixture.
 
-    A ``trimesh.primitives.Box`` is checked as an exact box; any other mesh as its triangles (a
-    body wholly inside a closed mesh, touching no triangle, is not seen: give solids as boxes).
+    A ``trimesh.primitives.Box`` is checked as an exact box, a convex mesh as a convex solid; any
+    other mesh as its triangles (a body wholly inside such a mesh, touching none of its triangles,
+    is not seen: give solid obstacles as boxes or convex pieces).
     """
 
     name: str
@@ -115,18 +118,17 @@ def _convex_geometry(mesh: trimesh.Trimesh) -> fcl.Convex:
     return fcl.Convex(np.ascontiguousarray(mesh.vertices, float), len(mesh.faces), faces)
 
 
-def _mesh_body(name: str, link: int, local: np.ndarray, mesh: trimesh.Trimesh, solid: bool = True) -> Body:
+def _mesh_body(name: str, link: int, local: np.ndarray, mesh: trimesh.Trimesh) -> Body:
     """A mesh as a body: an exact box for a box primitive; a convex solid (fast) for a convex
-    mesh of the robot (``solid``); else its triangles, with the convex hull for bounds."""
+    mesh; else its triangles, with its convex hull for lower bounds on distances."""
     if isinstance(mesh, trimesh.primitives.Box):
         half = np.asarray(mesh.primitive.extents, float) / 2.0
         return Body(name, link, local @ mesh.primitive.transform, _box_corners(-half, half),
                     fcl.Box(*(2.0 * half)))
     corners = _box_corners(*mesh.bounds)
-    if solid and mesh.is_convex:
+    if mesh.is_convex:
         return Body(name, link, local, corners, _convex_geometry(mesh))
-    return Body(name, link, local, corners, _mesh_geometry(mesh),
-                _convex_geometry(mesh.convex_hull) if solid else None)
+    return Body(name, link, local, corners, _mesh_geometry(mesh), _convex_geometry(mesh.convex_hull))
 
 
 @lru_cache(maxsize=64)
@@ -259,7 +261,7 @@ def collision_scene(model: RobotModel, tool: Frame, torch: TorchShape | trimesh.
     torch_bodies = _torch_bodies(model, tool, model.torch if torch is None else torch)
     links = list(_link_bodies(model))
     robot = tuple(links + torch_bodies)
-    obstacles = tuple(_mesh_body(o.name, -1, np.eye(4), o.mesh, solid=False)
+    obstacles = tuple(_mesh_body(o.name, -1, np.eye(4), o.mesh)
                       for o in (o if isinstance(o, Obstacle) else Obstacle(*o) for o in environment))
 
     adjacent = _adjacent_links(model)

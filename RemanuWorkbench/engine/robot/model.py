@@ -58,6 +58,7 @@ from ..frames import Frame
 AXES = ("A1", "A2", "A3", "A4", "A5", "A6")
 ROBOTS = RESOURCES / "robots"
 _OPW_LENGTHS = ("a1_mm", "a2_mm", "b_mm", "c1_mm", "c2_mm", "c3_mm", "c4_mm")
+_OPW_KEYS = (*_OPW_LENGTHS, "joint_offsets_deg", "joint_sign_corrections")
 _KEYS = {"name", "urdf", "urdf_root_link", "urdf_flange_link", "chain", "opw", "flange_in_opw",
          "joint_limits_deg", "max_joint_speed_deg_s", "home_axes_deg", "default_tool",
          "work_position", "torch", "collision", "source", "notes"}
@@ -273,9 +274,12 @@ class _Reader:
             self.fail(f"{what}: expected {{x, y, z, a, b, c}} (mm, degrees)")
         return Frame.from_kuka(*self.numbers([value[k] for k in "xyzabc"], 6, what))
 
-    def table(self, value, what) -> dict:
+    def table(self, value, what, known=None) -> dict:
         if not isinstance(value, dict):
             self.fail(f"{what}: expected an object")
+        unknown = sorted(set(value) - set(known)) if known is not None else []
+        if unknown:
+            self.fail(f"{what}: unknown key(s) {', '.join(unknown)} (known: {', '.join(sorted(known))})")
         return value
 
     def file(self, value, what) -> Path:
@@ -328,9 +332,8 @@ def _model_from_spec(spec: dict, path: Path) -> RobotModel:
 
 
 def _opw_from_spec(read: _Reader) -> OpwParameters:
-    opw_spec = read.table(read.need("opw"), "opw")
-    missing = [k for k in (*_OPW_LENGTHS, "joint_offsets_deg", "joint_sign_corrections")
-               if k not in opw_spec]
+    opw_spec = read.table(read.need("opw"), "opw", _OPW_KEYS)
+    missing = [k for k in _OPW_KEYS if k not in opw_spec]
     if missing:
         read.fail(f"opw: missing {', '.join(missing)}")
     lengths = read.numbers([opw_spec[k] for k in _OPW_LENGTHS], 7, "opw lengths")
@@ -354,7 +357,7 @@ def _chain_from_spec(read: _Reader, limits: np.ndarray, speeds: np.ndarray) -> t
     joints, axis_index = [], 0
     for k, entry in enumerate(entries):
         where = f"chain[{k}]"
-        entry = read.table(entry, where)
+        entry = read.table(entry, where, ("name", "parent", "child", "type", "xyz_mm", "rpy_deg", "axis"))
         kind = str(entry.get("type", "revolute"))
         if kind not in ("revolute", "fixed"):
             read.fail(f"{where}.type: expected 'revolute' or 'fixed', got {kind!r}")
@@ -423,11 +426,8 @@ def opw_chain(opw: OpwParameters, flange_in_opw: Frame, limits_deg: np.ndarray,
 def _torch_from_spec(read: _Reader) -> TorchShape:
     if "torch" not in read.spec:
         return TorchShape()
-    table = read.table(read.spec["torch"], "torch")
-    known = {"body_radius_mm", "nozzle_radius_mm", "nozzle_length_mm", "tip_exclusion_mm", "mesh"}
-    unknown = sorted(set(table) - known)
-    if unknown:
-        read.fail(f"torch: unknown key(s) {', '.join(unknown)} (known: {', '.join(sorted(known))})")
+    table = read.table(read.spec["torch"], "torch", ("body_radius_mm", "nozzle_radius_mm", "nozzle_length_mm",
+                                                     "tip_exclusion_mm", "mesh"))
     default = TorchShape()
     values = {k: read.positive(table.get(k, getattr(default, k)), f"torch.{k}")
               for k in ("body_radius_mm", "nozzle_radius_mm", "nozzle_length_mm", "tip_exclusion_mm")}
@@ -439,10 +439,7 @@ def _link_shapes(read: _Reader, model: RobotModel, urdf_path: Path | None) -> tu
     """Collision solids: robot.json ``collision`` if given, else the URDF's <collision> elements."""
     if "collision" not in read.spec:
         return parse_urdf_collision(urdf_path, model.link_names) if urdf_path is not None else ()
-    table = read.table(read.spec["collision"], "collision")
-    unknown = sorted(set(table) - {"segment_radius_mm", "shapes"})
-    if unknown:
-        read.fail(f"collision: unknown key(s) {', '.join(unknown)} (known: segment_radius_mm, shapes)")
+    table = read.table(read.spec["collision"], "collision", ("segment_radius_mm", "shapes"))
     links = set(model.link_names)
     shapes = []
     radii = read.table(table.get("segment_radius_mm", {}), "collision.segment_radius_mm")
@@ -451,8 +448,9 @@ def _link_shapes(read: _Reader, model: RobotModel, urdf_path: Path | None) -> tu
             read.fail(f"collision.segment_radius_mm: no link {link!r} on the chain ({', '.join(model.link_names)})")
         shapes.append(segmentcapsule_shape(model, link, read.positive(radius, f"collision.segment_radius_mm.{link}")))
     for k, entry in enumerate(table.get("shapes", [])):
-        shapes.append(_shape_from_spec(read, read.table(entry, f"collision.shapes[{k}]"),
-                                       f"collision.shapes[{k}]", links))
+        where = f"collision.shapes[{k}]"
+        shapes.append(_shape_from_spec(read, read.table(entry, where, ("link", "origin", "scale_to_mm", *_SHAPE_KINDS)),
+                                       where, links))
     return tuple(shapes)
 
 
@@ -497,7 +495,7 @@ def _shape_from_spec(read: _Reader, entry: dict, where: str, links: set) -> Link
     if kind == "mesh":
         scale = read.positive(entry.get("scale_to_mm", 1.0), f"{where}.scale_to_mm")
         return LinkShape(link, kind, origin, (), read.file(value, f"{where}.mesh"), (scale,) * 3)
-    value = read.table(value, f"{where}.{kind}")
+    value = read.table(value, f"{where}.{kind}", ("radius_mm", "length_mm", "from_mm", "to_mm"))
     radius = read.positive(read.need("radius_mm", value, f"{where}.{kind}."), f"{where}.{kind}.radius_mm")
     if kind == "capsule" and "from_mm" in value:
         start = origin.apply(read.numbers(value["from_mm"], 3, f"{where}.capsule.from_mm"))
