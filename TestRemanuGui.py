@@ -226,7 +226,7 @@ class RemanuGuiCase(unittest.TestCase):
         self.assertIsNone(panels.active())
         self.assertEqual([o.Name for o in doc.Objects if "Invalid" in o.State], [])
 
-        self.save_view("beads.png", {"Beads", "Defect1", "Defect2"}, tilt_deg=25.0, zoom=1.2)
+        self.save_view("beads.png", {"Beads", "Defect1", "Defect2"}, tilt_deg=25.0, zoom=1.5)
 
         # Save, reopen: same objects, same looks, numbers kept.
         path = os.path.join(self.tmp, "demo.FCStd")

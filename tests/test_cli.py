@@ -78,7 +78,7 @@ def test_demo_document_holds_scan_defects_and_toolpaths(demo):
     with zipfile.ZipFile(out / "repair.FCStd") as z:
         doc = z.read("Document.xml").decode()
     assert 'name="Scan"' in doc and 'name="Defect1"' in doc and 'name="Defect2"' in doc
-    assert 'name="Layer1"' in doc
+    assert 'name="Layers"' in doc and 'name="Beads"' in doc
 
 
 def _scan_file(tmp_path, suffix=".ply", seed=4):

@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 from scipy.integrate import quad
+from scipy.spatial.transform import Rotation
 
 from RemanuWorkbench.engine import defect, nominal, sample
 from RemanuWorkbench.engine.frames import Frame
@@ -109,10 +110,11 @@ BAND = sample.WearBand(centre_deg=0.0, centre_z=-40.0, arc_deg=120.0, length=30.
 
 
 def test_worn_shaft_seen_from_one_side():
+    """In a random pose: which side is the material follows from the defects, not the scanner."""
     pit = _pit_on_shaft(R, 35.0, 50.0, 2.0)
     points = sample.scan_shaft(R, 200.0, (BAND, pit), views_deg=(0.0,), n_points=300_000,
                                noise_mm=NOISE_MM, rng=np.random.default_rng(11))
-    pose = _seen_from([400.0, 0.0, 0.0], 11)
+    pose = Frame.from_rt(Rotation.random(random_state=11).as_matrix(), [310.0, -420.0, 95.0])
     fit, dmap, found = _inspect(pose.apply(points), "cylinder")
     assert abs(fit.radius_mm - R) < 0.02
     assert not dmap.closed
@@ -265,6 +267,12 @@ def test_defect_across_the_seam_is_one_with_the_true_volume():
     (found,) = defect.find_defects(dmap, rim_mm=0.0)
     run = np.unique(dmap.contiguous_cols(found.cols))
     assert np.array_equal(run, np.arange(run[0], run[0] + 9))
+    # Cell centres past the seam, and whole turns away, are the same cells.
+    centres = dmap.cell_centres(found.rows, dmap.contiguous_cols(found.cols))
+    for turns in (0, 1, -2):
+        rows, cols = dmap.cell_index(centres + [turns * dmap.period_u, 0.0])
+        assert np.array_equal(rows, found.rows) and np.array_equal(cols, found.cols)
+    assert dmap.cell_index([[0.5, -3.0]])[0][0] == -1
     annular = (radius ** 2 - (radius - d) ** 2) / (2 * radius)       # per mm² of (u, v)
     assert found.volume_mm3 == pytest.approx(20 * 9 * cell * cell * annular, rel=1e-9)
     assert found.area_mm2 == pytest.approx(20 * 9 * cell * cell, rel=1e-9)

@@ -7,9 +7,8 @@ stage, so that a job built as objects gives the numbers ``plan`` gives (TestRema
 :func:`from_plan` turns a computed plan back into the stages, so a document can be written from a
 plan without computing again.
 
-Nothing here imports FreeCAD. The robot stage is the engine's own ``job.robot_program``; the
-others repeat the few lines of ``job.inspect`` and ``job.plan_defects`` that they cut apart
-(these take no pattern, raster angle or height rule yet), kept to the exact calls those make.
+Nothing here imports FreeCAD. Every stage calls the engine's own pieces of ``job.plan``
+(``remove_markers``, ``slice_defects``, ``plan_defect_beads``, ``robot_program``).
 """
 from __future__ import annotations
 
@@ -19,15 +18,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ..engine import beads as beads_mod
 from ..engine import cloud as cloud_mod
 from ..engine import defect as defect_mod
-from ..engine import layers as layers_mod
 from ..engine import nominal as nominal_mod
-from ..engine import toolpath
 from ..engine.errors import RemanuError
 from ..engine.frames import Frame
-from ..engine.job import DefectPlan, Inspection, JobSpec, Plan
+from ..engine.job import (Inspection, JobSpec, Plan, plan_defect_beads, remove_markers,
+                          slice_defects)
 from ..engine.process import Process, load_process
 
 
@@ -65,15 +62,7 @@ def read_scan(path, units: str | None = None, nb_neighbors: int = 16, std_ratio:
     """The scan read and cleaned; with ``marker_diameter_mm``, the cell's tooling balls found
     and their points left out first (they are not part of the part)."""
     raw = cloud_mod.read_cloud(path, units=units)
-    scan, markers = raw, []
-    if marker_diameter_mm:
-        from ..engine.markers import find_markers
-
-        markers = find_markers(raw.points, marker_diameter_mm)
-        keep = np.ones(len(raw), bool)
-        for m in markers:
-            keep &= np.linalg.norm(raw.points - m.centre, axis=1) > marker_diameter_mm / 2 + 2.0
-        scan = raw.subset(keep)
+    scan, markers = remove_markers(raw, marker_diameter_mm) if marker_diameter_mm else (raw, [])
     cleaned = cloud_mod.remove_statistical_outliers(scan, nb_neighbors=nb_neighbors, std_ratio=std_ratio)
     return Stage(spec=JobSpec(scan=Path(path), units=units, marker_diameter_mm=marker_diameter_mm or None),
                  scan=cleaned, points_read=len(raw), markers=tuple(markers))
@@ -105,12 +94,7 @@ def slice_layers(stage: Stage, preset: str, heights: str = "even", **process_val
     """The layers of every defect with the process ``preset`` (a bundled name or a JSON file),
     ``process_values`` overriding its fields (layer_height_mm, overbuild_mm, ...)."""
     process = with_values(load_process(preset), **process_values)
-    sliced, next_layer = [], 1
-    for d in stage.inspection.defects:
-        layers = layers_mod.slice_defect(stage.inspection.deviation, d, process.layer_height_mm,
-                                         process.overbuild_mm, first_index=next_layer, heights=heights)
-        next_layer += len(layers)
-        sliced.append((d, layers))
+    sliced = slice_defects(stage.inspection, process, heights=heights)
     return replace(stage, process=process, sliced=tuple(sliced), spec=replace(stage.spec, process=str(preset)))
 
 
@@ -119,11 +103,8 @@ def plan_beads(stage: Stage, pattern: str = "zigzag", alternate: str = "reverse"
     """Beads per defect and the predicted surface; ``process_values`` override process fields
     (centre_spacing_mm, overlap_ratio, travel_speed_m_min, ...)."""
     process = with_values(stage.process, **process_values)
-    plans = []
-    for d, layers in stage.sliced:
-        beads = toolpath.plan_beads(layers, process, pattern=pattern, angle_deg=angle_deg, alternate=alternate)
-        plans.append(DefectPlan(d, layers, beads,
-                                beads_mod.predict_deposition(stage.inspection.deviation, d, beads, process)))
+    plans = plan_defect_beads(stage.inspection, list(stage.sliced), process, pattern=pattern,
+                              alternate=alternate, angle_deg=angle_deg)
     return replace(stage, process=process, defect_plans=tuple(plans))
 
 

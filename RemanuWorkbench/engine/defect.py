@@ -17,7 +17,8 @@ shaft the element at depth d is (R − d)/R of the unrolled one, on a ball seat 
 the defect's region widened by a rim, so that the shallow edge between the threshold and the
 nominal counts, while scanner noise (zero mean) cancels. Areas are true areas of the nominal
 surface. Centroids, bounding boxes and solids are mapped to the scanner frame by
-``nominal.from_surface``.
+``nominal.from_surface``. (A nominal that gives no area and volume elements, such as a mesh
+nominal not built on ``nominal.Nominal``, is taken as locally flat.)
 """
 from __future__ import annotations
 
@@ -90,11 +91,26 @@ class DeviationMap:
         start = present[(k + 1) % len(present)]
         return start + (cols - start) % nx
 
+    def cell_index(self, uv) -> tuple[np.ndarray, np.ndarray]:
+        """(rows, cols) of the cells holding surface points ``uv`` (k, 2) mm, u taken round the
+        seam of a closed map; −1 where a point lies off the map."""
+        uv = np.atleast_2d(np.asarray(uv, float))
+        u = uv[:, 0] - self.u0
+        if self.closed:
+            u = np.mod(u, self.period_u)
+        cols = np.floor(u / self.cell_mm).astype(np.int64)
+        rows = np.floor((uv[:, 1] - self.v0) / self.cell_mm).astype(np.int64)
+        off = (rows < 0) | (rows >= self.shape[0]) | (cols < 0) | (cols >= self.shape[1])
+        return np.where(off, -1, rows), np.where(off, -1, cols)
+
     def cell_area(self) -> np.ndarray:
         """(ny, nx) true area (mm²) of each cell on the nominal surface."""
+        area_element = getattr(self.nominal, "area_element", None)
+        if area_element is None:            # a nominal without one is taken as locally flat
+            return np.full(self.shape, self.cell_mm ** 2)
         rows, cols = np.indices(self.shape)
         uv = self.cell_centres(rows.ravel(), cols.ravel())
-        return (self.cell_mm ** 2 * self.nominal.area_element(uv)).reshape(self.shape)
+        return (self.cell_mm ** 2 * area_element(uv)).reshape(self.shape)
 
 
 @dataclass(frozen=True, eq=False)
@@ -301,7 +317,7 @@ def find_defects(dmap: DeviationMap, threshold_mm: float = 0.2, min_area_mm2: fl
         rows, cols = np.nonzero(owner == label)
         d = depth[rows, cols]
         uv = dmap.cell_centres(rows, dmap.contiguous_cols(cols))
-        volume = float(np.sum(dmap.cell_mm ** 2 * nominal.column_volume(uv, dmap.raw[rows, cols])))
+        volume = float(np.sum(dmap.cell_mm ** 2 * _column_volume(nominal, uv, dmap.raw[rows, cols])))
         area = float(cell_area[rows, cols][d > max(3 * noise, 0.25 * threshold_mm)].sum())
         core = reach[rows, cols] <= bevel_mm
         deepest = np.argmax(np.where(core, d, -np.inf))
@@ -316,6 +332,13 @@ def find_defects(dmap: DeviationMap, threshold_mm: float = 0.2, min_area_mm2: fl
             rows=rows, cols=cols, depth=d, core=core))
     defects.sort(key=lambda d: -d.volume_mm3)
     return [replace(d, id=i + 1) for i, d in enumerate(defects)]
+
+
+def _column_volume(nominal, uv: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """(k,) missing volume per mm² of (u, v) down to w: the nominal's exact ``column_volume``,
+    or −w for a nominal that gives no volume element (taken as locally flat)."""
+    column_volume = getattr(nominal, "column_volume", None)
+    return -np.asarray(w, float) if column_volume is None else column_volume(uv, w)
 
 
 def _box_in_surface(uv: np.ndarray, cell: float, depth: float) -> np.ndarray:

@@ -222,15 +222,8 @@ def inspect(spec: JobSpec, process: Process | None = None, timings: dict | None 
     points_read = len(scan)
     markers = []
     if spec.marker_diameter_mm:
-        # Tooling balls are part of the cell, not of the part: find them, then leave their points out.
         with _timer(timings, "markers"):
-            from .markers import find_markers
-
-            markers = find_markers(scan.points, spec.marker_diameter_mm)
-            keep = np.ones(len(scan), bool)
-            for m in markers:
-                keep &= np.linalg.norm(scan.points - m.centre, axis=1) > spec.marker_diameter_mm / 2 + 2.0
-            scan = scan.subset(keep)
+            scan, markers = remove_markers(scan, spec.marker_diameter_mm)
     with _timer(timings, "clean"):
         cleaned = cloud_mod.remove_statistical_outliers(scan)
     with _timer(timings, "nominal"):
@@ -268,18 +261,43 @@ def plan(spec: JobSpec, report: Callable[[str], None] = lambda s: None) -> Plan:
                 timings=timings)
 
 
-def plan_defects(inspection: Inspection, process: Process) -> list[DefectPlan]:
-    """Layers, beads and the deposition prediction of every defect (layers numbered over the job)."""
-    plans = []
-    next_layer = 1
+def remove_markers(scan: cloud_mod.Cloud, diameter_mm: float):
+    """Tooling balls are part of the cell, not of the part: find them in ``scan`` and leave out
+    every point within 2 mm of their surface. Returns (the scan without them, the markers)."""
+    from .markers import find_markers
+
+    markers = find_markers(scan.points, diameter_mm)
+    keep = np.ones(len(scan), bool)
+    for m in markers:
+        keep &= np.linalg.norm(scan.points - m.centre, axis=1) > diameter_mm / 2 + 2.0
+    return scan.subset(keep), markers
+
+
+def slice_defects(inspection: Inspection, process: Process, heights: str = "even") -> list:
+    """[(defect, its layers), ...]: every defect sliced, layers numbered over the whole job."""
+    sliced, next_layer = [], 1
     for d in inspection.defects:
         layers = layers_mod.slice_defect(inspection.deviation, d, process.layer_height_mm,
-                                         process.overbuild_mm, first_index=next_layer)
+                                         process.overbuild_mm, first_index=next_layer, heights=heights)
         next_layer += len(layers)
-        beads = toolpath.plan_beads(layers, process)
+        sliced.append((d, layers))
+    return sliced
+
+
+def plan_defect_beads(inspection: Inspection, sliced: list, process: Process, pattern: str = "zigzag",
+                      alternate: str = "reverse", angle_deg: float | None = None) -> list[DefectPlan]:
+    """Beads in every layer of every sliced defect, and the deposition prediction they give."""
+    plans = []
+    for d, layers in sliced:
+        beads = toolpath.plan_beads(layers, process, pattern=pattern, angle_deg=angle_deg, alternate=alternate)
         plans.append(DefectPlan(d, layers, beads,
                                 beads_mod.predict_deposition(inspection.deviation, d, beads, process)))
     return plans
+
+
+def plan_defects(inspection: Inspection, process: Process) -> list[DefectPlan]:
+    """Layers, beads and the deposition prediction of every defect, with the process defaults."""
+    return plan_defect_beads(inspection, slice_defects(inspection, process), process)
 
 
 def robot_program(inspection: Inspection, defect_plans: list, process: Process, robot, tool: Frame | None = None,

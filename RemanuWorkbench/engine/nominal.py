@@ -35,8 +35,10 @@ RANSAC is written here with numpy: minimal sets of points with normals (Schnabel
 scored at once; then Levenberg–Marquardt (scipy.optimize.least_squares) on the inliers in the
 model's own frame. Free-form: a penalised tensor-product cubic B-spline (a P-spline) over the
 points' principal plane, fitted to the sound surface only; its penalty bridges the defect.
-``auto`` fits them all and keeps the simplest whose robust residual is not beaten by more than
-``AUTO_IMPROVEMENT`` by a more complex one. CAD faces and meshes as nominals are not yet here.
+``auto`` fits them all to a sample of the points, keeps the simplest whose robust residual no
+more complex one beats by more than ``AUTO_IMPROVEMENT``, and fits that kind to all the points.
+With the scan's normals, points on the far face of a thin wall are told apart (``own_side``).
+CAD faces and meshes as nominals are not yet here (another stage's work).
 """
 from __future__ import annotations
 
@@ -68,7 +70,7 @@ MIN_NORMAL_ANGLE_DEG = 5.0      # two normals closer than this define no axis or
 LSQ_POINTS = 30000              # points (at most) the least-squares passes work on
 FREEFORM_POINTS = 60000         # points (at most) the free-form spline is fitted to
 ROBUST_ITERATIONS = 8
-LSQ_EVALUATIONS = 120           # residual evaluations per least-squares pass, at most
+LSQ_EVALUATIONS = 100           # residual evaluations per least-squares pass, at most
 AUTO_KINDS = ("plane", "sphere", "cylinder", "cone", "freeform")     # by number of parameters
 AUTO_IMPROVEMENT = 0.2
 AUTO_POINTS = 50000             # points (at most) the kinds are told apart on
@@ -493,6 +495,8 @@ def fit_auto(points: np.ndarray, source: str = "scan", normals: np.ndarray | Non
     for fitted, scale in ranked[1:]:
         if scale < (1.0 - improvement) * best_scale:
             best, best_scale = fitted, scale
+    if len(points) <= AUTO_POINTS:
+        return best
     return FITTERS[best.kind](points, source=source, normals=normals)
 
 
@@ -917,7 +921,8 @@ def _fit_primitive(points, kind: str, source: str, normals, oriented=None) -> No
 
 def _robust_least_squares(points, shape, frame, x, band, rng, source, iterations=ROBUST_ITERATIONS):
     """Levenberg–Marquardt on the points within ``band`` of the model, repeated with the band
-    re-estimated from the residuals until the inliers settle; on a random working set of at most
+    re-estimated from the residuals until the inliers settle (a pass that does not converge
+    after the first means the shape does not fit: DegenerateInputError); on a random working set of at most
     :data:`LSQ_POINTS` points (as good as all of them for a handful of parameters), the final
     residuals and inliers on all. The model lives in ``frame`` (parameters ``x``: small
     corrections and the sizes), which is moved onto the correction after every pass so that the
@@ -927,11 +932,17 @@ def _robust_least_squares(points, shape, frame, x, band, rng, source, iterations
     diag = float(np.linalg.norm(np.ptp(work, axis=0)))
     q = _into(frame, work)
     inliers = np.abs(shape.residual(x, q)) < band
-    for _ in range(iterations):
+    for n_pass in range(iterations):
         if inliers.sum() < min(MIN_POINTS, len(work)):
             raise DegenerateInputError(f"{source}: no {shape.kind} fits enough of the points")
-        x = least_squares(shape.residual, x, args=(q[inliers],), method="lm", x_scale="jac",
-                          max_nfev=LSQ_EVALUATIONS).x
+        fit = least_squares(shape.residual, x, args=(q[inliers],), method="lm", x_scale="jac",
+                            max_nfev=LSQ_EVALUATIONS)
+        # A good model settles in a few evaluations from RANSAC's start and in fewer on every
+        # later pass; one that keeps drifting (a cone opening on a plate) is no fit at all.
+        if fit.status == 0 and n_pass > 0:
+            raise DegenerateInputError(f"{source}: no {shape.kind} fits the points (its least-squares fit "
+                                       "does not settle)")
+        x = fit.x
         flat = shape.flatness(x, diag)
         if flat:
             raise DegenerateInputError(f"{source}: the best {shape.kind} {flat}: the surface is flat "

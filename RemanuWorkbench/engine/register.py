@@ -58,7 +58,8 @@ class Registration:
 
 def register(scan_points: np.ndarray, nominal, initial: Frame | None = None, scan_normals=None,
              voxel_mm: float | None = None, k_sigma: float = 3.0, min_fitness: float = 0.5,
-             max_points: int = 100_000, source: str = "scan", seed: int = 0) -> Registration:
+             max_points: int = 100_000, source: str = "scan", seed: int = 0,
+             check_pose: bool = True) -> Registration:
     """Register (n, 3) scan points (scanner frame, mm) to ``nominal`` (a :class:`MeshSurface` or
     ``trimesh.Trimesh`` in part coordinates).
 
@@ -67,7 +68,10 @@ def register(scan_points: np.ndarray, nominal, initial: Frame | None = None, sca
     ``voxel_mm``: feature scale of the global search (default: 1/40 of the nominal's diagonal,
     at least twice the scan's point spacing); ``k_sigma``: trimming band in robust standard
     deviations; ``min_fitness``: least kept share of the nearby scan points; ``max_points``:
-    scan points used in the fine fit (a random subset; the fit is as accurate as its noise).
+    scan points used in the fine fit (a random subset; the fit is as accurate as its noise);
+    ``check_pose``: refuse a surface that does not fix all six degrees of freedom (turn it off
+    for a cylinder or a plane started from a known pose: the fit then keeps that pose along the
+    free directions).
     """
     surface = nominal if isinstance(nominal, MeshSurface) else MeshSurface.from_trimesh(nominal)
     scan_points = np.asarray(scan_points, np.float64)
@@ -100,7 +104,8 @@ def register(scan_points: np.ndarray, nominal, initial: Frame | None = None, sca
         raise DegenerateInputError(
             f"{source}: registration to the nominal failed: {n_kept} of {n_near} scan points near the "
             f"nominal fit it (fitness {fitness:.2f}, at least {min_fitness:.2f} needed)")
-    _check_constrained(fine_points[kept], surface, frame, source)
+    if check_pose:
+        _check_constrained(fine_points[kept], surface, frame, source)
     return Registration(scan_to_nominal=frame, rms_mm=rms, fitness=fitness, kept_points=n_kept,
                         near_points=n_near, band_mm=band, near_mm=near_mm, coarse=name, rounds=rounds)
 

@@ -1,0 +1,362 @@
+"""Mesh nominals: the surface the part should have, given as triangles (a CAD face's tessellation
+or a scan / STL of a good part), registered to the scan and measured against point by point.
+
+In: a :class:`TessellatedFace` (from ``cad/brep_ocp.py`` or ``cad/brep_freecad.py``: the face and
+the whole part, in part coordinates, mm) or a mesh file, and the scan points (scanner frame).
+Out: a :class:`MeshNominal` in the scanner frame, with the interface of the analytic nominals:
+``kind``, ``rms_mm``, ``part_frame``, ``to_json()``, ``signed_deviation(points)``,
+``to_surface(points) -> (u, v, w)``, ``from_surface(uvw)``, ``normal_at(points)``.
+
+Surface coordinates: ``w`` is the signed distance along the nominal's outward normal (negative:
+material missing). ``u, v`` (mm) are the foot point's coordinates on the face: for a CAD face its
+own (u, v) re-parametrised by arc length along the face's middle iso-curves (exactly length- and
+area-true on planes, cylinders, cones along their rulings and extruded profiles, such as a blade's
+flanks); for a mesh without (u, v), the foot's coordinates in the plane fitted to the scanned
+part of the nominal (a height field: right for a scan of one side).
+"""
+from __future__ import annotations
+
+import re
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputFileError, RemanuError
+from .frames import Frame, plane_frame
+from .surface import MeshSurface
+
+CAD_SUFFIXES = {".step", ".stp", ".brep", ".iges", ".igs"}
+MESH_SUFFIXES = {".stl", ".ply", ".obj", ".off"}
+FACE_REFERENCE = re.compile(r"^(?P<path>.+?)#Face(?P<number>\d+)$")
+
+
+@dataclass(frozen=True, eq=False)
+class TessellatedFace:
+    """One B-rep face as triangles, in part coordinates (mm).
+
+    ``vertices`` (n, 3); ``triangles`` (m, 3), wound so that their normals point out of the
+    material; ``normals`` (n, 3) the exact outward surface normals at the vertices; ``uv_mm``
+    (n, 2) the face's arc-length (u, v) at the vertices (None for a plain mesh);
+    ``surface_type`` as OCCT names it (``plane``, ``cylinder``, ``cone``, ``sphere``, ``torus``,
+    ``bspline``, ``bezier``, ``revolution``, ``extrusion``, ``offset``, ``other``; ``mesh`` for
+    a mesh file); ``params``: the analytic surface (plane origin/normal, cylinder axis/radius, ...)
+    when there is one; ``number``: the face's 1-based index in FreeCAD's ``Shape.Faces`` order.
+    """
+
+    vertices: np.ndarray
+    triangles: np.ndarray
+    normals: np.ndarray
+    uv_mm: np.ndarray | None = None
+    surface_type: str = "mesh"
+    params: dict = field(default_factory=dict)
+    number: int = 0
+    source: str = ""
+
+    @property
+    def area_mm2(self) -> float:
+        return MeshSurface(self.vertices, self.triangles).area
+
+
+@dataclass(frozen=True, eq=False)
+class CadFace:
+    """A face to measure against (``face``) and the whole part it belongs to (``part``, all faces
+    as one mesh: what the scan is registered to); ``face_count`` faces in the part."""
+
+    face: TessellatedFace
+    part: TessellatedFace
+    face_count: int
+
+
+# --- reading ---------------------------------------------------------------------------------------
+def parse_reference(reference: str):
+    """``part.step#Face6`` -> (Path, 6); ``good.stl`` -> (Path, None)."""
+    match = FACE_REFERENCE.match(str(reference))
+    if match:
+        return Path(match["path"]), int(match["number"])
+    return Path(reference), None
+
+
+def is_mesh_or_cad_reference(kind: str) -> bool:
+    """True when ``--nominal KIND`` names a CAD face or a mesh file, not an analytic shape."""
+    path, number = parse_reference(kind)
+    return number is not None or path.suffix.lower() in MESH_SUFFIXES | CAD_SUFFIXES
+
+
+def read_reference(reference: str, deflection_mm: float = 0.005) -> CadFace:
+    """The nominal that ``--nominal`` names: ``part.step#FaceN`` through the B-rep kernel of this
+    process (FreeCAD's Part when FreeCAD is loaded, OCP otherwise: never both), or a mesh file
+    (``good.stl``, ``.ply``, ``.obj``, ``.off``), which is then both the face and the part."""
+    path, number = parse_reference(reference)
+    suffix = path.suffix.lower()
+    if suffix in CAD_SUFFIXES:
+        if number is None:
+            raise InputFileError(path, "name the face to measure against: part.step#Face6 "
+                                       "(1-based, as FreeCAD numbers faces)")
+        if "FreeCAD" in sys.modules:
+            from ..cad import brep_freecad as kernel
+        else:
+            from ..cad import brep_ocp as kernel
+        return kernel.read_face(path, number, deflection_mm=deflection_mm)
+    if suffix in MESH_SUFFIXES:
+        if number is not None:
+            raise InputFileError(path, "a mesh has no numbered faces: give the file alone")
+        from .cloud import read_mesh
+
+        mesh = read_mesh(path)
+        face = TessellatedFace(np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64),
+                               np.asarray(mesh.vertex_normals, float), source=str(path))
+        return CadFace(face=face, part=face, face_count=1)
+    raise RemanuError(f"--nominal {reference}: not a CAD face (part.step#Face6) nor a mesh "
+                      "(.stl, .ply, .obj, .off)")
+
+
+def arc_length_uv(uv: np.ndarray, evaluate, u_range, v_range, samples: int = 513) -> np.ndarray:
+    """Re-parametrise surface parameters (n, 2) by arc length (mm): u by the length along the
+    iso-v curve at the middle of ``v_range``, v along the iso-u curve at the middle of
+    ``u_range``. ``evaluate(u, v)`` maps (k,) parameter arrays to (k, 3) points (mm); it is
+    called twice with ``samples`` values. Kernel-neutral: both CAD adapters use it."""
+    u0, u1 = u_range
+    v0, v1 = v_range
+    us, vs = np.linspace(u0, u1, samples), np.linspace(v0, v1, samples)
+    along_u = evaluate(us, np.full(samples, (v0 + v1) / 2))
+    along_v = evaluate(np.full(samples, (u0 + u1) / 2), vs)
+
+    def cumulative(points):
+        return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
+
+    return np.column_stack([np.interp(uv[:, 0], us, cumulative(along_u)),
+                            np.interp(uv[:, 1], vs, cumulative(along_v))])
+
+
+def merge_faces(faces: list[TessellatedFace], source: str = "") -> TessellatedFace:
+    """All faces of a part as one mesh (shared edges not welded: registration needs no topology)."""
+    offsets = np.cumsum([0] + [len(f.vertices) for f in faces[:-1]])
+    return TessellatedFace(np.vstack([f.vertices for f in faces]),
+                           np.vstack([f.triangles + o for f, o in zip(faces, offsets)]),
+                           np.vstack([f.normals for f in faces]), surface_type="part", source=source)
+
+
+# --- the nominal -----------------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class MeshNominal:
+    """A nominal surface given as triangles, in the scanner frame (see the module docstring).
+
+    ``surface``: the face's triangles with their outward vertex normals (scanner frame);
+    ``uv_mm``: (n, 2) per-vertex arc-length (u, v) or None (height field over ``part_frame``);
+    ``part_frame``: part -> scanner, Z the face's mean outward normal, origin on the face;
+    ``registration``: how the scan was put on the nominal (None when it was already there);
+    ``rms_mm``: RMS distance of the registration's kept points to the nominal.
+    ``edge_tolerance_mm``: a point whose foot lies farther than this beside the face's border
+    is off the face (its coordinates are NaN: it belongs to a neighbouring face).
+    """
+
+    surface: MeshSurface
+    uv_mm: np.ndarray | None
+    part_frame: Frame
+    rms_mm: float
+    surface_type: str = "mesh"
+    registration: object = None
+    source: str = ""
+    params: dict = field(default_factory=dict)
+    edge_tolerance_mm: float = 0.05
+    kind: str = "mesh"
+
+    # -- the interface shared with the analytic nominals --
+    def signed_deviation(self, points: np.ndarray, normals: np.ndarray | None = None) -> np.ndarray:
+        """(n,) signed distance (mm) to the nominal along its outward normal: negative below
+        (material missing); NaN off the face. With the scan's outward ``normals`` (n, 3), each
+        point is measured against the side of the surface that faces the same way (thin walls:
+        the side the point belongs to, not the nearest of the two)."""
+        return self._project(points, normals)[3]
+
+    def to_surface(self, points: np.ndarray, normals: np.ndarray | None = None) -> np.ndarray:
+        """(n, 3) surface coordinates (u, v, w), mm; rows of NaN for points off the face."""
+        foot, triangle, weights, w = self._project(points, normals)
+        return np.column_stack([self._uv_of(foot, triangle, weights), w])
+
+    def from_surface(self, uvw: np.ndarray) -> np.ndarray:
+        """(n, 3) scanner-frame points at surface coordinates (u, v, w); NaN outside the face."""
+        uvw = np.atleast_2d(np.asarray(uvw, float))
+        triangle, weights = self._locate_uv(uvw[:, :2])
+        ok = triangle >= 0
+        out = np.full((len(uvw), 3), np.nan)
+        t, wt = triangle[ok], weights[ok]
+        corners = self.surface.vertices[self.surface.triangles[t]]
+        out[ok] = (np.einsum("kj,kjd->kd", wt, corners)
+                   + uvw[ok, 2:3] * self.surface.normals_at(t, wt))
+        return out
+
+    def normal_at(self, points: np.ndarray) -> np.ndarray:
+        """(n, 3) outward unit normals of the nominal at the points' feet (scanner frame)."""
+        _, triangle, weights = self.surface.closest(points)
+        return self.surface.normals_at(triangle, weights)
+
+    def on_face(self, points: np.ndarray) -> np.ndarray:
+        """(n,) True where the point's foot lies on the face (not beside its border)."""
+        return np.isfinite(self.signed_deviation(points))
+
+    def to_json(self) -> dict:
+        params = {"surface_type": self.surface_type, "source": self.source,
+                  "area_mm2": round(self.surface.area, 3),
+                  "origin": _r(self.part_frame.translation), "normal": _r(self.part_frame.rotation[:, 2], 8)}
+        params.update(self.params)
+        if self.registration is not None:
+            params["registration"] = self.registration.to_json()
+        return {"type": self.kind, "rms_mm": round(self.rms_mm, 5), "params": params}
+
+    # -- geometry --
+    def _project(self, points, normals=None):
+        """Feet (n, 3), triangles (n,), barycentric weights (n, 3) and signed distances (n,)."""
+        points = np.asarray(points, np.float64)
+        foot, triangle, weights = self.surface.closest(points)
+        normal = self.surface.normals_at(triangle, weights)
+        offset = points - foot
+        along = np.einsum("ij,ij->i", offset, normal)
+        distance = np.linalg.norm(offset, axis=1)
+        w = np.where(along < 0, -distance, distance)
+        if normals is not None:
+            wrong_side = np.einsum("ij,ij->i", np.asarray(normals, float), normal) < 0
+            if wrong_side.any():
+                index = np.flatnonzero(wrong_side)
+                f, t, b, d = self._facing_side(points[index], np.asarray(normals, float)[index])
+                found = np.isfinite(d)
+                index = index[found]
+                foot[index], triangle[index], weights[index], w[index] = f[found], t[found], b[found], d[found]
+                along[index] = d[found]
+        beside = np.sqrt(np.maximum(np.einsum("ij,ij->i", points - foot, points - foot) - along ** 2, 0.0))
+        w = np.where(beside > self.edge_tolerance_mm + 0.05 * np.abs(w), np.nan, w)
+        return foot, triangle, weights, w
+
+    def _facing_side(self, points, normals):
+        """For points whose nearest surface faces away from them: the surface met along their
+        own normal (either way) whose outward normal agrees with it; its foot, triangle,
+        barycentric weights and the signed distance to it (NaN where there is none)."""
+        best = np.full(len(points), np.inf)
+        foot = np.full((len(points), 3), np.nan)
+        triangle = np.zeros(len(points), np.int64)
+        for sense in (1.0, -1.0):
+            t_hit, tri = self.surface.cast(points, sense * normals)
+            hit = np.isfinite(t_hit) & (tri >= 0)
+            tri_safe = np.where(hit, tri, 0)
+            agrees = np.einsum("ij,ij->i", self.surface.face_normals[tri_safe], normals) > 0
+            better = hit & agrees & (t_hit < best)
+            best[better] = t_hit[better]
+            foot[better] = points[better] + sense * t_hit[better, None] * normals[better]
+            triangle[better] = tri_safe[better]
+        found = np.isfinite(best)
+        weights = np.full((len(points), 3), 1 / 3)
+        weights[found] = _barycentric(foot[found], self.surface.vertices[self.surface.triangles[triangle[found]]])
+        w = np.full(len(points), np.nan)
+        n_face = self.surface.normals_at(triangle[found], weights[found])
+        w[found] = np.einsum("ij,ij->i", points[found] - foot[found], n_face)
+        return foot, triangle, weights, w
+
+    def _uv_of(self, foot, triangle, weights):
+        if self.uv_mm is None:
+            return self.part_frame.inverse().apply(foot)[:, :2]
+        return np.einsum("kj,kjd->kd", weights, self.uv_mm[self.surface.triangles[triangle]])
+
+    def _locate_uv(self, uv):
+        """Triangle (k,) holding each (u, v) (-1: none) and its barycentric weights (k, 3)."""
+        finder, plane_uv = self._uv_finder()
+        triangle = np.asarray(finder(uv[:, 0], uv[:, 1]), np.int64)
+        weights = np.full((len(uv), 3), np.nan)
+        ok = triangle >= 0
+        corners = plane_uv[self.surface.triangles[triangle[ok]]]
+        weights[ok] = _barycentric(np.column_stack([uv[ok], np.zeros(ok.sum())]),
+                                   np.concatenate([corners, np.zeros(corners.shape[:2] + (1,))], axis=2))
+        return triangle, weights
+
+    def _uv_finder(self):
+        cached = self.__dict__.get("_finder")
+        if cached is None:
+            from matplotlib.tri import Triangulation
+
+            plane_uv = (self.uv_mm if self.uv_mm is not None
+                        else self.part_frame.inverse().apply(self.surface.vertices)[:, :2])
+            cached = (Triangulation(plane_uv[:, 0], plane_uv[:, 1], self.surface.triangles).get_trifinder(),
+                      plane_uv)
+            object.__setattr__(self, "_finder", cached)
+        return cached
+
+
+def _barycentric(points, corners):
+    """(k, 3) barycentric weights of (k, 3) points in the (k, 3, 3) triangles (least squares:
+    points slightly off the plane project onto it)."""
+    a, b, c = corners[:, 0], corners[:, 1], corners[:, 2]
+    v0, v1, v2 = b - a, c - a, points - a
+    d00, d01, d11 = (np.einsum("ij,ij->i", x, y) for x, y in ((v0, v0), (v0, v1), (v1, v1)))
+    d20, d21 = np.einsum("ij,ij->i", v2, v0), np.einsum("ij,ij->i", v2, v1)
+    denominator = np.where(np.abs(d00 * d11 - d01 ** 2) > 1e-300, d00 * d11 - d01 ** 2, 1e-300)
+    wb = (d11 * d20 - d01 * d21) / denominator
+    wc = (d00 * d21 - d01 * d20) / denominator
+    return np.column_stack([1 - wb - wc, wb, wc])
+
+
+def _r(v, nd=4):
+    return [round(float(x), nd) for x in v]
+
+
+# --- fitting ---------------------------------------------------------------------------------------
+def fit_mesh_nominal(points: np.ndarray, nominal: CadFace | str, normals: np.ndarray | None = None,
+                     initial: Frame | None = None, registered: bool = False, source: str = "scan",
+                     **register_options) -> MeshNominal:
+    """The nominal ``nominal`` (a :class:`CadFace`, or a ``--nominal`` reference string) placed in
+    the scan's frame: the scan (n, 3) points, scanner frame, is registered to the whole part
+    (:func:`register.register`: from ``initial`` or a global search; trimmed, so the defect does
+    not pull), and the face is carried into the scanner frame. ``registered=True``: the nominal
+    is already in the scan's frame (no registration)."""
+    from .register import register
+
+    cad = read_reference(nominal) if isinstance(nominal, str) else nominal
+    face = cad.face
+    if registered:
+        fit, to_scan, rms = None, Frame.identity(), float("nan")
+    else:
+        part = MeshSurface(cad.part.vertices, cad.part.triangles, cad.part.normals)
+        fit = register(points, part, initial=initial, scan_normals=normals, source=source, **register_options)
+        to_scan, rms = fit.nominal_to_scan, fit.rms_mm
+    surface = MeshSurface(to_scan.apply(face.vertices), face.triangles, to_scan.apply_vector(face.normals))
+    if face.uv_mm is not None:
+        frame = _face_frame(surface, surface.vertices, np.ones(len(surface.vertices)))
+    else:
+        # A mesh: the plane of the part of it the scan covers.
+        foot, triangle, _ = surface.closest(np.asarray(points)[:: max(1, len(points) // 50000)])
+        frame = _face_frame(surface, foot, np.ones(len(foot)), triangle)
+    nominal_obj = MeshNominal(surface=surface, uv_mm=face.uv_mm, part_frame=frame, rms_mm=rms,
+                              surface_type=face.surface_type, registration=fit,
+                              source=face.source, params=dict(face.params),
+                              kind="cad-face" if face.uv_mm is not None else "mesh")
+    if registered:
+        object.__setattr__(nominal_obj, "rms_mm", _rms_on_face(nominal_obj, points, normals))
+    return nominal_obj
+
+
+def _face_frame(surface: MeshSurface, where: np.ndarray, weights: np.ndarray, triangle=None) -> Frame:
+    """Part frame of (a region of) a face: origin at the region's centroid, Z its mean outward
+    normal, X its longest in-plane extent."""
+    if triangle is None:
+        normal = (surface.face_normals * surface.face_areas[:, None]).sum(axis=0)
+        centroid = (surface.vertices[surface.triangles].mean(axis=1) * surface.face_areas[:, None]).sum(axis=0) / surface.area
+    else:
+        normal = surface.face_normals[triangle].sum(axis=0)
+        centroid = np.average(where, axis=0, weights=weights)
+    normal /= np.linalg.norm(normal)
+    centred = where - centroid
+    centred -= np.outer(centred @ normal, normal)
+    _, vectors = np.linalg.eigh(centred.T @ centred)
+    # The foot nearest the centroid puts the origin on the face.
+    origin = where[np.argmin(np.linalg.norm(where - centroid, axis=1))]
+    return plane_frame(origin, normal, x_hint=vectors[:, -1])
+
+
+def _rms_on_face(nominal: MeshNominal, points, normals) -> float:
+    w = nominal.signed_deviation(points, normals)
+    w = w[np.isfinite(w)]
+    if len(w) == 0:
+        return float("nan")
+    sigma = 1.4826 * np.median(np.abs(w))
+    inliers = np.abs(w) < 3 * sigma
+    return float(np.sqrt(np.mean(w[inliers] ** 2)))
