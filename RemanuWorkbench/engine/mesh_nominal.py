@@ -148,8 +148,9 @@ class MeshNominal:
     ``part_frame``: part -> scanner, Z the face's mean outward normal, origin on the face;
     ``registration``: how the scan was put on the nominal (None when it was already there);
     ``rms_mm``: RMS distance of the registration's kept points to the nominal.
-    ``edge_tolerance_mm``: a point whose foot lies farther than this beside the face's border
-    is off the face (its coordinates are NaN: it belongs to a neighbouring face).
+    ``edge_tolerance_mm``: a point farther than this from the face whose foot lies on the
+    face's open border is off the face (its coordinates are NaN: it belongs to a neighbouring
+    face).
     """
 
     surface: MeshSurface
@@ -213,9 +214,8 @@ class MeshNominal:
         foot, triangle, weights = self.surface.closest(points)
         normal = self.surface.normals_at(triangle, weights)
         offset = points - foot
-        along = np.einsum("ij,ij->i", offset, normal)
         distance = np.linalg.norm(offset, axis=1)
-        w = np.where(along < 0, -distance, distance)
+        w = np.where(np.einsum("ij,ij->i", offset, normal) < 0, -distance, distance)
         if normals is not None:
             wrong_side = np.einsum("ij,ij->i", np.asarray(normals, float), normal) < 0
             if wrong_side.any():
@@ -224,9 +224,9 @@ class MeshNominal:
                 found = np.isfinite(d)
                 index = index[found]
                 foot[index], triangle[index], weights[index], w[index] = f[found], t[found], b[found], d[found]
-                along[index] = d[found]
-        beside = np.sqrt(np.maximum(np.einsum("ij,ij->i", points - foot, points - foot) - along ** 2, 0.0))
-        w = np.where(beside > self.edge_tolerance_mm + 0.05 * np.abs(w), np.nan, w)
+        # A foot on the face's open border: the point lies beside the face, not over it.
+        beside = self.surface.on_border(triangle, weights) & (np.abs(w) > self.edge_tolerance_mm)
+        w = np.where(beside, np.nan, w)
         return foot, triangle, weights, w
 
     def _facing_side(self, points, normals):

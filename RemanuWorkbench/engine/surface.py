@@ -112,6 +112,30 @@ class MeshSurface:
         self._scene.add_triangles(o3d.core.Tensor((self.vertices - self._centre).astype(np.float32)),
                                   o3d.core.Tensor(self.triangles.astype(np.uint32)))
 
+    @property
+    def border(self) -> np.ndarray:
+        """(m, 3) bool: edge k of each triangle (the one opposite its vertex k) lies on the
+        mesh's open border (used by that triangle alone; vertices welded by position first, so
+        a closed face's seam is no border)."""
+        cached = self.__dict__.get("_border")
+        if cached is None:
+            _, welded = np.unique(np.round(self.vertices, 6), axis=0, return_inverse=True)
+            corners = welded.reshape(-1)[self.triangles]
+            edges = np.stack([corners[:, [1, 2]], corners[:, [2, 0]], corners[:, [0, 1]]], axis=1)
+            keys = np.sort(edges, axis=2).reshape(-1, 2)
+            _, index, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
+            cached = (counts[index.reshape(-1)] == 1).reshape(-1, 3)
+            self.__dict__["_border"] = cached
+        return cached
+
+    def on_border(self, triangle: np.ndarray, weights: np.ndarray, tolerance_mm: float = 1e-3) -> np.ndarray:
+        """(k,) True where the barycentric point lies within ``tolerance_mm`` of the mesh's open
+        border (distance to edge k = weight k times the triangle's height over that edge)."""
+        corners = self.vertices[self.triangles[triangle]]
+        edge_length = np.linalg.norm(corners[:, [2, 0, 1]] - corners[:, [1, 2, 0]], axis=2)
+        height = 2 * self.face_areas[triangle, None] / np.maximum(edge_length, 1e-300)
+        return np.any((weights * height < tolerance_mm) & self.border[triangle], axis=1)
+
     @classmethod
     def from_trimesh(cls, mesh) -> "MeshSurface":
         return cls(mesh.vertices, mesh.faces)
