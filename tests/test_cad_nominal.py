@@ -34,7 +34,8 @@ def _pose(seed):
 
 
 class Unrolled:
-    """The flat nominal of surface coordinates: lets the engine's deviation map grid (u, v, w)."""
+    """The flat nominal of surface coordinates already computed (with the scan's normals): lets
+    the engine's deviation map grid (u, v, w) as they are."""
 
     part_frame = Frame.identity()
 
@@ -43,8 +44,8 @@ class Unrolled:
         return uvw
 
     @staticmethod
-    def signed_deviation(uvw):
-        return uvw[:, 2]
+    def from_surface(uvw):
+        return uvw
 
 
 def _defects_on(nominal, points, normals=None, threshold=0.2):
@@ -161,12 +162,17 @@ def test_curved_cad_face_is_measured_in_its_own_arc_length_coordinates(parts):
     # A cylinder alone turns about its axis: start from the known pose (the markers' job).
     nominal = mesh_nominal.fit_mesh_nominal(scan, f"{path}#Face{barrel}", initial=part_to_scanner.inverse(),
                                             source="shaft scan", check_pose=False)
-    found = _defects_on(nominal, scan)
+    assert nominal.period_u == pytest.approx(2 * np.pi * 30.0, rel=1e-6)
+    on_face = nominal.on_face(scan)
+    found = defect.find_defects(defect.deviation_map(scan[on_face], nominal, cell_mm=0.5),
+                                threshold_mm=0.2, min_area_mm2=5.0)
     assert len(found) == 1
     d = found[0]
     print(f"shaft: volume {d.volume_mm3:.2f} mm3 (true {parts['shaft_dent_volume']:.2f}), depth {d.max_depth_mm:.4f} mm (true 2.5)")
     assert d.volume_mm3 == pytest.approx(parts["shaft_dent_volume"], rel=0.02)
     assert abs(d.max_depth_mm - 2.5) < 0.05
+    centre = part_to_scanner.apply([10.0, 0.0, 30.0 - 1.25])
+    assert np.linalg.norm(d.centroid - centre) < 1.0
     # Surface coordinates round-trip.
     sample = scan[:: 500]
     uvw = nominal.to_surface(sample)

@@ -199,3 +199,30 @@ def test_demo_calibrates_the_cell_before_planning(demo):
     assert np.allclose([s["robot"]["tool"][k] for k in "xyz"], [cal["tcp"]["tcp"][k] for k in "xyz"], atol=1e-3)
     assert np.allclose([s["robot"]["base"][k] for k in "xyz"], [cal["frame"]["base"][k] for k in "xyz"], atol=1e-3)
     assert s["robot"]["placement"].startswith("calibrated")
+
+
+def test_every_point_of_the_demo_program_is_reachable_by_an_independent_solver(demo):
+    """The .dat's points, read back by the KRL parser, solved again by least squares over the
+    URDF chain (not the closed form the planner used): reachable within the joint limits, with
+    the Status the program gives."""
+    from RemanuWorkbench.engine.robot.model import load_robot
+    from RemanuWorkbench.engine.robot.numeric_ik import solve_flange, status_turn_from_chain
+
+    _, out = demo
+    s = json.loads((out / "summary.json").read_text())
+    model = load_robot("kr5_arc")
+    tool, base = Frame.from_dict(s["robot"]["tool"]), Frame.from_dict(s["robot"]["base"])
+    motions = [m for m in krl_check.check_file(out / "REPAIR.src").motions() if m.frame is not None]
+    assert len(motions) > 100
+    previous = None
+    for m in motions:
+        flange = base @ m.frame @ tool.inverse()
+        # Seeds: the previous point's solution, then wrist-up and wrist-down guesses facing the point.
+        a1 = -np.degrees(np.arctan2(flange.translation[1], flange.translation[0]))
+        seeds = ([previous] if previous is not None else []) + [
+            np.array([a1, -60.0, 90.0, a4, a5, 0.0]) for a4 in (0.0, 90.0, -90.0) for a5 in (60.0, -60.0)]
+        found = [sol for sol in (solve_flange(model, flange, start) for start in seeds) if sol.converged]
+        assert found, f"{m.file}:{m.line}: {m.target} has no solution within the joint limits"
+        same_status = [f for f in found if status_turn_from_chain(model, f.axes_deg)[0] == m.status]
+        assert same_status, f"{m.file}:{m.line}: {m.target} has no solution with S {m.status}"
+        previous = same_status[0].axes_deg

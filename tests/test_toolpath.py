@@ -9,6 +9,7 @@ from shapely.geometry import box
 from RemanuWorkbench.engine import beads, layers, toolpath
 from RemanuWorkbench.engine.errors import RemanuError
 from RemanuWorkbench.engine.frames import Frame
+from RemanuWorkbench.engine.nominal import PlaneNominal
 from RemanuWorkbench.engine.process import load_process
 from test_layers import depth_map, slot
 
@@ -124,7 +125,8 @@ def test_weld_passes_run_on_off_and_speed(process):
     p = replace(process, run_on_mm=3.0, run_off_mm=2.0)
     bead = toolpath.Bead(layer=1, defect=1, index=1, start=np.array([0.0, 0.0, -1.0]), end=np.array([20.0, 0.0, -1.0]))
     slow = replace(bead, index=2, area_mm2=2 * beads.process_bead(p).area_mm2)
-    fast, half = toolpath.weld_passes([bead, slow], Frame.identity(), p, max_step_mm=4.0)
+    flat = PlaneNominal(part_frame=Frame.identity(), rms_mm=0.0, inlier_fraction=1.0)
+    fast, half = toolpath.weld_passes([bead, slow], flat, Frame.identity(), p, max_step_mm=4.0)
     assert fast.length_mm == pytest.approx(25.0)
     assert fast.points[0].translation == pytest.approx([-3.0, 0.0, -1.0])
     assert fast.points[-1].translation == pytest.approx([22.0, 0.0, -1.0])

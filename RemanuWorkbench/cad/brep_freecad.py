@@ -72,10 +72,11 @@ def tessellate_face(face, deflection_mm: float, number: int = 0, source: str = "
     def evaluate(us, vs):
         return np.array([tuple(surface.value(float(a), float(b))) for a, b in zip(us, vs)])
 
-    uv_mm = arc_length_uv(uv, evaluate, (u0, u1), (v0, v1))
+    uv_mm, (length_u, _) = arc_length_uv(uv, evaluate, (u0, u1), (v0, v1))
+    closed = surface.isUPeriodic() and abs(u1 - u0 - surface.UPeriod()) < 1e-9
     kind = SURFACE_TYPES.get(type(surface).__name__, "other")
     return TessellatedFace(vertices, triangles, normals, uv_mm, kind, _analytic_params(surface, kind),
-                           number, source)
+                           number, source, period_u_mm=length_u if closed else None)
 
 
 def _unwrapped_corner_uv(surface, uv: np.ndarray, triangles: np.ndarray, ranges) -> np.ndarray:

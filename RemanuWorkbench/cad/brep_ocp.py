@@ -120,19 +120,21 @@ def tessellate_face(face, number: int = 0, source: str = "") -> TessellatedFace:
     point, vector = gp_Pnt(), gp_Vec()
     normals = np.empty((count, 3))
     for i, (u, v) in enumerate(uv):
-        props.Normal(float(u), float(v), point, vector)
-        normals[i] = _xyz(vector.Transformed(transform))
+        props.Normal(float(u), float(v), point, vector)   # global: BRepGProp_Face includes the location
+        normals[i] = _xyz(vector)
     normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-300)
     adaptor = BRepAdaptor_Surface(face)
 
     def evaluate(us, vs):
         return np.array([_xyz(adaptor.Value(float(a), float(b))) for a, b in zip(us, vs)])
 
-    uv_mm = arc_length_uv(uv, evaluate, (adaptor.FirstUParameter(), adaptor.LastUParameter()),
-                          (adaptor.FirstVParameter(), adaptor.LastVParameter()))
+    u_range = (adaptor.FirstUParameter(), adaptor.LastUParameter())
+    uv_mm, (length_u, _) = arc_length_uv(uv, evaluate, u_range,
+                                         (adaptor.FirstVParameter(), adaptor.LastVParameter()))
+    closed = adaptor.IsUPeriodic() and abs(u_range[1] - u_range[0] - adaptor.UPeriod()) < 1e-9
     kind = SURFACE_TYPES.get(str(adaptor.GetType()).split(".")[-1], "other")
     return TessellatedFace(nodes, triangles, normals, uv_mm, kind, _analytic_params(adaptor, kind),
-                           number, source)
+                           number, source, period_u_mm=length_u if closed else None)
 
 
 def _analytic_params(adaptor, kind: str) -> dict:

@@ -27,7 +27,7 @@ from . import layers as layers_mod
 from . import nominal as nominal_mod
 from . import toolpath
 from .errors import InputFileError, RemanuError
-from .frames import Frame, parse_kuka_frame
+from .frames import Frame, parse_kuka_frame, plane_frame
 from .process import Process, load_process
 from .program import RobotProgram, WeldIO
 
@@ -113,7 +113,7 @@ class Inspection:
 
     source: str
     cloud: cloud_mod.Cloud
-    nominal: nominal_mod.PlaneNominal
+    nominal: nominal_mod.Nominal
     deviation: defect_mod.DeviationMap
     defects: list
     points_read: int
@@ -127,7 +127,7 @@ class Inspection:
     def summary_lines(self) -> list[str]:
         n = self.nominal
         lines = [f"{self.source}: {self.points_read} points, {len(self.cloud)} after clean-up",
-                 f"nominal {n.kind}: rms {n.rms_mm:.4f} mm, normal {np.round(n.normal, 5).tolist()}",
+                 f"nominal {n.describe()}",
                  f"{len(self.defects)} defect(s)"]
         for d in self.defects:
             lines.append(f"  defect {d.id}: volume {d.volume_mm3:.1f} mm3, max depth {d.max_depth_mm:.3f} mm, "
@@ -208,8 +208,8 @@ class Plan:
         s["files"] = files
         return s
 
-    def _to_scan(self, part_point):
-        return self.inspection.nominal.part_frame.apply(part_point)
+    def _to_scan(self, surface_point):
+        return self.inspection.nominal.from_surface(np.atleast_2d(surface_point))[0]
 
 
 # --- stages ----------------------------------------------------------------------------------------
@@ -230,7 +230,8 @@ def inspect(spec: JobSpec, process: Process | None = None, timings: dict | None 
         nominal = nominal_mod.fit_nominal(cleaned.points, spec.nominal, source=str(spec.scan),
                                           normals=cleaned.normals)
     with _timer(timings, "defects"):
-        dmap = defect_mod.deviation_map(cleaned.points, nominal, cell_mm=process.map_cell_mm)
+        dmap = defect_mod.deviation_map(cleaned.points, nominal, cell_mm=process.map_cell_mm,
+                                        normals=cleaned.normals)
         threshold = process.defect_threshold_mm if spec.threshold_mm is None else spec.threshold_mm
         if threshold <= 0:
             raise RemanuError(f"--threshold must be positive, got {threshold}")
@@ -312,12 +313,13 @@ def robot_program(inspection: Inspection, defect_plans: list, process: Process, 
     from .robot.simulate import simulate
 
     if base is not None:
-        program_base, part_to_program = base, inspection.nominal.part_frame
+        program_base, scan_to_program = base, Frame.identity()
         placement = "calibrated base frame (scanner to robot)"
     else:
-        program_base, part_to_program = robot.work_position, Frame.identity()
+        program_base, scan_to_program = robot.work_position, work_frame(inspection).inverse()
         placement = "assumed: part frame at the robot's work position (no --base given)"
-    passes = [p for dp in defect_plans for p in toolpath.weld_passes(dp.beads, part_to_program, process)]
+    passes = [p for dp in defect_plans
+              for p in toolpath.weld_passes(dp.beads, inspection.nominal, scan_to_program, process)]
     program = RobotProgram(
         name=name, tool=tool or robot.default_tool, base=program_base, passes=tuple(passes),
         home_axes_deg=tuple(float(a) for a in robot.home_axes_deg),
@@ -326,7 +328,8 @@ def robot_program(inspection: Inspection, defect_plans: list, process: Process, 
         comment=f"Remanu repair of {source}, process {process.name}")
     problems, simulation = [], None
     if passes:
-        simulation = simulate(robot, program, environment=cell_environment(inspection, program_base @ part_to_program,
+        part_in_base = program_base @ scan_to_program @ inspection.nominal.part_frame
+        simulation = simulate(robot, program, environment=cell_environment(inspection, part_in_base,
                                                                            part_thickness_mm),
                               torch=torch_for(robot, defect_plans))
         program = simulation.program
@@ -338,6 +341,20 @@ def robot_program(inspection: Inspection, defect_plans: list, process: Process, 
             problems.append(f"defect {dp.defect.id}: predicted underfill {dp.prediction.underfill_area_mm2:.1f} mm2 "
                             f"(surface {-dp.prediction.min_overbuild_mm:.2f} mm below nominal)")
     return program, placement, simulation, problems
+
+
+def work_frame(inspection: Inspection) -> Frame:
+    """The part's own frame for a program without a calibrated base (scanner coordinates): a flat
+    part's nominal frame; on a curved nominal, a frame on the nominal surface under the defects'
+    centroid with Z along its outward normal and X along the surface's u direction."""
+    nominal = inspection.nominal
+    if nominal.kind == "plane" or not inspection.defects:
+        return nominal.part_frame
+    centre = np.mean([d.centroid for d in inspection.defects], axis=0)
+    uv = nominal.to_surface(centre[None])[0, :2]
+    on_surface = nominal.from_surface(np.array([[uv[0], uv[1], 0.0], [uv[0] + 1.0, uv[1], 0.0]]))
+    normal = nominal.normal_at(uv[None])[0]
+    return plane_frame(on_surface[0], normal, x_hint=on_surface[1] - on_surface[0])
 
 
 def cell_environment(inspection: Inspection, part_in_base: Frame, part_thickness_mm: float) -> tuple:

@@ -25,6 +25,7 @@ import numpy as np
 
 from .errors import InputFileError, RemanuError
 from .frames import Frame, plane_frame
+from .nominal import Nominal
 from .surface import MeshSurface
 
 CAD_SUFFIXES = {".step", ".stp", ".brep", ".iges", ".igs"}
@@ -42,7 +43,9 @@ class TessellatedFace:
     ``surface_type`` as OCCT names it (``plane``, ``cylinder``, ``cone``, ``sphere``, ``torus``,
     ``bspline``, ``bezier``, ``revolution``, ``extrusion``, ``offset``, ``other``; ``mesh`` for
     a mesh file); ``params``: the analytic surface (plane origin/normal, cylinder axis/radius, ...)
-    when there is one; ``number``: the face's 1-based index in FreeCAD's ``Shape.Faces`` order.
+    when there is one; ``number``: the face's 1-based index in FreeCAD's ``Shape.Faces`` order;
+    ``period_u_mm``: the arc length of u all round when the face closes on itself in u (a full
+    cylinder or cone), else None.
     """
 
     vertices: np.ndarray
@@ -53,6 +56,7 @@ class TessellatedFace:
     params: dict = field(default_factory=dict)
     number: int = 0
     source: str = ""
+    period_u_mm: float | None = None
 
     @property
     def area_mm2(self) -> float:
@@ -112,11 +116,14 @@ def read_reference(reference: str, deflection_mm: float = 0.005) -> CadFace:
                       "(.stl, .ply, .obj, .off)")
 
 
-def arc_length_uv(uv: np.ndarray, evaluate, u_range, v_range, samples: int = 513) -> np.ndarray:
+def arc_length_uv(uv: np.ndarray, evaluate, u_range, v_range, samples: int = 1025) -> tuple:
     """Re-parametrise surface parameters (n, 2) by arc length (mm): u by the length along the
     iso-v curve at the middle of ``v_range``, v along the iso-u curve at the middle of
     ``u_range``. ``evaluate(u, v)`` maps (k,) parameter arrays to (k, 3) points (mm); it is
-    called twice with ``samples`` values. Kernel-neutral: both CAD adapters use it."""
+    called twice with ``samples`` (odd) values. Lengths are chord sums on the samples and on
+    every other sample, Richardson-extrapolated (error of order h^4). Returns the (n, 2)
+    arc-length (u, v) and the two iso-curves' lengths (mm). Kernel-neutral: both CAD adapters
+    use it."""
     u0, u1 = u_range
     v0, v1 = v_range
     us, vs = np.linspace(u0, u1, samples), np.linspace(v0, v1, samples)
@@ -124,10 +131,13 @@ def arc_length_uv(uv: np.ndarray, evaluate, u_range, v_range, samples: int = 513
     along_v = evaluate(np.full(samples, (u0 + u1) / 2), vs)
 
     def cumulative(points):
-        return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
+        fine = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])[::2]
+        coarse = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points[::2], axis=0), axis=1))])
+        return (4 * fine - coarse) / 3
 
-    return np.column_stack([np.interp(uv[:, 0], us, cumulative(along_u)),
-                            np.interp(uv[:, 1], vs, cumulative(along_v))])
+    length_u, length_v = cumulative(along_u), cumulative(along_v)
+    return (np.column_stack([np.interp(uv[:, 0], us[::2], length_u), np.interp(uv[:, 1], vs[::2], length_v)]),
+            (float(length_u[-1]), float(length_v[-1])))
 
 
 def merge_faces(faces: list[TessellatedFace], source: str = "") -> TessellatedFace:
@@ -140,72 +150,108 @@ def merge_faces(faces: list[TessellatedFace], source: str = "") -> TessellatedFa
 
 # --- the nominal -----------------------------------------------------------------------------------
 @dataclass(frozen=True, eq=False)
-class MeshNominal:
+class MeshNominal(Nominal):
     """A nominal surface given as triangles, in the scanner frame (see the module docstring).
 
     ``surface``: the face's triangles with their outward vertex normals (scanner frame);
     ``uv_mm``: (n, 2) per-vertex arc-length (u, v) or None (height field over ``part_frame``);
     ``part_frame``: part -> scanner, Z the face's mean outward normal, origin on the face;
+    ``rms_mm``: RMS distance of the registration's kept points to the part (mm);
+    ``inlier_fraction``: the registration's fitness (kept share of the scan points near it);
     ``registration``: how the scan was put on the nominal (None when it was already there);
-    ``rms_mm``: RMS distance of the registration's kept points to the nominal.
-    ``edge_tolerance_mm``: a point farther than this from the face whose foot lies on the
-    face's open border is off the face (its coordinates are NaN: it belongs to a neighbouring
-    face).
+    ``period_u``: the arc length of u all round a closed face (a full cylinder), else None;
+    ``edge_tolerance_mm``: a point farther than this from the face whose foot lies within this
+    of the face's open border is off the face (NaN coordinates: it belongs to a neighbouring
+    face, such as the end of a shaft that noise puts just under its barrel's rim).
     """
 
     surface: MeshSurface
     uv_mm: np.ndarray | None
     part_frame: Frame
     rms_mm: float
+    inlier_fraction: float = 1.0
     surface_type: str = "mesh"
     registration: object = None
     source: str = ""
-    params: dict = field(default_factory=dict)
-    edge_tolerance_mm: float = 0.05
+    face_params: dict = field(default_factory=dict)
+    period: float | None = None
+    edge_tolerance_mm: float = 0.1
     kind: str = "mesh"
 
-    # -- the interface shared with the analytic nominals --
-    def signed_deviation(self, points: np.ndarray, normals: np.ndarray | None = None) -> np.ndarray:
-        """(n,) signed distance (mm) to the nominal along its outward normal: negative below
-        (material missing); NaN off the face. With the scan's outward ``normals`` (n, 3), each
-        point is measured against the side of the surface that faces the same way (thin walls:
-        the side the point belongs to, not the nearest of the two)."""
-        return self._project(points, normals)[3]
+    @property
+    def period_u(self) -> float | None:
+        return self.period
 
+    # -- surface coordinates --
     def to_surface(self, points: np.ndarray, normals: np.ndarray | None = None) -> np.ndarray:
-        """(n, 3) surface coordinates (u, v, w), mm; rows of NaN for points off the face."""
+        """(n, 3) scanner-frame points -> (n, 3) u, v, w (mm); rows of NaN for points off the
+        face. With the scan's outward ``normals`` (n, 3), a point is measured against the side
+        of the surface that faces the same way as it does (thin walls: its own side, not the
+        nearest of the two)."""
         foot, triangle, weights, w = self._project(points, normals)
         return np.column_stack([self._uv_of(foot, triangle, weights), w])
 
+    def signed_deviation(self, points: np.ndarray, normals: np.ndarray | None = None) -> np.ndarray:
+        """(n,) signed distance (mm) along the outward normal: negative below (material
+        missing); NaN off the face. ``normals`` as for :meth:`to_surface`."""
+        return self._project(points, normals)[3]
+
     def from_surface(self, uvw: np.ndarray) -> np.ndarray:
-        """(n, 3) scanner-frame points at surface coordinates (u, v, w); NaN outside the face."""
+        """(n, 3) surface coordinates u, v, w -> scanner-frame points; NaN outside the face."""
         uvw = np.atleast_2d(np.asarray(uvw, float))
         triangle, weights = self._locate_uv(uvw[:, :2])
         ok = triangle >= 0
         out = np.full((len(uvw), 3), np.nan)
         t, wt = triangle[ok], weights[ok]
         corners = self.surface.vertices[self.surface.triangles[t]]
-        out[ok] = (np.einsum("kj,kjd->kd", wt, corners)
-                   + uvw[ok, 2:3] * self.surface.normals_at(t, wt))
+        out[ok] = np.einsum("kj,kjd->kd", wt, corners) + uvw[ok, 2:3] * self.surface.normals_at(t, wt)
         return out
 
-    def normal_at(self, points: np.ndarray) -> np.ndarray:
-        """(n, 3) outward unit normals of the nominal at the points' feet (scanner frame)."""
-        _, triangle, weights = self.surface.closest(points)
-        return self.surface.normals_at(triangle, weights)
+    def normal_at(self, uv: np.ndarray) -> np.ndarray:
+        """(n, 2) surface coordinates u, v -> (n, 3) outward unit normals (scanner frame), NaN
+        outside the face."""
+        triangle, weights = self._locate_uv(np.atleast_2d(np.asarray(uv, float))[:, :2])
+        out = np.full((len(triangle), 3), np.nan)
+        ok = triangle >= 0
+        out[ok] = self.surface.normals_at(triangle[ok], weights[ok])
+        return out
+
+    def area_element(self, uv: np.ndarray) -> np.ndarray:
+        """(n,) true area per mm² of (u, v): each triangle's area over its area in (u, v)
+        (1 on planes, cylinders and extrusions in arc-length (u, v); 1 outside the face)."""
+        return self.volume_element(uv, np.zeros(len(np.atleast_2d(uv))))
+
+    def volume_element(self, uv: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """(n,) true volume per mm³ of (u, v, w): the area of the triangle offset by w along its
+        vertex normals over its area in (u, v) (a cylinder's (R + w)/R; 1 outside the face)."""
+        triangle, _ = self._locate_uv(np.atleast_2d(np.asarray(uv, float))[:, :2])
+        w = np.broadcast_to(np.asarray(w, float), triangle.shape)
+        ok = triangle >= 0
+        out = np.ones(len(triangle))
+        corners = self.surface.vertices[self.surface.triangles[triangle[ok]]]
+        normals = self.surface.vertex_normals[self.surface.triangles[triangle[ok]]]
+        offset = corners + w[ok, None, None] * normals
+        area = np.linalg.norm(np.cross(offset[:, 1] - offset[:, 0], offset[:, 2] - offset[:, 0]), axis=1) / 2
+        out[ok] = area / np.maximum(self._uv_areas()[triangle[ok]], 1e-300)
+        return out
 
     def on_face(self, points: np.ndarray) -> np.ndarray:
-        """(n,) True where the point's foot lies on the face (not beside its border)."""
+        """(n,) True where the point lies over the face (not beside its border)."""
         return np.isfinite(self.signed_deviation(points))
 
-    def to_json(self) -> dict:
+    def params(self) -> dict:
         params = {"surface_type": self.surface_type, "source": self.source,
                   "area_mm2": round(self.surface.area, 3),
                   "origin": _r(self.part_frame.translation), "normal": _r(self.part_frame.rotation[:, 2], 8)}
-        params.update(self.params)
+        params.update(self.face_params)
         if self.registration is not None:
             params["registration"] = self.registration.to_json()
-        return {"type": self.kind, "rms_mm": round(self.rms_mm, 5), "params": params}
+        return params
+
+    def describe(self) -> str:
+        what = f"CAD face ({self.surface_type})" if self.kind == "cad-face" else "mesh"
+        fit = "" if self.registration is None else f", registered with rms {self.rms_mm:.4f} mm"
+        return f"{what} {self.source}, {self.surface.area:.1f} mm2{fit}"
 
     # -- geometry --
     def _project(self, points, normals=None):
@@ -217,17 +263,18 @@ class MeshNominal:
         distance = np.linalg.norm(offset, axis=1)
         w = np.where(np.einsum("ij,ij->i", offset, normal) < 0, -distance, distance)
         if normals is not None:
-            wrong_side = np.einsum("ij,ij->i", np.asarray(normals, float), normal) < 0
+            normals = np.asarray(normals, float)
+            wrong_side = np.einsum("ij,ij->i", normals, normal) < 0
             if wrong_side.any():
                 index = np.flatnonzero(wrong_side)
-                f, t, b, d = self._facing_side(points[index], np.asarray(normals, float)[index])
+                f, t, b, d = self._facing_side(points[index], normals[index])
                 found = np.isfinite(d)
                 index = index[found]
                 foot[index], triangle[index], weights[index], w[index] = f[found], t[found], b[found], d[found]
         # A foot on the face's open border: the point lies beside the face, not over it.
-        beside = self.surface.on_border(triangle, weights) & (np.abs(w) > self.edge_tolerance_mm)
-        w = np.where(beside, np.nan, w)
-        return foot, triangle, weights, w
+        beside = (self.surface.on_border(triangle, weights, self.edge_tolerance_mm)
+                  & (np.abs(w) > self.edge_tolerance_mm))
+        return foot, triangle, weights, np.where(beside, np.nan, w)
 
     def _facing_side(self, points, normals):
         """For points whose nearest surface faces away from them: the surface met along their
@@ -238,7 +285,7 @@ class MeshNominal:
         triangle = np.zeros(len(points), np.int64)
         for sense in (1.0, -1.0):
             t_hit, tri = self.surface.cast(points, sense * normals)
-            hit = np.isfinite(t_hit) & (tri >= 0)
+            hit = np.isfinite(t_hit) & (tri >= 0) & (tri < len(self.surface.triangles))
             tri_safe = np.where(hit, tri, 0)
             agrees = np.einsum("ij,ij->i", self.surface.face_normals[tri_safe], normals) > 0
             better = hit & agrees & (t_hit < best)
@@ -253,20 +300,37 @@ class MeshNominal:
         w[found] = np.einsum("ij,ij->i", points[found] - foot[found], n_face)
         return foot, triangle, weights, w
 
+    def _plane_uv(self) -> np.ndarray:
+        """(n, 2) per-vertex (u, v): the face's own, or the part frame's x, y (height field)."""
+        if self.uv_mm is not None:
+            return self.uv_mm
+        return self.part_frame.inverse().apply(self.surface.vertices)[:, :2]
+
     def _uv_of(self, foot, triangle, weights):
         if self.uv_mm is None:
             return self.part_frame.inverse().apply(foot)[:, :2]
         return np.einsum("kj,kjd->kd", weights, self.uv_mm[self.surface.triangles[triangle]])
 
+    def _uv_areas(self) -> np.ndarray:
+        uv = self._plane_uv()[self.surface.triangles]
+        e1, e2 = uv[:, 1] - uv[:, 0], uv[:, 2] - uv[:, 0]
+        return np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]) / 2
+
     def _locate_uv(self, uv):
-        """Triangle (k,) holding each (u, v) (-1: none) and its barycentric weights (k, 3)."""
+        """Triangle (k,) holding each (u, v) (-1: none) and its barycentric weights (k, 3);
+        u is taken round the period of a closed face."""
         finder, plane_uv = self._uv_finder()
+        uv = np.array(uv, float)
+        if self.period is not None:
+            start = plane_uv[:, 0].min()
+            uv[:, 0] = start + np.mod(uv[:, 0] - start, self.period)
         triangle = np.asarray(finder(uv[:, 0], uv[:, 1]), np.int64)
         weights = np.full((len(uv), 3), np.nan)
         ok = triangle >= 0
         corners = plane_uv[self.surface.triangles[triangle[ok]]]
+        flat = np.zeros(corners.shape[:2] + (1,))
         weights[ok] = _barycentric(np.column_stack([uv[ok], np.zeros(ok.sum())]),
-                                   np.concatenate([corners, np.zeros(corners.shape[:2] + (1,))], axis=2))
+                                   np.concatenate([corners, flat], axis=2))
         return triangle, weights
 
     def _uv_finder(self):
@@ -274,11 +338,18 @@ class MeshNominal:
         if cached is None:
             from matplotlib.tri import Triangulation
 
-            plane_uv = (self.uv_mm if self.uv_mm is not None
-                        else self.part_frame.inverse().apply(self.surface.vertices)[:, :2])
-            cached = (Triangulation(plane_uv[:, 0], plane_uv[:, 1], self.surface.triangles).get_trifinder(),
-                      plane_uv)
-            object.__setattr__(self, "_finder", cached)
+            plane_uv = self._plane_uv()
+            # Drop triangles degenerate in (u, v) (a sphere's pole): the finder needs a valid mesh.
+            valid = self._uv_areas() > 1e-12
+            mapping = np.flatnonzero(valid)
+            finder = Triangulation(plane_uv[:, 0], plane_uv[:, 1], self.surface.triangles[valid]).get_trifinder()
+
+            def find(u, v):
+                found = np.asarray(finder(u, v), np.int64)
+                return np.where(found >= 0, mapping[np.maximum(found, 0)], -1)
+
+            cached = (find, plane_uv)
+            self.__dict__["_finder"] = cached
         return cached
 
 
@@ -326,8 +397,9 @@ def fit_mesh_nominal(points: np.ndarray, nominal: CadFace | str, normals: np.nda
         foot, triangle, _ = surface.closest(np.asarray(points)[:: max(1, len(points) // 50000)])
         frame = _face_frame(surface, foot, np.ones(len(foot)), triangle)
     nominal_obj = MeshNominal(surface=surface, uv_mm=face.uv_mm, part_frame=frame, rms_mm=rms,
-                              surface_type=face.surface_type, registration=fit,
-                              source=face.source, params=dict(face.params),
+                              inlier_fraction=1.0 if fit is None else fit.fitness,
+                              surface_type=face.surface_type, registration=fit, source=face.source,
+                              face_params=dict(face.params), period=face.period_u_mm,
                               kind="cad-face" if face.uv_mm is not None else "mesh")
     if registered:
         object.__setattr__(nominal_obj, "rms_mm", _rms_on_face(nominal_obj, points, normals))

@@ -473,27 +473,39 @@ def torch_pose(point: np.ndarray, travel: np.ndarray, normal: np.ndarray,
     return Frame.from_rt(base @ tilt, point)
 
 
-def weld_passes(beads: list[Bead], part_to_program: Frame, process, max_step_mm: float = 10.0) -> list[WeldPass]:
-    """Robot weld passes for the beads: TCP poses in the program's base frame
-    (``part_to_program`` maps part coordinates to it). Points at most ``max_step_mm`` apart;
-    the arc runs ``run_on_mm`` before each bead and ``run_off_mm`` past it; a bead with its own
-    ``area_mm2`` is welded at the travel speed that lays it (same wire feed)."""
-    normal = part_to_program.apply_vector([0.0, 0.0, 1.0])
-    up = normal * process.approach_height_mm
+def weld_passes(beads: list[Bead], surface, scan_to_program: Frame, process,
+                max_step_mm: float = 10.0) -> list[WeldPass]:
+    """Robot weld passes for the beads: TCP poses in the program's base frame.
+
+    ``surface`` is the nominal the beads' (u, v, w) coordinates belong to (its ``from_surface``
+    and ``normal_at`` map them to scanner coordinates and outward normals: a plane, or coaxial
+    layers on a shaft); ``scan_to_program`` maps scanner coordinates to the program's base frame.
+    Each bead's line in (u, v) is sampled at most ``max_step_mm`` apart, the torch along the local
+    normal and travelling along the path; the arc runs ``run_on_mm`` before each bead and
+    ``run_off_mm`` past it; a bead with its own ``area_mm2`` is welded at the travel speed that
+    lays it (same wire feed). Approach and retract lie ``approach_height_mm`` out along the normal.
+    """
     nominal_area = bead_model.process_bead(process).area_mm2
     passes = []
     for bead in beads:
-        a = part_to_program.apply(bead.start)
-        b = part_to_program.apply(bead.end)
-        travel = (b - a) / np.linalg.norm(b - a)
-        a = a - travel * process.run_on_mm
-        b = b + travel * process.run_off_mm
-        n = max(1, math.ceil(np.linalg.norm(b - a) / max_step_mm))
-        pose = lambda p: torch_pose(p, travel, normal, process.travel_angle_deg, process.work_angle_deg)
-        points = tuple(pose(a + (b - a) * t) for t in np.linspace(0.0, 1.0, n + 1))
+        start, end = np.asarray(bead.start, float), np.asarray(bead.end, float)
+        along = (end - start) / np.linalg.norm(end - start)
+        start, end = start - along * process.run_on_mm, end + along * process.run_off_mm
+        n = max(1, math.ceil(np.linalg.norm(end - start) / max_step_mm))
+        uvw = start + np.outer(np.linspace(0.0, 1.0, n + 1), end - start)
+        points = scan_to_program.apply(surface.from_surface(uvw))
+        normals = scan_to_program.apply_vector(surface.normal_at(uvw[:, :2]))
+        travel = np.gradient(points, axis=0)
+        poses = [torch_pose(p, t, nrm, process.travel_angle_deg, process.work_angle_deg)
+                 for p, t, nrm in zip(points, travel, normals)]
+        up = process.approach_height_mm
+        approach = torch_pose(points[0] + normals[0] * up, travel[0], normals[0],
+                              process.travel_angle_deg, process.work_angle_deg)
+        retract = torch_pose(points[-1] + normals[-1] * up, travel[-1], normals[-1],
+                             process.travel_angle_deg, process.work_angle_deg)
         speed = process.travel_speed_mm_s * (1.0 if bead.area_mm2 is None else nominal_area / bead.area_mm2)
         passes.append(WeldPass(layer=bead.layer, bead=bead.index, defect=bead.defect,
-                               approach=pose(a + up), points=points, retract=pose(b + up),
+                               approach=approach, points=tuple(poses), retract=retract,
                                weld_speed_mm_s=speed,
                                label=f"defect {bead.defect} layer {bead.layer} bead {bead.index}"))
     return passes

@@ -331,9 +331,10 @@ class Beads(StageObject):
 
     def show(self, obj, result, **inputs):
         from ..engine import toolpath
+        from ..engine.frames import Frame
 
         beads = [b for dp in result.defect_plans for b in dp.beads]
-        passes = toolpath.weld_passes(beads, result.nominal.part_frame, result.process)
+        passes = toolpath.weld_passes(beads, result.nominal, Frame.identity(), result.process)
         obj.Path = shapes.weld_path(passes)
         preds = [dp.prediction for dp in result.defect_plans]
         length = sum(b.length_mm for b in beads)
