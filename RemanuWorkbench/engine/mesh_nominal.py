@@ -204,7 +204,9 @@ class MeshNominal(Nominal):
         out = np.full((len(uvw), 3), np.nan)
         t, wt = triangle[ok], weights[ok]
         corners = self.surface.vertices[self.surface.triangles[t]]
-        out[ok] = np.einsum("kj,kjd->kd", wt, corners) + uvw[ok, 2:3] * self.surface.normals_at(t, wt)
+        # Along the triangle's own normal: the exact inverse of to_surface, whose w is the
+        # distance to the (flat) triangle.
+        out[ok] = np.einsum("kj,kjd->kd", wt, corners) + uvw[ok, 2:3] * self.surface.face_normals[t]
         return out
 
     def normal_at(self, uv: np.ndarray) -> np.ndarray:

@@ -81,6 +81,31 @@ def _with_normals(cloud: Cloud) -> Cloud:
 
 
 # --- queries ---------------------------------------------------------------------------------------
+def closest_on_triangles(points: np.ndarray, corners: np.ndarray) -> np.ndarray:
+    """(k, 3) barycentric weights of the point of each triangle (k, 3, 3) closest to each of the
+    (k, 3) points: Ericson's Voronoi-region test (Real-Time Collision Detection, 5.1.5),
+    vectorised, in float64."""
+    a, b, c = corners[:, 0], corners[:, 1], corners[:, 2]
+    ab, ac = b - a, c - a
+    dot = lambda x, y: np.einsum("ij,ij->i", x, y)
+    ap, bp, cp = points - a, points - b, points - c
+    d1, d2, d3, d4, d5, d6 = dot(ab, ap), dot(ac, ap), dot(ab, bp), dot(ac, bp), dot(ab, cp), dot(ac, cp)
+    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_ab = d1 / (d1 - d3)
+        t_ac = d2 / (d2 - d6)
+        t_bc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+        total = va + vb + vc
+        v_in, w_in = vb / total, vc / total
+    zero = np.zeros(len(points))
+    conditions = [(d1 <= 0) & (d2 <= 0), (d3 >= 0) & (d4 <= d3), (d6 >= 0) & (d5 <= d6),
+                  (vc <= 0) & (d1 >= 0) & (d3 <= 0), (vb <= 0) & (d2 >= 0) & (d6 <= 0),
+                  (va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0)]
+    v = np.select(conditions, [zero, zero + 1, zero, t_ab, zero, 1 - t_bc], v_in)
+    w = np.select(conditions, [zero, zero, zero + 1, zero, t_ac, t_bc], w_in)
+    weights = np.column_stack([1 - v - w, v, w])
+    return np.nan_to_num(weights, nan=1.0 / 3.0)
+
 class MeshSurface:
     """Closest-point and ray queries on a triangle mesh (mm, the mesh's frame).
 
@@ -154,16 +179,17 @@ class MeshSurface:
 
     def closest(self, points: np.ndarray):
         """For (k, 3) points: the closest surface point (k, 3), its triangle (k,) and barycentric
-        weights (k, 3) of the triangle's three vertices. The query runs in float32 (Open3D); the
-        foot is recomputed here in float64 from the barycentric weights."""
+        weights (k, 3) of the triangle's three vertices."""
         import open3d as o3d
 
-        local = (np.asarray(points, np.float64) - self._centre).astype(np.float32)
+        points = np.asarray(points, np.float64)
+        local = (points - self._centre).astype(np.float32)
         result = self._scene.compute_closest_points(o3d.core.Tensor(local))
         triangle = result["primitive_ids"].numpy().astype(np.int64)
-        uv = result["primitive_uvs"].numpy().astype(np.float64)
-        weights = np.column_stack([1.0 - uv.sum(axis=1), uv[:, 0], uv[:, 1]])
+        # Open3D finds the triangle; the point on it is recomputed in float64 (its float32 foot
+        # strays by hundredths of a mm along long, thin CAD triangles).
         corners = self.vertices[self.triangles[triangle]]
+        weights = closest_on_triangles(points, corners)
         foot = np.einsum("kj,kjd->kd", weights, corners)
         return foot, triangle, weights
 
