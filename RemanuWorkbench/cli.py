@@ -68,6 +68,8 @@ def _cmd_calibrate_tcp(args) -> int:
     plane_pose = parse_kuka_frame(args.plane_pose, "--plane-pose") if args.plane_pose else None
     normal = _parse_vector(args.plane_normal, "--plane-normal") if args.plane_normal else None
     result = calibration.calibrate_tcp(poses, plane_pose=plane_pose, plane_normal=normal)
+    if args.record:
+        calibration.write_calibration_record(Path(args.record), tcp=result)
     if args.json:
         _print_json(result.to_json())
     else:
@@ -83,6 +85,8 @@ def _cmd_calibrate_frame(args) -> int:
     robot = calibration.read_markers_csv(Path(args.robot))
     target = _parse_vector(args.target, "--target") if args.target else None
     result = calibration.calibrate_frame(scanner, robot, target=target)
+    if args.record:
+        calibration.write_calibration_record(Path(args.record), frame=result)
     if args.json:
         _print_json(result.to_json())
     else:
@@ -180,6 +184,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--plane-normal", default=None, metavar="NX,NY,NZ",
                     help="reference plane normal in base coordinates (default 0,0,1)")
     sp.add_argument("--tool-number", type=int, default=1, metavar="N")
+    sp.add_argument("--record", default=None, metavar="CELL.json",
+                    help="write (or update) the calibration record that plan/run take with --calibration")
     sp.add_argument("--json", action="store_true")
     sp.set_defaults(func=_cmd_calibrate_tcp)
     sp = calsub.add_parser("frame", help="scanner-to-robot-base transform from shared markers")
@@ -188,6 +194,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--target", default=None, metavar="X,Y,Z",
                     help="point (scanner frame) where the expected error is reported, e.g. the defect")
     sp.add_argument("--base-number", type=int, default=1, metavar="N")
+    sp.add_argument("--record", default=None, metavar="CELL.json",
+                    help="write (or update) the calibration record that plan/run take with --calibration")
     sp.add_argument("--json", action="store_true")
     sp.set_defaults(func=_cmd_calibrate_frame)
 
