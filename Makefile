@@ -36,6 +36,12 @@ install: setup
 	  || { echo "FreeCAD cannot import the Remanu workbench or its dependencies:"; \
 	       freecadcmd -c "import RemanuWorkbench.gui.objects" 2>&1 | tail -5; exit 1; }
 	@echo "FreeCAD imports the workbench and its dependencies"
+	@# CAM (0.20) finds posts only in the macro folder, its DefaultFilePath or PathScripts/post:
+	@macro=$$(freecadcmd -c "import FreeCAD; print('REMANU_MACRO=' + FreeCAD.ParamGet('User parameter:BaseApp/Preferences/Macro').GetString('MacroPath', FreeCAD.getUserMacroDir(True)))" 2>&1 \
+	  | sed -n 's/^REMANU_MACRO=//p'); \
+	  [ -n "$$macro" ] || { echo "cannot find FreeCAD's macro folder"; exit 1; }; \
+	  mkdir -p "$$macro" && ln -sfn $(CURDIR)/RemanuWorkbench/gui/remanu_krl_post.py "$${macro%/}/remanu_krl_post.py" \
+	  && echo "KRL post for CAM's post menu linked: $${macro%/}/remanu_krl_post.py"
 
 demo: setup
 	$(VENV)/bin/remanu demo --out remanu-demo

@@ -97,6 +97,123 @@ class RepairJobCase(unittest.TestCase):
         self.assertEqual(program.Source, src)
         self.assertEqual(program.Files, [f"{the_plan.program.name}.src", f"{the_plan.program.name}.dat"])
 
+    def assertRobotOnPath(self, doc):
+        """At the first weld point of the first pass, the robot's TCP as the document shows it
+        (robot base placement, flange link, tool) is that point of the Beads path (scanner frame)."""
+        import numpy as np
+
+        sim = doc.getObject("Simulation")
+        samples = self.engine_samples(sim)
+        weld_start = next(k for k in range(len(samples)) if samples.moves[samples.move[k]].kind == "LIN"
+                          and samples.moves[samples.move[k]].pass_index == 0 and samples.place[k] == 1.0)
+        sim.Step = weld_start
+        self.assertIn("layer 1 bead 1", sim.Where)
+        tcp = sim.RobotPlacement.multiply(sim.LinkPlacements[-1]).multiply(sim.ToolFrame)
+        first_weld_point = doc.getObject("Beads").Path.Commands[1].Placement   # G0 approach, G0 weld start
+        self.assertLess((tcp.Base - first_weld_point.Base).Length, 1e-4)
+        torch_axis = [r.multVec(FreeCAD.Vector(0, 0, 1)) for r in (tcp.Rotation, first_weld_point.Rotation)]
+        self.assertLess((torch_axis[0] - torch_axis[1]).Length, 1e-6)
+        return samples
+
+    @staticmethod
+    def engine_samples(sim):
+        """The motion samples of the engine's simulation behind ``sim`` (what it checked)."""
+        from RemanuWorkbench.engine.robot.model import load_robot
+        from RemanuWorkbench.engine.robot.motion import sample_motion
+
+        engine = sim.Proxy.result(sim).plan.simulation
+        return sample_motion(load_robot(sim.Robot), engine.program,
+                             [m.branch if m.reachable else None for m in engine.passes], engine.trajectories)
+
+    def test_robot_is_posed_by_forward_kinematics(self):
+        import numpy as np
+
+        from RemanuWorkbench.engine.robot import kinematics
+        from RemanuWorkbench.engine.robot.model import load_robot
+
+        def matrix(placement):
+            return np.array(placement.toMatrix().A).reshape(4, 4)
+
+        doc = self.new_job(plan=self.plan)
+        sim = doc.getObject("Simulation")
+        model = load_robot(sim.Robot)
+        self.assertEqual(sim.Steps, self.plan.simulation.samples)      # every sample the simulation checked
+        self.assertEqual(list(sim.LinkNames), list(model.link_names))
+        self.assertEqual(sim.Step, 0)
+        np.testing.assert_allclose(sim.Axes, model.home_axes_deg, atol=1e-9)
+        # With a calibrated base the document's frame is the program's: the robot base sits at base^-1.
+        np.testing.assert_allclose(matrix(sim.RobotPlacement), self.base.inverse().matrix, atol=1e-9)
+        np.testing.assert_allclose(matrix(sim.ToolFrame), self.plan.program.tool.matrix, atol=1e-12)
+
+        samples = self.assertRobotOnPath(doc)
+        for step in (1, sim.Steps // 3, sim.Steps // 2, sim.Steps - 1):
+            sim.Step = step
+            np.testing.assert_allclose(sim.Axes, samples.axes_deg[step], atol=1e-9)
+            np.testing.assert_allclose(matrix(sim.LinkPlacements[-1]), kinematics.forward(model, sim.Axes).matrix,
+                                       atol=1e-6)
+            links = kinematics.link_poses_many(model, sim.Axes)
+            for placement, pose in zip(sim.LinkPlacements, links):
+                np.testing.assert_allclose(matrix(placement), pose, atol=1e-6)
+        self.assertNotIn("Touched", sim.State)          # a pose is display state: nothing to recompute
+        self.assertEqual(sim.Proxy.computations, 0)      # and the engine ran for none of them
+
+        sim.Step = 10 ** 6                               # brought into the motion
+        self.assertEqual(sim.Step, sim.Steps - 1)
+        self.assertEqual(sim.Where, f"PTP from layer {self.plan.program.passes[-1].layer} bead "
+                                    f"{self.plan.program.passes[-1].bead} retract to home")
+
+        # The pose is saved with the document (TestRemanuGui poses a reopened one).
+        sim.Step = sim.Steps // 2
+        kept = [matrix(p) for p in sim.LinkPlacements]
+        path = os.path.join(self.tmp, "robot.FCStd")
+        doc.saveAs(path)
+        FreeCAD.closeDocument(doc.Name)
+        doc = FreeCAD.openDocument(path)
+        self.addCleanup(lambda: FreeCAD.closeDocument(doc.Name))
+        sim = doc.getObject("Simulation")
+        self.assertEqual(sim.Step, len(samples) // 2)
+        for placement, pose in zip(sim.LinkPlacements, kept):
+            np.testing.assert_allclose(matrix(placement), pose, atol=1e-9)
+
+    def test_robot_without_a_base_stands_at_its_work_position(self):
+        from RemanuWorkbench.engine.job import JobSpec
+
+        doc = self.new_job(spec=JobSpec(scan=self.scan, out=os.path.join(self.tmp, "no-base")))
+        self.assertIn("assumed", doc.getObject("Simulation").FramePlacement)
+        self.assertRobotOnPath(doc)
+
+    def test_cam_post_menu_runs_the_installed_krl_post(self):
+        from types import SimpleNamespace
+
+        from PathScripts import PathPreferences
+        from PathScripts.PathPostProcessor import PostProcessor
+
+        from RemanuWorkbench.engine.errors import RemanuError
+        from RemanuWorkbench.engine.post import krl_check
+
+        self.assertIn("remanu_krl", PathPreferences.allAvailablePostProcessors(),
+                      "make install links remanu_krl_post.py into FreeCAD's macro folder")
+        post = PostProcessor.load("remanu_krl")          # as CAM's post command loads it
+        self.assertIn("KRL", post.tooltip)
+        self.assertIn("--tool-direction", post.tooltipArgs)
+        doc = self.new_job(plan=self.plan)
+        program = doc.getObject("Program")
+        out = os.path.join(self.tmp, "cam-post")
+        os.makedirs(out)
+        target = os.path.join(out, f"{program.ProgramName}.src")
+        fixture = SimpleNamespace(Label="G54")          # CAM puts its work offsets before the operations
+        text = post.export([fixture, program, doc.getObject("Beads")], target, "")
+        self.assertEqual(text, program.Source)           # the Program's own rendering, written
+        report = krl_check.check_file(target)
+        self.assertTrue(report.ok, report.errors)
+        self.assertEqual(sorted(os.listdir(out)), [f"{program.ProgramName}.dat", f"{program.ProgramName}.src"])
+        # The repair job posts its program too, under the file's name; a Scan is nothing to post.
+        renamed = os.path.join(out, "CELL7.src")
+        post.export([doc.getObject("RepairJob")], renamed, "--frames explicit")
+        self.assertTrue(krl_check.check_file(renamed).ok)
+        with self.assertRaises(RemanuError):
+            post.export([doc.getObject("Scan")], os.path.join(out, "SCAN.src"), "")
+
     def test_job_as_objects_gives_the_engines_numbers(self):
         doc = self.new_job()
         self.assertTrue(self.plan.safe, self.plan.problems)

@@ -1,8 +1,10 @@
 """FreeCAD geometry of the engine's results: points, Part shapes and Path tool paths.
 
 In: engine data (numpy arrays in the scanner frame, mm; nominal surfaces and shapely regions in
-their surface coordinates u, v; trimesh solids; robot weld passes). Out: FreeCAD ``Points.Points``,
-``Part`` shapes and ``Path.Path`` objects in the document's frame, which is the scanner's.
+their surface coordinates u, v; trimesh solids; robot weld passes; a robot model's collision
+solids and torch). Out: FreeCAD ``Points.Points``, ``Part`` shapes, ``Path.Path`` objects and
+``Mesh.Mesh`` solids in the document's frame, which is the scanner's (robot links: in their link's
+frame), and ``FreeCAD.Placement`` values of 4x4 transforms.
 Display only: nothing here changes a number the engine computed.
 """
 from __future__ import annotations
@@ -13,6 +15,8 @@ import FreeCAD
 import Part
 import Path
 import Points
+
+from ..engine.frames import Frame
 
 #: At most this many scan points are drawn (every k-th point of the cleaned scan).
 MAX_DISPLAY_POINTS = 200_000
@@ -59,12 +63,17 @@ def nominal_shape(nominal, points: np.ndarray, margin_mm: float = 2.0, lines: in
     return Part.makeCompound([Part.makePolygon([_vector(p) for p in nominal.from_surface(uvw)]) for uvw in net])
 
 
-def solid_from_mesh(mesh) -> Part.Shape:
-    """A closed triangle mesh (trimesh, mm) as Part solids (one per connected shell)."""
+def mesh_kernel(mesh):
+    """A triangle mesh (trimesh, mm) as a FreeCAD Mesh.Mesh."""
     import Mesh
 
     facets = np.asarray(mesh.vertices, float)[np.asarray(mesh.faces)]
-    fc_mesh = Mesh.Mesh([[tuple(v) for v in tri] for tri in facets.tolist()])
+    return Mesh.Mesh([[tuple(v) for v in tri] for tri in facets.tolist()])
+
+
+def solid_from_mesh(mesh) -> Part.Shape:
+    """A closed triangle mesh (trimesh, mm) as Part solids (one per connected shell)."""
+    fc_mesh = mesh_kernel(mesh)
     shape = Part.Shape()
     shape.makeShapeFromMesh(fc_mesh.Topology, 0.001, True)
     solids = [Part.Solid(shell) for shell in shape.Shells]
@@ -123,3 +132,65 @@ def weld_path(passes) -> Path.Path:
         commands += [_pose_command("G1", pose, p.weld_speed_mm_s) for pose in p.points[1:]]
         commands.append(_pose_command("G0", p.retract))
     return Path.Path(commands)
+
+
+# --- the robot ------------------------------------------------------------------------------------------
+#: The torch is drawn to this distance (mm) before the TCP (the collision torch stops earlier).
+TORCH_TIP_MM = 0.5
+
+
+def placement(matrix) -> FreeCAD.Placement:
+    """A rigid (4, 4) transform (mm) as a FreeCAD placement."""
+    return FreeCAD.Placement(FreeCAD.Matrix(*np.asarray(matrix, float).ravel().tolist()))
+
+
+def frame_of(value) -> Frame:
+    """A FreeCAD placement as an engine Frame."""
+    return Frame(np.array(value.toMatrix().A, float).reshape(4, 4))
+
+
+def _primitive(shape) -> Part.Shape:
+    """A box, cylinder, sphere or capsule LinkShape as a Part solid centred on its origin's frame."""
+    size = shape.size_mm
+    if shape.kind == "box":
+        return Part.makeBox(*size, FreeCAD.Vector(*(-0.5 * np.asarray(size))))
+    if shape.kind == "sphere":
+        return Part.makeSphere(size[0])
+    radius, length = size
+    cylinder = Part.makeCylinder(radius, length, FreeCAD.Vector(0, 0, -length / 2))
+    if shape.kind == "cylinder":
+        return cylinder
+    ends = [Part.makeSphere(radius, FreeCAD.Vector(0, 0, z)) for z in (-length / 2, length / 2)]
+    return Part.makeCompound([cylinder, *ends])
+
+
+def link_mesh(shape, deflection_mm: float = 1.0):
+    """One collision solid of a robot link (engine LinkShape) as a Mesh.Mesh in the link's frame, mm."""
+    import Mesh
+
+    if shape.kind == "mesh":
+        mesh = Mesh.Mesh(str(shape.mesh_path))
+        scale = FreeCAD.Matrix()
+        scale.scale(*shape.mesh_scale_to_mm)
+        mesh.transform(scale)
+    else:
+        points, triangles = _primitive(shape).tessellate(deflection_mm)
+        mesh = Mesh.Mesh([[points[i] for i in tri] for tri in triangles])
+    mesh.transform(placement(shape.origin.matrix).toMatrix())
+    return mesh
+
+
+def robot_meshes(model, tool) -> list[tuple[str, int, object]]:
+    """The robot as drawn: (body name, link index into ``model.link_names``, Mesh.Mesh in that
+    link's frame) for every collision solid of ``model`` and for its torch (on the flange,
+    carrying ``tool``, the TCP in flange coordinates), mm."""
+    from dataclasses import replace
+
+    from ..engine.robot.collision import torch_mesh
+
+    index = {name: k for k, name in enumerate(model.link_names)}
+    bodies = [(shape.link, index[shape.link], link_mesh(shape)) for shape in model.link_shapes]
+    torch = torch_mesh(tool, replace(model.torch, tip_exclusion_mm=TORCH_TIP_MM))
+    if torch is not None:
+        bodies.append(("torch", len(model.link_names) - 1, mesh_kernel(torch)))
+    return bodies

@@ -8,7 +8,8 @@ stage, so that a job built as objects gives the numbers ``plan`` gives (TestRema
 plan without computing again.
 
 Nothing here imports FreeCAD. Every stage calls the engine's own pieces of ``job.plan``
-(``remove_markers``, ``slice_defects``, ``plan_defect_beads``, ``robot_program``).
+(``remove_markers``, ``slice_defects``, ``plan_defect_beads``, ``robot_program``), and
+:func:`robot_motion` the robot simulation's own motion sampling, for the robot shown in the document.
 """
 from __future__ import annotations
 
@@ -24,7 +25,7 @@ from ..engine import nominal as nominal_mod
 from ..engine.errors import RemanuError
 from ..engine.frames import Frame
 from ..engine.job import (Inspection, JobSpec, Plan, plan_defect_beads, remove_markers,
-                          slice_defects)
+                          slice_defects, work_frame)
 from ..engine.process import Process, load_process
 
 
@@ -122,6 +123,66 @@ def plan_program(stage: Stage, robot: str = "kr5_arc", tool: Frame | None = None
                     defect_plans=list(stage.defect_plans), program=program, simulation=simulation,
                     placement=placement, problems=problems, timings={})
     return replace(stage, plan=the_plan, spec=spec)
+
+
+# --- the robot along the simulated motion ------------------------------------------------------------
+def scanner_to_base(plan: Plan) -> Frame:
+    """The map from scanner (document) coordinates to robot base coordinates that the plan's
+    program uses: the calibrated base frame when the job has one, else the part's work frame
+    placed at the robot's work position (the two cases of ``job.robot_program``)."""
+    scan_to_program = Frame.identity() if plan.spec.base is not None else work_frame(plan.inspection).inverse()
+    return plan.program.base @ scan_to_program
+
+
+@dataclass(frozen=True, eq=False)
+class RobotMotion:
+    """The robot of a simulated plan, sample by sample: ``axes_deg`` (N, 6) are the motion the
+    simulation checked (PTP from home, each pass's LIN moves, PTP between passes and home again);
+    a plan without a simulated pass is the robot at home (N = 1). ``scanner_to_base`` places the
+    robot in the document; ``tool`` is the TCP in flange coordinates."""
+
+    model: object                     # RobotModel
+    scanner_to_base: Frame
+    tool: Frame
+    axes_deg: np.ndarray
+    samples: object = None            # MotionSamples, None at home
+    passes: tuple = ()
+
+    def __len__(self) -> int:
+        return len(self.axes_deg)
+
+    def where(self, step: int) -> str:
+        """What the robot does at sample ``step``: "layer 1 bead 2 points 3-4", "PTP from home to ..."."""
+        if self.samples is None:
+            return "home"
+        return self.samples.where(step, step, self.passes)
+
+    def link_poses(self, step: int) -> np.ndarray:
+        """(L, 4, 4) pose of every link (``model.link_names``, base first, flange last) in robot
+        base coordinates (mm) at sample ``step``."""
+        from ..engine.robot.kinematics import link_poses_many
+
+        return link_poses_many(self.model, self.axes_deg[step])
+
+
+def robot_motion(stage: Stage) -> RobotMotion:
+    """The robot motion of a simulated stage, sampled as the simulation sampled it (its passes'
+    branches and joint trajectories, the simulation's default steps)."""
+    from ..engine.robot.model import load_robot
+    from ..engine.robot.motion import sample_motion
+
+    plan = stage.plan
+    model = load_robot(plan.spec.robot)
+    sim = plan.simulation
+    program = sim.program if sim is not None else plan.program
+    home = np.asarray(program.home_axes_deg, float)[None]
+    samples = None
+    if sim is not None:
+        samples = sample_motion(model, program, [m.branch if m.reachable else None for m in sim.passes],
+                                [m.axes_deg for m in sim.passes])
+    if samples is None or not len(samples):
+        return RobotMotion(model, scanner_to_base(plan), program.tool, home)
+    return RobotMotion(model, scanner_to_base(plan), program.tool, samples.axes_deg, samples, program.passes)
 
 
 # --- post -------------------------------------------------------------------------------------------

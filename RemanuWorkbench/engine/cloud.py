@@ -651,7 +651,11 @@ def _orient_consistently(points: np.ndarray, normals: np.ndarray, k: int, max_po
     rng = np.random.default_rng(0)
     index = np.arange(len(points)) if len(points) <= max_points else np.sort(
         rng.choice(len(points), max_points, replace=False))
-    thin = to_open3d(points[index], normals[index])
+    # A whisker of jitter: Open3D builds the graph with Qhull, which refuses exactly cospherical
+    # or coplanar input (a generated sphere, a perfect plate).
+    extent = float(np.ptp(points, axis=0).max()) or 1.0
+    jitter = rng.normal(0.0, 1e-7 * extent, (len(index), 3))
+    thin = to_open3d(points[index] + jitter, normals[index])
     thin.orient_normals_consistent_tangent_plane(max(k, 10))
     thin_normals = np.asarray(thin.normals)
     if len(index) == len(points):

@@ -1,18 +1,24 @@
 """Mesh nominals: the surface the part should have, given as triangles (a CAD face's tessellation
 or a scan / STL of a good part), registered to the scan and measured against point by point.
 
-In: a :class:`TessellatedFace` (from ``cad/brep_ocp.py`` or ``cad/brep_freecad.py``: the face and
-the whole part, in part coordinates, mm) or a mesh file, and the scan points (scanner frame).
-Out: a :class:`MeshNominal` in the scanner frame, with the interface of the analytic nominals:
-``kind``, ``rms_mm``, ``part_frame``, ``to_json()``, ``signed_deviation(points)``,
-``to_surface(points) -> (u, v, w)``, ``from_surface(uvw)``, ``normal_at(points)``.
+In: a :class:`CadFace` (from ``cad/brep_ocp.py`` or ``cad/brep_freecad.py``: the face and the
+whole part, in part coordinates, mm) or a mesh file, and the scan points (scanner frame).
+Out: a :class:`MeshNominal` in the scanner frame, a :class:`~.nominal.Nominal` like the analytic
+ones: ``to_surface(points) -> (u, v, w)``, ``from_surface(uvw)``, ``normal_at(uv)``,
+``area_element(uv)``, ``volume_element(uv, w)``, ``signed_deviation(points)``, ``part_frame``,
+``rms_mm``, ``to_json()``.
 
-Surface coordinates: ``w`` is the signed distance along the nominal's outward normal (negative:
-material missing). ``u, v`` (mm) are the foot point's coordinates on the face: for a CAD face its
-own (u, v) re-parametrised by arc length along the face's middle iso-curves (exactly length- and
-area-true on planes, cylinders, cones along their rulings and extruded profiles, such as a blade's
-flanks); for a mesh without (u, v), the foot's coordinates in the plane fitted to the scanned
-part of the nominal (a height field: right for a scan of one side).
+Surface coordinates: ``w`` is the signed distance to the nearest point of the face along its
+outward normal (negative: material missing). ``u, v`` (mm) are the foot point's coordinates on
+the face: for a CAD face its own (u, v) re-parametrised by arc length along the face's middle
+iso-curves (exactly length- and area-true on planes, cylinders and extruded profiles such as a
+blade's flanks; elsewhere ``area_element`` and ``volume_element``, computed per triangle, carry
+the difference); for a mesh without (u, v), the foot's coordinates in the plane fitted to the
+scanned part of the nominal (a height field: right for a scan of one side).
+
+Thin walls (a blade's trailing edge): with the scan's outward normals, each point is measured
+against the side of the surface that faces the way it does, found along its normal, instead of
+the nearest side, which for a dent deeper than half the wall is the far one.
 """
 from __future__ import annotations
 
@@ -426,8 +432,10 @@ def _face_frame(surface: MeshSurface, where: np.ndarray, weights: np.ndarray, tr
     return plane_frame(origin, normal, x_hint=vectors[:, -1])
 
 
-def _rms_on_face(nominal: MeshNominal, points, normals) -> float:
-    w = nominal.signed_deviation(points, normals)
+def _rms_on_face(nominal: MeshNominal, points, normals, sample: int = 200_000) -> float:
+    """Robust RMS deviation (3 sigma inliers) of at most ``sample`` of the points on the face."""
+    step = max(1, len(points) // sample)
+    w = nominal.signed_deviation(np.asarray(points)[::step], None if normals is None else np.asarray(normals)[::step])
     w = w[np.isfinite(w)]
     if len(w) == 0:
         return float("nan")

@@ -13,15 +13,20 @@ import numpy as np
 from .cloud import Cloud, estimate_normals, mean_spacing, to_open3d
 from .errors import DegenerateInputError
 
+QUERY_CHUNK = 500_000       # points per closest-point query: keeps a 5 M point scan's temporaries small
+
 
 # --- reconstruction --------------------------------------------------------------------------------
-def poisson_mesh(cloud: Cloud, depth: int = 9, density_trim: float = 0.1, scale: float = 1.1):
-    """Watertight-where-sampled surface through the points (screened Poisson, Kazhdan & Hoppe
-    2013, Open3D), as a ``trimesh.Trimesh`` (mm, the cloud's frame). Poisson closes every hole
-    and extends past open borders; vertices whose sample density is below ``density_trim``
-    times the median density are those guesses and are removed. Normals are estimated (oriented
-    outward) when the cloud has none; ``depth`` is the octree depth (2^depth cells across)."""
+def poisson_mesh(cloud: Cloud, depth: int = 9, density_drop: float = 0.5, max_gap: float = 4.0,
+                 scale: float = 1.1):
+    """Surface through the points (screened Poisson, Kazhdan & Hoppe 2013, Open3D) as a
+    ``trimesh.Trimesh`` (mm, the cloud's frame). Poisson closes every hole and extends past open
+    borders; those guesses are trimmed: vertices farther than ``max_gap`` times the median point
+    spacing or the octree cell (whichever is larger) from every point, and vertices whose sample density (Open3D's, a log2 scale) is more than
+    ``density_drop`` below the median. Normals are estimated (oriented outward) when the cloud
+    has none; ``depth`` is the octree depth (2^depth cells across the points)."""
     import open3d as o3d
+    from scipy.spatial import cKDTree
 
     cloud = _with_normals(cloud)
     pcd = to_open3d(cloud.points, cloud.normals)
@@ -29,7 +34,11 @@ def poisson_mesh(cloud: Cloud, depth: int = 9, density_trim: float = 0.1, scale:
         mesh, densities = o3d.geometry.TriangleMesh.create_from_point_cloud_poisson(
             pcd, depth=depth, scale=scale, linear_fit=False)
     densities = np.asarray(densities)
-    mesh.remove_vertices_by_mask(densities < density_trim * np.median(densities))
+    gap, _ = cKDTree(cloud.points).query(np.asarray(mesh.vertices), k=1, workers=-1)
+    cell = scale * float(np.ptp(cloud.points, axis=0).max()) / 2 ** depth
+    reach = max_gap * max(mean_spacing(cloud.points), cell)
+    invented = (gap > reach) | (densities < np.median(densities) - density_drop)
+    mesh.remove_vertices_by_mask(invented)
     return clean_mesh(mesh)
 
 
@@ -156,10 +165,14 @@ class MeshSurface:
     def on_border(self, triangle: np.ndarray, weights: np.ndarray, tolerance_mm: float = 1e-3) -> np.ndarray:
         """(k,) True where the barycentric point lies within ``tolerance_mm`` of the mesh's open
         border (distance to edge k = weight k times the triangle's height over that edge)."""
-        corners = self.vertices[self.triangles[triangle]]
+        border = self.border[triangle]
+        out = np.zeros(len(triangle), bool)
+        near = np.flatnonzero(border.any(axis=1))         # only triangles that touch the border
+        corners = self.vertices[self.triangles[triangle[near]]]
         edge_length = np.linalg.norm(corners[:, [2, 0, 1]] - corners[:, [1, 2, 0]], axis=2)
-        height = 2 * self.face_areas[triangle, None] / np.maximum(edge_length, 1e-300)
-        return np.any((weights * height < tolerance_mm) & self.border[triangle], axis=1)
+        height = 2 * self.face_areas[triangle[near], None] / np.maximum(edge_length, 1e-300)
+        out[near] = np.any((weights[near] * height < tolerance_mm) & border[near], axis=1)
+        return out
 
     @classmethod
     def from_trimesh(cls, mesh) -> "MeshSurface":
@@ -183,14 +196,19 @@ class MeshSurface:
         import open3d as o3d
 
         points = np.asarray(points, np.float64)
-        local = (points - self._centre).astype(np.float32)
-        result = self._scene.compute_closest_points(o3d.core.Tensor(local))
-        triangle = result["primitive_ids"].numpy().astype(np.int64)
-        # Open3D finds the triangle; the point on it is recomputed in float64 (its float32 foot
-        # strays by hundredths of a mm along long, thin CAD triangles).
-        corners = self.vertices[self.triangles[triangle]]
-        weights = closest_on_triangles(points, corners)
-        foot = np.einsum("kj,kjd->kd", weights, corners)
+        foot = np.empty_like(points)
+        triangle = np.empty(len(points), np.int64)
+        weights = np.empty((len(points), 3))
+        for start in range(0, len(points), QUERY_CHUNK):     # bounded memory on large scans
+            part = slice(start, start + QUERY_CHUNK)
+            local = (points[part] - self._centre).astype(np.float32)
+            result = self._scene.compute_closest_points(o3d.core.Tensor(local))
+            triangle[part] = result["primitive_ids"].numpy()
+            # Open3D finds the triangle; the point on it is recomputed in float64 (its float32
+            # foot strays by hundredths of a mm along long, thin CAD triangles).
+            corners = self.vertices[self.triangles[triangle[part]]]
+            weights[part] = closest_on_triangles(points[part], corners)
+            foot[part] = np.einsum("kj,kjd->kd", weights[part], corners)
         return foot, triangle, weights
 
     def normals_at(self, triangle: np.ndarray, weights: np.ndarray) -> np.ndarray:

@@ -29,6 +29,9 @@ from FreeCAD import Qt
 from ..engine.errors import RemanuError
 
 QT_TRANSLATE_NOOP = Qt.QT_TRANSLATE_NOOP
+translate = Qt.translate
+#: Translation context of the workbench's messages (properties: "App::Property", commands: their names).
+CONTEXT = "Remanu"
 PREFERENCES = "User parameter:BaseApp/Preferences/Mod/Remanu"
 
 
@@ -37,7 +40,9 @@ class Prop:
     """One property. ``default``: a value or a callable of the :class:`Defaults`; ``arg``: the
     engine argument it is passed as (None: not passed, e.g. display settings and results);
     ``unit``: the unit the engine wants when it is not FreeCAD's internal one (mm, mm/s, deg);
-    ``choices``: the values of an enumeration (or a callable giving them); ``output``: a read-only result."""
+    ``choices``: the values of an enumeration (or a callable giving them); ``output``: a read-only result;
+    ``section``: its group in the property editor (default: Parameters, or Result for an output);
+    ``quiet``: a display state (the robot's pose) whose change does not mark the object for recompute."""
 
     type: str
     name: str
@@ -48,10 +53,12 @@ class Prop:
     choices: tuple = ()
     output: bool = False
     hidden: bool = False
+    section: str | None = None
+    quiet: bool = False
 
     @property
     def group(self) -> str:
-        return "Result" if self.output else "Parameters"
+        return self.section or ("Result" if self.output else "Parameters")
 
     def values(self) -> tuple:
         """The enumeration's values."""
@@ -92,7 +99,8 @@ class Defaults:
         try:
             process = load_process(preset)
         except RemanuError as exc:
-            FreeCAD.Console.PrintWarning(f"Remanu: preferred preset {preset!r}: {exc}; using paw-a3\n")
+            FreeCAD.Console.PrintWarning(translate(CONTEXT, "Remanu: preferred preset {preset}: {error}; using paw-a3")
+                                         .format(preset=repr(preset), error=exc) + "\n")
             preset, process = "paw-a3", load_process("paw-a3")
         return cls(process=process, preset=str(preset),
                    robot=robot or params.GetString("DefaultRobot", "kr5_arc") or "kr5_arc",
@@ -173,6 +181,8 @@ class StageObject:
                     self.set(obj, prop.name, value)
                 added.append(prop.name)
             obj.setEditorMode(prop.name, 2 if prop.hidden else (1 if prop.output else 0))
+            if prop.quiet:
+                obj.setPropertyStatus(prop.name, "Output")
         return added
 
     def set(self, obj, name: str, value) -> None:
@@ -218,10 +228,11 @@ class StageObject:
         target = getattr(obj, link.name, None)
         if target is None:
             if link.required:
-                raise RemanuError(f"no {link.name} object is linked (property {link.name})")
+                raise RemanuError(translate(CONTEXT, "no {link} object is linked (property {link})").format(link=link.name))
             return None
         if not isinstance(getattr(target, "Proxy", None), StageObject):
-            raise RemanuError(f"{link.name} links {target.Label}, which is not a Remanu object")
+            raise RemanuError(translate(CONTEXT, "{link} links {label}, which is not a Remanu object")
+                              .format(link=link.name, label=target.Label))
         return target
 
     def signature(self, obj) -> str:
@@ -243,7 +254,8 @@ class StageObject:
             try:
                 results[link.name] = target.Proxy.result(target)
             except RemanuError as exc:
-                raise RemanuError(f"input {target.Label} failed: {exc}") from None
+                raise RemanuError(translate(CONTEXT, "input {label} failed: {error}")
+                                  .format(label=target.Label, error=exc)) from None
         return results
 
     def result(self, obj):
@@ -275,14 +287,15 @@ class StageObject:
             self._cache = (self.signature(obj), result)   # show may have set a parameter (a calibrated frame)
             self.put(obj, Status="")
         except Exception as exc:
-            message = str(exc) if isinstance(exc, RemanuError) else f"{type(exc).__name__}: {exc}"
+            message = describe(exc)
             self.put(obj, Status=message)
             raise RemanuError(f"{obj.Label}: {message}") from (None if isinstance(exc, RemanuError) else exc)
 
     def onDocumentRestored(self, obj):
         added = self.add_properties(obj, Defaults.from_preferences())
         if added:
-            FreeCAD.Console.PrintLog(f"Remanu: {obj.Label}: added {', '.join(added)} (file of an older version)\n")
+            FreeCAD.Console.PrintLog(translate(CONTEXT, "Remanu: {label}: added {names} (file of an older version)")
+                                     .format(label=obj.Label, names=", ".join(added)) + "\n")
         attach_view(obj)
 
     def _reset(self):
@@ -302,6 +315,11 @@ class StageObject:
 
     def loads(self, state):
         self.__setstate__(state)
+
+
+def describe(exc: Exception) -> str:
+    """An error as the object's Status shows it: a RemanuError's message, else its type and message."""
+    return str(exc) if isinstance(exc, RemanuError) else f"{type(exc).__name__}: {exc}"
 
 
 def attach_view(obj) -> None:

@@ -14,6 +14,7 @@ import FreeCADGui as Gui
 from FreeCAD import Qt
 
 from . import objects, panels
+from .base import CONTEXT, translate
 from .view_providers import icon
 
 QT_TRANSLATE_NOOP = Qt.QT_TRANSLATE_NOOP
@@ -60,6 +61,10 @@ COMMANDS = (
     Stage("Remanu_Simulate", "simulation.svg", QT_TRANSLATE_NOOP("Remanu_Simulate", "Simulate robot"),
           QT_TRANSLATE_NOOP("Remanu_Simulate", "The program on the robot: reach, joint limits, cycle time"),
           needs="Beads", creates=("Simulation",)),
+    Stage("Remanu_Animate", "animate.svg", QT_TRANSLATE_NOOP("Remanu_Animate", "Animate robot"),
+          QT_TRANSLATE_NOOP("Remanu_Animate", "Move the robot along the simulated motion; again to stop "
+                                              "(the Simulation's Step is the pose shown)"),
+          needs="Simulation", run="animate"),
     Stage("Remanu_Post", "post.svg", QT_TRANSLATE_NOOP("Remanu_Post", "KRL post..."),
           QT_TRANSLATE_NOOP("Remanu_Post", "Write the KUKA KRL program (.src/.dat) of a plan that is safe to run"),
           needs="Simulation", creates=("Program",), panel="PostPanel"),
@@ -73,7 +78,7 @@ COMMANDS = (
 
 TOOLBAR = ("Remanu_Job", "Remanu_Nominal", "Remanu_Deviation", "Remanu_Defects", "Remanu_Layers",
            "Separator", "Remanu_CalibrateTcp", "Remanu_CalibrateFrame", "Separator", "Remanu_Simulate",
-           "Remanu_Post")
+           "Remanu_Animate", "Remanu_Post")
 MENU = TOOLBAR + ("Separator", "Remanu_PlanAll", "Remanu_Demo")
 
 
@@ -108,7 +113,7 @@ class StageCommand:
         if self.stage.run:
             return globals()[self.stage.run]()
         if Gui.Control.activeDialog():
-            FreeCAD.Console.PrintError("Remanu: close the open task panel first\n")
+            FreeCAD.Console.PrintError(translate(CONTEXT, "Remanu: close the open task panel first") + "\n")
             return None
         job = active_job() if self.stage.needs else None
         made = []
@@ -145,7 +150,18 @@ def run_demo():
     if os.path.isfile(fcstd):
         FreeCAD.openDocument(fcstd)
         Gui.SendMsgToActiveView("ViewFit")
-    FreeCAD.Console.PrintMessage(f"Remanu demo: exit status {outcome.exit_status}, files in {out}\n")
+    FreeCAD.Console.PrintMessage(translate(CONTEXT, "Remanu demo: exit status {status}, files in {folder}")
+                                 .format(status=outcome.exit_status, folder=out) + "\n")
+
+
+def animate():
+    """Start the robot animation of the active job's Simulation, or stop it when it runs."""
+    from . import animation
+
+    job = active_job()
+    simulation = job.Proxy.member(job, "Simulation") if job is not None else None
+    if simulation is not None:
+        animation.toggle(simulation)
 
 
 for _stage in COMMANDS:

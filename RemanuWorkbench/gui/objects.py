@@ -20,15 +20,14 @@ import FreeCAD
 from ..cad import shapes, stages
 from ..engine.errors import RemanuError
 from ..engine.frames import Frame
-from .base import QT_TRANSLATE_NOOP as _tr
-from .base import Defaults, Input, Prop, StageObject, attach_view, file_stamp
+from .base import (CONTEXT, QT_TRANSLATE_NOOP, Defaults, Input, Prop, StageObject, attach_view, describe,
+                   file_stamp, translate)
 
 FRAME_KEYS = ("X", "Y", "Z", "A", "B", "C")
 
 
-def _frame_props(what: str, output_when: str) -> tuple[Prop, ...]:
+def _frame_props(doc: str) -> tuple[Prop, ...]:
     length, angle = "App::PropertyDistance", "App::PropertyAngle"
-    doc = f"{what} (KUKA X, Y, Z mm, A, B, C deg); {output_when}"
     return tuple(Prop(length if k in "XYZ" else angle, k, doc, default=0.0, arg=k.lower()) for k in FRAME_KEYS)
 
 
@@ -59,26 +58,31 @@ class Scan(StageObject):
     TYPE, NAME, ICON = "Points::FeaturePython", "Scan", "scan.svg"
     PROPERTIES = (
         Prop("App::PropertyFile", "File",
-             _tr("App::Property", "Scan file: PLY, PCD, XYZ/ASC/CSV/TXT/PTS point lists, STL or OBJ meshes"),
+             QT_TRANSLATE_NOOP("App::Property", "Scan file: PLY, PCD, XYZ/ASC/CSV/TXT/PTS point lists, STL or OBJ "
+                                                "meshes"),
              default="", arg="path"),
         Prop("App::PropertyEnumeration", "Units",
-             _tr("App::Property", "Length unit of the file (auto: mm unless the format or the part's size says else)"),
+             QT_TRANSLATE_NOOP("App::Property", "Length unit of the file (auto: mm unless the format or the part's "
+                                                "size says else)"),
              default="auto", arg="units", choices=lambda: ("auto", *_units())),
         Prop("App::PropertyLength", "MarkerDiameter",
-             _tr("App::Property", "Diameter of the cell's tooling balls, whose points are left out (0: none)"),
+             QT_TRANSLATE_NOOP("App::Property", "Diameter of the cell's tooling balls, whose points are left out (0: "
+                                                "none)"),
              default=0.0, arg="marker_diameter_mm"),
         Prop("App::PropertyInteger", "Neighbours",
-             _tr("App::Property", "Outlier removal: neighbours whose mean distance is compared"),
+             QT_TRANSLATE_NOOP("App::Property", "Outlier removal: neighbours whose mean distance is compared"),
              default=16, arg="nb_neighbors"),
         Prop("App::PropertyFloat", "StdRatio",
-             _tr("App::Property", "Outlier removal: standard deviations above the mean that make an outlier"),
+             QT_TRANSLATE_NOOP("App::Property", "Outlier removal: standard deviations above the mean that make an "
+                                                "outlier"),
              default=3.0, arg="std_ratio"),
-        Prop("App::PropertyInteger", "PointsRead", _tr("App::Property", "Points in the file"), default=0, output=True),
-        Prop("App::PropertyInteger", "PointsKept", _tr("App::Property", "Points after outlier removal"),
+        Prop("App::PropertyInteger", "PointsRead",
+             QT_TRANSLATE_NOOP("App::Property", "Points in the file"), default=0, output=True),
+        Prop("App::PropertyInteger", "PointsKept", QT_TRANSLATE_NOOP("App::Property", "Points after outlier removal"),
              default=0, output=True),
-        Prop("App::PropertyString", "UnitsNote", _tr("App::Property", "How the units were decided"),
+        Prop("App::PropertyString", "UnitsNote", QT_TRANSLATE_NOOP("App::Property", "How the units were decided"),
              default="", output=True),
-        Prop("App::PropertyInteger", "Markers", _tr("App::Property", "Tooling balls found and left out"),
+        Prop("App::PropertyInteger", "Markers", QT_TRANSLATE_NOOP("App::Property", "Tooling balls found and left out"),
              default=0, output=True),
     )
 
@@ -104,7 +108,7 @@ class Scan(StageObject):
             if os.path.isfile(beside):
                 return beside
         if not path:
-            raise RemanuError("no scan file given (property File)")
+            raise RemanuError(translate(CONTEXT, "no scan file given (property File)"))
         return path
 
 
@@ -112,18 +116,23 @@ class Nominal(StageObject):
     """The surface the part should have, fitted to the scan (robust plane)."""
 
     TYPE, NAME, ICON = "Part::FeaturePython", "Nominal", "nominal.svg"
-    INPUTS = (Input("Scan", _tr("App::Property", "The scan the nominal is fitted to")),)
+    INPUTS = (Input("Scan", QT_TRANSLATE_NOOP("App::Property", "The scan the nominal is fitted to")),)
     PROPERTIES = (
         Prop("App::PropertyEnumeration", "Kind",
-             _tr("App::Property", "Nominal surface: plane, cylinder, sphere, cone, freeform or auto (the simplest that fits)"),
+             QT_TRANSLATE_NOOP("App::Property", "Nominal surface: plane, cylinder, sphere, cone, freeform or auto "
+                                                "(the simplest that fits)"),
              default="plane", arg="kind", choices=lambda: tuple(_nominal_kinds())),
-        Prop("App::PropertyLength", "Rms", _tr("App::Property", "RMS distance of the inliers from the fit"),
+        Prop("App::PropertyLength", "Rms",
+             QT_TRANSLATE_NOOP("App::Property", "RMS distance of the inliers from the fit"),
              default=0.0, output=True),
-        Prop("App::PropertyFloat", "InlierFraction", _tr("App::Property", "Share of the points used in the fit"),
+        Prop("App::PropertyFloat", "InlierFraction",
+             QT_TRANSLATE_NOOP("App::Property", "Share of the points used in the fit"),
              default=0.0, output=True),
-        Prop("App::PropertyVector", "Origin", _tr("App::Property", "Origin of the part frame (scanner frame, mm)"),
+        Prop("App::PropertyVector", "Origin",
+             QT_TRANSLATE_NOOP("App::Property", "Origin of the part frame (scanner frame, mm)"),
              output=True),
-        Prop("App::PropertyVector", "Normal", _tr("App::Property", "Outward normal (out of the material)"),
+        Prop("App::PropertyVector", "Normal",
+             QT_TRANSLATE_NOOP("App::Property", "Outward normal (out of the material)"),
              output=True),
     )
 
@@ -142,19 +151,20 @@ class Deviation(StageObject):
     by their deviation (blue: material missing)."""
 
     TYPE, NAME, ICON = "Points::FeaturePython", "Deviation", "deviation.svg"
-    INPUTS = (Input("Nominal", _tr("App::Property", "The fitted nominal")),)
+    INPUTS = (Input("Nominal", QT_TRANSLATE_NOOP("App::Property", "The fitted nominal")),)
     PROPERTIES = (
-        Prop("App::PropertyLength", "CellSize", _tr("App::Property", "Edge of the deviation map's cells"),
+        Prop("App::PropertyLength", "CellSize", QT_TRANSLATE_NOOP("App::Property", "Edge of the deviation map's cells"),
              default=lambda d: d.process.map_cell_mm, arg="cell_mm"),
         Prop("App::PropertyLength", "ColorRange",
-             _tr("App::Property", "Deviation drawn at full colour (0: the deepest defect's depth)"), default=0.0),
+             QT_TRANSLATE_NOOP("App::Property", "Deviation drawn at full colour (0: the deepest defect's depth)"),
+             default=0.0),
         Prop("App::PropertyLength", "ColorBand",
-             _tr("App::Property", "Deviations smaller than this are drawn grey"), default=0.1),
-        Prop("App::PropertyDistance", "MinDeviation", _tr("App::Property", "Lowest cell of the map"),
+             QT_TRANSLATE_NOOP("App::Property", "Deviations smaller than this are drawn grey"), default=0.1),
+        Prop("App::PropertyDistance", "MinDeviation", QT_TRANSLATE_NOOP("App::Property", "Lowest cell of the map"),
              default=0.0, output=True),
-        Prop("App::PropertyDistance", "MaxDeviation", _tr("App::Property", "Highest cell of the map"),
+        Prop("App::PropertyDistance", "MaxDeviation", QT_TRANSLATE_NOOP("App::Property", "Highest cell of the map"),
              default=0.0, output=True),
-        Prop("App::PropertyColorList", "Colors", _tr("App::Property", "Colour of each drawn point"),
+        Prop("App::PropertyColorList", "Colors", QT_TRANSLATE_NOOP("App::Property", "Colour of each drawn point"),
              output=True, hidden=True),
     )
 
@@ -178,19 +188,22 @@ class Defects(StageObject):
     defect gets a Defect solid (made and removed as the count changes, see :meth:`sync`)."""
 
     TYPE, NAME, ICON = "Part::FeaturePython", "Defects", "defects.svg"
-    INPUTS = (Input("Deviation", _tr("App::Property", "The deviation map")),)
+    INPUTS = (Input("Deviation", QT_TRANSLATE_NOOP("App::Property", "The deviation map")),)
     PROPERTIES = (
-        Prop("App::PropertyLength", "Threshold", _tr("App::Property", "Depth below the nominal that is a defect"),
+        Prop("App::PropertyLength", "Threshold",
+             QT_TRANSLATE_NOOP("App::Property", "Depth below the nominal that is a defect"),
              default=lambda d: d.process.defect_threshold_mm, arg="threshold_mm"),
-        Prop("App::PropertyArea", "MinArea", _tr("App::Property", "Smaller regions are not defects"),
+        Prop("App::PropertyArea", "MinArea", QT_TRANSLATE_NOOP("App::Property", "Smaller regions are not defects"),
              default=lambda d: d.process.min_defect_area_mm2, arg="min_area_mm2"),
         Prop("App::PropertyLength", "Margin",
-             _tr("App::Property", "Rim around each region counted in its volume (the shallow edge)"),
+             QT_TRANSLATE_NOOP("App::Property", "Rim around each region counted in its volume (the shallow edge)"),
              default=3.0, arg="rim_mm"),
-        Prop("App::PropertyInteger", "Count", _tr("App::Property", "Defects found"), default=0, output=True),
-        Prop("App::PropertyVolume", "TotalVolume", _tr("App::Property", "Missing material of all defects"),
+        Prop("App::PropertyInteger", "Count",
+             QT_TRANSLATE_NOOP("App::Property", "Defects found"), default=0, output=True),
+        Prop("App::PropertyVolume", "TotalVolume",
+             QT_TRANSLATE_NOOP("App::Property", "Missing material of all defects"),
              default=0.0, output=True),
-        Prop("App::PropertyStringList", "Summary", _tr("App::Property", "One line per defect"),
+        Prop("App::PropertyStringList", "Summary", QT_TRANSLATE_NOOP("App::Property", "One line per defect"),
              default=[], output=True),
     )
 
@@ -231,15 +244,20 @@ class Defect(StageObject):
     """One defect's missing material as a solid (nominal on top, scanned surface below)."""
 
     TYPE, NAME, ICON = "Part::FeaturePython", "Defect", "defect.svg"
-    INPUTS = (Input("Defects", _tr("App::Property", "The defects this one is taken from")),)
+    INPUTS = (Input("Defects", QT_TRANSLATE_NOOP("App::Property", "The defects this one is taken from")),)
     PROPERTIES = (
-        Prop("App::PropertyInteger", "DefectId", _tr("App::Property", "Number of the defect (1: the largest)"),
+        Prop("App::PropertyInteger", "DefectId",
+             QT_TRANSLATE_NOOP("App::Property", "Number of the defect (1: the largest)"),
              default=1, arg="defect_id"),
-        Prop("App::PropertyVolume", "Volume", _tr("App::Property", "Missing material (integral of the depth)"),
+        Prop("App::PropertyVolume", "Volume",
+             QT_TRANSLATE_NOOP("App::Property", "Missing material (integral of the depth)"),
              default=0.0, output=True),
-        Prop("App::PropertyLength", "MaxDepth", _tr("App::Property", "Depth at the bottom"), default=0.0, output=True),
-        Prop("App::PropertyArea", "Area", _tr("App::Property", "Area below the nominal"), default=0.0, output=True),
-        Prop("App::PropertyVector", "Centroid", _tr("App::Property", "Centroid (scanner frame)"), output=True),
+        Prop("App::PropertyLength", "MaxDepth",
+             QT_TRANSLATE_NOOP("App::Property", "Depth at the bottom"), default=0.0, output=True),
+        Prop("App::PropertyArea", "Area",
+             QT_TRANSLATE_NOOP("App::Property", "Area below the nominal"), default=0.0, output=True),
+        Prop("App::PropertyVector", "Centroid",
+             QT_TRANSLATE_NOOP("App::Property", "Centroid (scanner frame)"), output=True),
     )
 
     def compute(self, obj, args, Defects):
@@ -248,7 +266,8 @@ class Defect(StageObject):
         ins = Defects.inspection
         found = [d for d in ins.defects if d.id == args["defect_id"]]
         if not found:
-            raise RemanuError(f"defect {args['defect_id']} is not found any more ({len(ins.defects)} defects)")
+            raise RemanuError(translate(CONTEXT, "defect {id} is not found any more ({count} defects)")
+                              .format(id=args["defect_id"], count=len(ins.defects)))
         return found[0], defect_solid(ins.deviation, found[0])
 
     def show(self, obj, result, **inputs):
@@ -263,19 +282,23 @@ class Layers(StageObject):
     """Deposition layers parallel to the nominal; drawn as each layer's outline at its top."""
 
     TYPE, NAME, ICON = "Path::FeaturePython", "Layers", "layers.svg"
-    INPUTS = (Input("Defects", _tr("App::Property", "The defects to fill")),)
+    INPUTS = (Input("Defects", QT_TRANSLATE_NOOP("App::Property", "The defects to fill")),)
     PROPERTIES = (
-        Prop("App::PropertyString", "Preset", _tr("App::Property", "Process preset: a bundled name or a JSON file"),
+        Prop("App::PropertyString", "Preset",
+             QT_TRANSLATE_NOOP("App::Property", "Process preset: a bundled name or a JSON file"),
              default=lambda d: d.preset, arg="preset"),
-        Prop("App::PropertyLength", "LayerHeight", _tr("App::Property", "Height of one deposition layer"),
+        Prop("App::PropertyLength", "LayerHeight", QT_TRANSLATE_NOOP("App::Property", "Height of one deposition layer"),
              default=lambda d: d.process.layer_height_mm, arg="layer_height_mm"),
-        Prop("App::PropertyLength", "Overbuild", _tr("App::Property", "Material left above the nominal to machine off"),
+        Prop("App::PropertyLength", "Overbuild",
+             QT_TRANSLATE_NOOP("App::Property", "Material left above the nominal to machine off"),
              default=lambda d: d.process.overbuild_mm, arg="overbuild_mm"),
         Prop("App::PropertyEnumeration", "HeightRule",
-             _tr("App::Property", "even: equal layers; remainder: the last takes what is left; full: all full height"),
+             QT_TRANSLATE_NOOP("App::Property", "even: equal layers; remainder: the last takes what is left; full: "
+                                                "all full height"),
              default="even", arg="heights", choices=("even", "remainder", "full")),
-        Prop("App::PropertyInteger", "LayerCount", _tr("App::Property", "Layers of all defects"), default=0, output=True),
-        Prop("App::PropertyFloatList", "Heights", _tr("App::Property", "Height of each layer (mm)"),
+        Prop("App::PropertyInteger", "LayerCount",
+             QT_TRANSLATE_NOOP("App::Property", "Layers of all defects"), default=0, output=True),
+        Prop("App::PropertyFloatList", "Heights", QT_TRANSLATE_NOOP("App::Property", "Height of each layer (mm)"),
              default=[], output=True),
     )
 
@@ -293,36 +316,46 @@ class Beads(StageObject):
     path (A, B, C: its orientation), with the predicted flatness of the repaired surface."""
 
     TYPE, NAME, ICON = "Path::FeaturePython", "Beads", "beads.svg"
-    INPUTS = (Input("Layers", _tr("App::Property", "The layers to fill with beads")),)
+    INPUTS = (Input("Layers", QT_TRANSLATE_NOOP("App::Property", "The layers to fill with beads")),)
     PROPERTIES = (
         Prop("App::PropertyEnumeration", "Pattern",
-             _tr("App::Property", "zigzag: every other pass backwards; one_way: all passes the same way"),
+             QT_TRANSLATE_NOOP("App::Property", "zigzag: every other pass backwards; one_way: all passes the same way"),
              default="zigzag", arg="pattern", choices=("zigzag", "one_way")),
         Prop("App::PropertyEnumeration", "Alternate",
-             _tr("App::Property", "Between layers: reverse the start side, cross (also turn 90 deg) or none"),
+             QT_TRANSLATE_NOOP("App::Property", "Between layers: reverse the start side, cross (also turn 90 deg) or "
+                                                "none"),
              default="reverse", arg="alternate", choices=("reverse", "cross", "none")),
         Prop("App::PropertyBool", "AutoAngle",
-             _tr("App::Property", "Raster along the defect's long axis (else RasterAngle)"), default=True, arg="auto_angle"),
-        Prop("App::PropertyAngle", "RasterAngle", _tr("App::Property", "Pass direction from the part's u axis"),
+             QT_TRANSLATE_NOOP("App::Property", "Raster along the defect's long axis (else RasterAngle)"),
+             default=True, arg="auto_angle"),
+        Prop("App::PropertyAngle", "RasterAngle",
+             QT_TRANSLATE_NOOP("App::Property", "Pass direction from the part's u axis"),
              default=0.0, arg="angle_deg"),
-        Prop("App::PropertyLength", "CentreSpacing", _tr("App::Property", "Distance between neighbouring bead centres"),
+        Prop("App::PropertyLength", "CentreSpacing",
+             QT_TRANSLATE_NOOP("App::Property", "Distance between neighbouring bead centres"),
              default=lambda d: d.process.centre_spacing_mm, arg="centre_spacing_mm"),
-        Prop("App::PropertyFloat", "OverlapRatio", _tr("App::Property", "Bead overlap (w - L) / w"),
+        Prop("App::PropertyFloat", "OverlapRatio", QT_TRANSLATE_NOOP("App::Property", "Bead overlap (w - L) / w"),
              default=lambda d: d.process.overlap_ratio, arg="overlap_ratio"),
-        Prop("App::PropertySpeed", "TravelSpeed", _tr("App::Property", "Welding travel speed"),
+        Prop("App::PropertySpeed", "TravelSpeed", QT_TRANSLATE_NOOP("App::Property", "Welding travel speed"),
              default=lambda d: d.process.travel_speed_m_min, arg="travel_speed_m_min", unit="m/min"),
-        Prop("App::PropertyInteger", "BeadCount", _tr("App::Property", "Beads of all layers"), default=0, output=True),
-        Prop("App::PropertyLength", "PathLength", _tr("App::Property", "Welded length"), default=0.0, output=True),
-        Prop("App::PropertyVolume", "DepositVolume", _tr("App::Property", "Metal laid (length x bead area)"),
+        Prop("App::PropertyInteger", "BeadCount",
+             QT_TRANSLATE_NOOP("App::Property", "Beads of all layers"), default=0, output=True),
+        Prop("App::PropertyLength", "PathLength",
+             QT_TRANSLATE_NOOP("App::Property", "Welded length"), default=0.0, output=True),
+        Prop("App::PropertyVolume", "DepositVolume",
+             QT_TRANSLATE_NOOP("App::Property", "Metal laid (length x bead area)"),
              default=0.0, output=True),
         Prop("App::PropertyLength", "Flatness",
-             _tr("App::Property", "Predicted peak-to-valley of the repaired surface (worst defect)"),
+             QT_TRANSLATE_NOOP("App::Property", "Predicted peak-to-valley of the repaired surface (worst defect)"),
              default=0.0, output=True),
         Prop("App::PropertyDistance", "MinOverbuild",
-             _tr("App::Property", "Predicted lowest point of the repair above the nominal"), default=0.0, output=True),
-        Prop("App::PropertyArea", "UnderfillArea", _tr("App::Property", "Predicted area left below the nominal"),
+             QT_TRANSLATE_NOOP("App::Property", "Predicted lowest point of the repair above the nominal"),
              default=0.0, output=True),
-        Prop("App::PropertyFloat", "ArcTime", _tr("App::Property", "Arc-on time (s)"), default=0.0, output=True),
+        Prop("App::PropertyArea", "UnderfillArea",
+             QT_TRANSLATE_NOOP("App::Property", "Predicted area left below the nominal"),
+             default=0.0, output=True),
+        Prop("App::PropertyFloat", "ArcTime",
+             QT_TRANSLATE_NOOP("App::Property", "Arc-on time (s)"), default=0.0, output=True),
     )
 
     def compute(self, obj, args, Layers):
@@ -344,27 +377,37 @@ class Beads(StageObject):
                  UnderfillArea=sum(p.underfill_area_mm2 for p in preds),
                  ArcTime=length / result.process.travel_speed_mm_s)
 
+    def robot_program(self, obj):
+        return job_program(obj)
+
 
 class Tool(StageObject):
     """The torch TCP in the flange frame (KUKA $TOOL): calibrated from flange poses touching one
     fixed tip when Poses are given (X..C then follow), else typed in."""
 
     NAME, ICON = "Tool", "tool.svg"
-    PROPERTIES = _frame_props("TCP in the flange frame", "calibrated when Poses are given") + (
+    PROPERTIES = _frame_props(QT_TRANSLATE_NOOP(
+        "App::Property", "TCP in the flange frame (KUKA X, Y, Z mm, A, B, C deg); calibrated when Poses are given")) + (
         Prop("App::PropertyString", "Poses",
-             _tr("App::Property", "Flange poses touching the tip: JSON [[x, y, z, a, b, c], ...] (robot base frame)"),
+             QT_TRANSLATE_NOOP("App::Property", "Flange poses touching the tip: JSON [[x, y, z, a, b, c], ...] (robot "
+                                                "base frame)"),
              default="[]", arg="poses"),
         Prop("App::PropertyString", "PlanePose",
-             _tr("App::Property", "Flange pose with the torch perpendicular to base XY: [x, y, z, a, b, c] or empty"),
+             QT_TRANSLATE_NOOP("App::Property", "Flange pose with the torch perpendicular to base XY: [x, y, z, a, b, "
+                                                "c] or empty"),
              default="", arg="plane_pose"),
-        Prop("App::PropertyLength", "Rms", _tr("App::Property", "RMS residual of the poses used"), default=0.0, output=True),
-        Prop("App::PropertyLength", "MaxResidual", _tr("App::Property", "Largest residual of the poses used"),
+        Prop("App::PropertyLength", "Rms",
+             QT_TRANSLATE_NOOP("App::Property", "RMS residual of the poses used"), default=0.0, output=True),
+        Prop("App::PropertyLength", "MaxResidual",
+             QT_TRANSLATE_NOOP("App::Property", "Largest residual of the poses used"),
              default=0.0, output=True),
-        Prop("App::PropertyFloatList", "Residuals", _tr("App::Property", "Residual of each pose (mm)"),
+        Prop("App::PropertyFloatList", "Residuals", QT_TRANSLATE_NOOP("App::Property", "Residual of each pose (mm)"),
              default=[], output=True),
-        Prop("App::PropertyInteger", "SuspectPose", _tr("App::Property", "Pose left out as bad (1-based; 0: none)"),
+        Prop("App::PropertyInteger", "SuspectPose",
+             QT_TRANSLATE_NOOP("App::Property", "Pose left out as bad (1-based; 0: none)"),
              default=0, output=True),
-        Prop("App::PropertyString", "Conditioning", _tr("App::Property", "How well the poses fix the TCP"),
+        Prop("App::PropertyString", "Conditioning",
+             QT_TRANSLATE_NOOP("App::Property", "How well the poses fix the TCP"),
              default="", output=True),
     )
 
@@ -396,21 +439,25 @@ class CellFrame(StageObject):
     in both when Markers are given (X..C then follow), else typed in."""
 
     NAME, ICON = "Base", "frame.svg"
-    INPUTS = (Input("Target", _tr("App::Property", "Defects: the expected error is given at the largest"),
+    INPUTS = (Input("Target", QT_TRANSLATE_NOOP("App::Property", "Defects: the expected error is given at the largest"),
                     required=False, kind="Defects"),)
-    PROPERTIES = _frame_props("Scanner frame in robot base coordinates", "calibrated when Markers are given") + (
+    PROPERTIES = _frame_props(QT_TRANSLATE_NOOP(
+        "App::Property", "Scanner frame in robot base coordinates (KUKA X, Y, Z mm, A, B, C deg); calibrated "
+                         "when Markers are given")) + (
         Prop("App::PropertyString", "Markers",
-             _tr("App::Property", 'Marker centres: JSON {"scanner": {id: [x, y, z]}, "robot": {id: [x, y, z]}}'),
+             QT_TRANSLATE_NOOP("App::Property",
+                               'Marker centres: JSON {"scanner": {id: [x, y, z]}, "robot": {id: [x, y, z]}}'),
              default="{}", arg="markers"),
         Prop("App::PropertyLength", "Fle",
-             _tr("App::Property", "Marker localisation error if known (0: estimated from the residuals)"),
+             QT_TRANSLATE_NOOP("App::Property", "Marker localisation error if known (0: estimated from the residuals)"),
              default=0.0, arg="fle_mm"),
-        Prop("App::PropertyLength", "Rms", _tr("App::Property", "RMS marker residual"), default=0.0, output=True),
-        Prop("App::PropertyLength", "Tre", _tr("App::Property", "Expected error at the target (RMS)"),
+        Prop("App::PropertyLength", "Rms",
+             QT_TRANSLATE_NOOP("App::Property", "RMS marker residual"), default=0.0, output=True),
+        Prop("App::PropertyLength", "Tre", QT_TRANSLATE_NOOP("App::Property", "Expected error at the target (RMS)"),
              default=0.0, output=True),
-        Prop("App::PropertyStringList", "Outliers", _tr("App::Property", "Markers left out as wrong"),
+        Prop("App::PropertyStringList", "Outliers", QT_TRANSLATE_NOOP("App::Property", "Markers left out as wrong"),
              default=[], output=True),
-        Prop("App::PropertyStringList", "Residuals", _tr("App::Property", "Residual of each marker"),
+        Prop("App::PropertyStringList", "Residuals", QT_TRANSLATE_NOOP("App::Property", "Residual of each marker"),
              default=[], output=True),
     )
 
@@ -443,44 +490,93 @@ def _robots() -> tuple[str, ...]:
     return tuple(bundled_robots())
 
 
+ROBOT = "Robot"   # property editor group of the robot shown along the simulated motion
+
+
 class Simulation(StageObject):
     """The robot program on the robot: reach, joint limits and speeds, collisions and clearance,
-    cycle time."""
+    cycle time; and the robot itself, posed at one sample (``Step``) of the motion the simulation
+    checked (forward kinematics of the engine; drawn by the view provider, stepped by
+    Remanu: Animate). Link poses are in robot base coordinates, ``RobotPlacement`` places the
+    robot base in the document (the scanner frame)."""
 
     NAME, ICON = "Simulation", "simulation.svg"
-    INPUTS = (Input("Beads", _tr("App::Property", "The beads to weld")),
-              Input("Tool", _tr("App::Property", "Torch TCP (empty: the robot model's default tool)"), required=False),
-              Input("Base", _tr("App::Property", "Scanner-to-robot frame (empty: part at the robot's work position)"),
+    INPUTS = (Input("Beads", QT_TRANSLATE_NOOP("App::Property", "The beads to weld")),
+              Input("Tool", QT_TRANSLATE_NOOP("App::Property", "Torch TCP (empty: the robot model's default tool)"),
+                    required=False),
+              Input("Base", QT_TRANSLATE_NOOP("App::Property",
+                                              "Scanner-to-robot frame (empty: part at the robot's work position)"),
                     required=False, kind="CellFrame"))
     PROPERTIES = (
-        Prop("App::PropertyEnumeration", "Robot", _tr("App::Property", "Robot model"),
+        Prop("App::PropertyEnumeration", "Robot", QT_TRANSLATE_NOOP("App::Property", "Robot model"),
              default=lambda d: d.robot, arg="robot", choices=_robots),
-        Prop("App::PropertyBool", "Reachable", _tr("App::Property", "Every pass reachable within limits and speeds"),
+        Prop("App::PropertyBool", "Reachable",
+             QT_TRANSLATE_NOOP("App::Property", "Every pass reachable within limits and speeds"),
              default=False, output=True),
-        Prop("App::PropertyBool", "Safe", _tr("App::Property", "Safe to run: the post writes a program"),
+        Prop("App::PropertyBool", "Safe", QT_TRANSLATE_NOOP("App::Property", "Safe to run: the post writes a program"),
              default=False, output=True),
-        Prop("App::PropertyAngle", "MinJointMargin", _tr("App::Property", "Smallest distance of an axis from its limit"),
+        Prop("App::PropertyAngle", "MinJointMargin",
+             QT_TRANSLATE_NOOP("App::Property", "Smallest distance of an axis from its limit"),
              default=0.0, output=True),
-        Prop("App::PropertyFloat", "MaxJointSpeedRatio", _tr("App::Property", "Largest axis speed over its maximum"),
+        Prop("App::PropertyFloat", "MaxJointSpeedRatio",
+             QT_TRANSLATE_NOOP("App::Property", "Largest axis speed over its maximum"),
              default=0.0, output=True),
-        Prop("App::PropertyFloat", "CycleTime", _tr("App::Property", "Cycle time (s, a lower bound)"),
+        Prop("App::PropertyFloat", "CycleTime", QT_TRANSLATE_NOOP("App::Property", "Cycle time (s, a lower bound)"),
              default=0.0, output=True),
-        Prop("App::PropertyFloat", "ArcTime", _tr("App::Property", "Arc-on time (s)"), default=0.0, output=True),
-        Prop("App::PropertyFloat", "AirTime", _tr("App::Property", "Air moves (s)"), default=0.0, output=True),
-        Prop("App::PropertyFloat", "DwellTime", _tr("App::Property", "Arc on/off and interpass dwells (s)"),
+        Prop("App::PropertyFloat", "ArcTime",
+             QT_TRANSLATE_NOOP("App::Property", "Arc-on time (s)"), default=0.0, output=True),
+        Prop("App::PropertyFloat", "AirTime",
+             QT_TRANSLATE_NOOP("App::Property", "Air moves (s)"), default=0.0, output=True),
+        Prop("App::PropertyFloat", "DwellTime",
+             QT_TRANSLATE_NOOP("App::Property", "Arc on/off and interpass dwells (s)"),
              default=0.0, output=True),
-        Prop("App::PropertyBool", "CollisionFree", _tr("App::Property", "No contact of torch, links and obstacles"),
+        Prop("App::PropertyBool", "CollisionFree",
+             QT_TRANSLATE_NOOP("App::Property", "No contact of torch, links and obstacles"),
              default=True, output=True),
         Prop("App::PropertyLength", "Clearance",
-             _tr("App::Property", "Smallest distance of torch and links from the obstacles (0: not checked)"),
+             QT_TRANSLATE_NOOP("App::Property", "Smallest distance of torch and links from the obstacles (0: not "
+                                                "checked)"),
              default=0.0, output=True),
-        Prop("App::PropertyStringList", "ClearanceAt", _tr("App::Property", "Smallest clearance of each body and where"),
+        Prop("App::PropertyStringList", "ClearanceAt",
+             QT_TRANSLATE_NOOP("App::Property", "Smallest clearance of each body and where"),
              default=[], output=True),
-        Prop("App::PropertyInteger", "Passes", _tr("App::Property", "Weld passes"), default=0, output=True),
-        Prop("App::PropertyString", "FramePlacement", _tr("App::Property", "Which base frame the program uses"),
+        Prop("App::PropertyInteger", "Passes",
+             QT_TRANSLATE_NOOP("App::Property", "Weld passes"), default=0, output=True),
+        Prop("App::PropertyString", "FramePlacement",
+             QT_TRANSLATE_NOOP("App::Property", "Which base frame the program uses"),
              default="", output=True),
-        Prop("App::PropertyStringList", "Problems", _tr("App::Property", "Why the plan is not safe to run"),
+        Prop("App::PropertyStringList", "Problems",
+             QT_TRANSLATE_NOOP("App::Property", "Why the plan is not safe to run"),
              default=[], output=True),
+        # the robot along the motion (display state: changing the Step computes nothing again)
+        Prop("App::PropertyInteger", "Step",
+             QT_TRANSLATE_NOOP("App::Property", "Motion sample the robot is shown at: 0 is home, then every move "
+                                                "in the order it runs (Remanu: Animate steps through them)"),
+             default=0, section=ROBOT, quiet=True),
+        Prop("App::PropertyInteger", "AnimationStride",
+             QT_TRANSLATE_NOOP("App::Property", "Motion samples advanced per frame of the animation "
+                                                "(25 frames a second)"),
+             default=4, section=ROBOT, quiet=True),
+        Prop("App::PropertyInteger", "Steps",
+             QT_TRANSLATE_NOOP("App::Property", "Motion samples (the simulation checked each)"),
+             default=0, output=True, section=ROBOT),
+        Prop("App::PropertyString", "Where", QT_TRANSLATE_NOOP("App::Property", "What the robot does at Step"),
+             default="", output=True, section=ROBOT, quiet=True),
+        Prop("App::PropertyFloatList", "Axes", QT_TRANSLATE_NOOP("App::Property", "Axis angles A1..A6 at Step (deg)"),
+             default=[], output=True, section=ROBOT, quiet=True),
+        Prop("App::PropertyPlacement", "RobotPlacement",
+             QT_TRANSLATE_NOOP("App::Property", "The robot base in the document's (scanner) frame"),
+             output=True, section=ROBOT),
+        Prop("App::PropertyPlacement", "ToolFrame",
+             QT_TRANSLATE_NOOP("App::Property", "The torch TCP in the flange frame (KUKA $TOOL) the program uses"),
+             output=True, section=ROBOT),
+        Prop("App::PropertyStringList", "LinkNames",
+             QT_TRANSLATE_NOOP("App::Property", "The robot's links, base first, flange last"),
+             default=[], output=True, hidden=True, section=ROBOT),
+        Prop("App::PropertyPlacementList", "LinkPlacements",
+             QT_TRANSLATE_NOOP("App::Property", "Pose of each link at Step in robot base coordinates (forward "
+                                                "kinematics)"),
+             default=[], output=True, hidden=True, section=ROBOT, quiet=True),
     )
 
     def compute(self, obj, args, Beads, Tool, Base):
@@ -494,13 +590,56 @@ class Simulation(StageObject):
         if sim is None:
             self.put(obj, Reachable=True, MinJointMargin=0.0, MaxJointSpeedRatio=0.0, CycleTime=0.0, ArcTime=0.0,
                      AirTime=0.0, DwellTime=0.0, CollisionFree=True, Clearance=0.0, ClearanceAt=[])
+        else:
+            margin = sim.min_joint_margin_deg if math.isfinite(sim.min_joint_margin_deg) else 0.0
+            clearance = sim.min_clearance_mm if math.isfinite(sim.min_clearance_mm) else 0.0
+            self.put(obj, Reachable=sim.reachable, MinJointMargin=margin, MaxJointSpeedRatio=sim.max_joint_speed_ratio,
+                     CycleTime=sim.cycle_time_s, ArcTime=sim.arc_time_s, AirTime=sim.air_time_s,
+                     DwellTime=sim.dwell_time_s, CollisionFree=sim.collision_free, Clearance=clearance,
+                     ClearanceAt=[f"{body}: {c['mm']:.1f} mm at {c.get('where', '?')}"
+                                  for body, c in sim.clearance.items()])
+        self.pose(obj, result)
+
+    # the robot along the motion --------------------------------------------------------------------
+    def motion(self, obj, result=None) -> stages.RobotMotion:
+        """The robot motion of the object's simulation (kept while its result stays the same)."""
+        result = result if result is not None else self.result(obj)
+        if self._motion is None or self._motion[0] is not result:
+            self._motion = (result, stages.robot_motion(result))
+        return self._motion[1]
+
+    def pose(self, obj, result=None) -> None:
+        """Pose the robot at sample ``Step`` (brought into 0..Steps-1): link placements by forward
+        kinematics, the robot base placed in the document."""
+        motion = self.motion(obj, result)
+        step = min(max(int(obj.Step), 0), len(motion) - 1)
+        self._posing = True
+        try:
+            self.put(obj, Step=step, Steps=len(motion), Where=motion.where(step),
+                     Axes=[float(a) for a in motion.axes_deg[step]],
+                     RobotPlacement=shapes.placement(motion.scanner_to_base.inverse().matrix),
+                     ToolFrame=shapes.placement(motion.tool.matrix), LinkNames=list(motion.model.link_names),
+                     LinkPlacements=[shapes.placement(m) for m in motion.link_poses(step)])
+        finally:
+            self._posing = False
+
+    def onChanged(self, obj, prop):
+        # A new Step poses the robot once it has been shown (not while the object is made or read).
+        if prop != "Step" or self._posing or "Restore" in obj.State or not getattr(obj, "LinkNames", None):
             return
-        margin = sim.min_joint_margin_deg if math.isfinite(sim.min_joint_margin_deg) else 0.0
-        clearance = sim.min_clearance_mm if math.isfinite(sim.min_clearance_mm) else 0.0
-        self.put(obj, Reachable=sim.reachable, MinJointMargin=margin, MaxJointSpeedRatio=sim.max_joint_speed_ratio,
-                 CycleTime=sim.cycle_time_s, ArcTime=sim.arc_time_s, AirTime=sim.air_time_s,
-                 DwellTime=sim.dwell_time_s, CollisionFree=sim.collision_free, Clearance=clearance,
-                 ClearanceAt=[f"{body}: {c['mm']:.1f} mm at {c.get('where', '?')}" for body, c in sim.clearance.items()])
+        try:
+            self.pose(obj)
+        except Exception as exc:
+            self.put(obj, Status=describe(exc))
+            FreeCAD.Console.PrintError(f"Remanu: {obj.Label}: {describe(exc)}\n")
+
+    def robot_program(self, obj):
+        return job_program(obj)
+
+    def _reset(self):
+        super()._reset()
+        self._motion = None
+        self._posing = False
 
 
 class Program(StageObject):
@@ -508,27 +647,35 @@ class Program(StageObject):
     plan that is not safe to run gets no program."""
 
     NAME, ICON = "Program", "program.svg"
-    INPUTS = (Input("Simulation", _tr("App::Property", "The simulated plan")),)
+    INPUTS = (Input("Simulation", QT_TRANSLATE_NOOP("App::Property", "The simulated plan")),)
     PROPERTIES = (
-        Prop("App::PropertyString", "ProgramName", _tr("App::Property", "KRL program name (the .src/.dat file names)"),
+        Prop("App::PropertyString", "ProgramName",
+             QT_TRANSLATE_NOOP("App::Property", "KRL program name (the .src/.dat file names)"),
              default="REPAIR", arg="name"),
-        Prop("App::PropertyInteger", "ToolNumber", _tr("App::Property", "TOOL_DATA number the program selects"),
+        Prop("App::PropertyInteger", "ToolNumber",
+             QT_TRANSLATE_NOOP("App::Property", "TOOL_DATA number the program selects"),
              default=1, arg="tool_number"),
-        Prop("App::PropertyInteger", "BaseNumber", _tr("App::Property", "BASE_DATA number the program selects"),
+        Prop("App::PropertyInteger", "BaseNumber",
+             QT_TRANSLATE_NOOP("App::Property", "BASE_DATA number the program selects"),
              default=1, arg="base_number"),
         Prop("App::PropertyEnumeration", "ArcMode",
-             _tr("App::Property", "Arc switching: digital outputs with waits, or KUKA.ArcTech"),
+             QT_TRANSLATE_NOOP("App::Property", "Arc switching: digital outputs with waits, or KUKA.ArcTech"),
              default="digital", arg="mode", choices=("digital", "arctech")),
-        Prop("App::PropertyInteger", "ArcOnOutput", _tr("App::Property", "$OUT number that starts the arc"),
+        Prop("App::PropertyInteger", "ArcOnOutput",
+             QT_TRANSLATE_NOOP("App::Property", "$OUT number that starts the arc"),
              default=1, arg="arc_on_output"),
         Prop("App::PropertyInteger", "ArcOkInput",
-             _tr("App::Property", "$IN number waited for after arc on (0: no wait)"), default=1, arg="arc_ok_input"),
+             QT_TRANSLATE_NOOP("App::Property", "$IN number waited for after arc on (0: no wait)"),
+             default=1, arg="arc_ok_input"),
         Prop("App::PropertyPath", "OutputFolder",
-             _tr("App::Property", "Folder the program is written to (empty: the document's folder)"),
+             QT_TRANSLATE_NOOP("App::Property", "Folder the program is written to (empty: the document's folder)"),
              default=lambda d: d.output_folder, arg="out"),
-        Prop("App::PropertyStringList", "Files", _tr("App::Property", "Files of the program"), default=[], output=True),
-        Prop("App::PropertyString", "Source", _tr("App::Property", "The main .src file"), default="", output=True),
-        Prop("App::PropertyBool", "Safe", _tr("App::Property", "The plan passed simulation and prediction"),
+        Prop("App::PropertyStringList", "Files",
+             QT_TRANSLATE_NOOP("App::Property", "Files of the program"), default=[], output=True),
+        Prop("App::PropertyString", "Source",
+             QT_TRANSLATE_NOOP("App::Property", "The main .src file"), default="", output=True),
+        Prop("App::PropertyBool", "Safe",
+             QT_TRANSLATE_NOOP("App::Property", "The plan passed simulation and prediction"),
              default=False, output=True),
     )
 
@@ -551,6 +698,17 @@ class Program(StageObject):
             return folder
         return os.path.dirname(obj.Document.FileName) if obj.Document.FileName else os.getcwd()
 
+    def robot_program(self, obj):
+        """The RobotProgram the KRL post writes (CAM's post menu, ``krl.export``): the plan's
+        program with this object's name, tool and base numbers and weld I/O. RemanuError when the
+        plan is not safe to run or has no weld pass (no controller file for it)."""
+        plan, files = self.result(obj)
+        if not files:
+            why = "; ".join(plan.problems) or translate(CONTEXT, "no weld pass")
+            raise RemanuError(translate(CONTEXT, "{label}: the plan is not safe to run, no program: {why}")
+                              .format(label=obj.Label, why=why))
+        return plan.program
+
     def write(self, obj) -> list[str]:
         """Write the rendered program (nothing for an unsafe plan); returns the paths written."""
         from ..engine.post import krl
@@ -569,7 +727,17 @@ def _json(text: str, what: str):
     try:
         return json.loads(text)
     except json.JSONDecodeError as exc:
-        raise RemanuError(f"{what} is not JSON: {exc}") from None
+        raise RemanuError(translate(CONTEXT, "{what} is not JSON: {error}").format(what=what, error=exc)) from None
+
+
+def job_program(obj):
+    """The RobotProgram of the Program in ``obj``'s repair job (the KRL post of Beads, a
+    Simulation or the job itself); RemanuError when the job has no Program."""
+    program = stage(find_job(obj), Program)
+    if program is None:
+        raise RemanuError(translate(CONTEXT, "{label}: its repair job has no Program (add one with KRL post...)")
+                          .format(label=obj.Label))
+    return program.Proxy.robot_program(program)
 
 
 STAGES = (Scan, Nominal, Deviation, Defects, Defect, Layers, Beads, Tool, CellFrame, Simulation, Program)
@@ -609,6 +777,9 @@ class RepairJob:
 
     def execute(self, obj):
         pass
+
+    def robot_program(self, obj):
+        return job_program(obj)
 
     def onDocumentRestored(self, obj):
         attach_view(obj)

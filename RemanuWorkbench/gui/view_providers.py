@@ -4,7 +4,8 @@ One class serves every object: the icon comes from the object's proxy (``ICON``)
 opened by a double-click from :data:`panels.EDITORS`, the looks from :data:`LOOKS`. The bead
 path has its own drawing (:class:`TorchPathView`): Path's view provider reads A, B, C as the
 angles of a rotary table and would turn the points, whereas here they are the torch's
-orientation. Persisted state: none (JSON-safe ``None``).
+orientation. The Simulation draws the robot (:class:`RobotView`) at the pose its object holds.
+Persisted state: none (JSON-safe ``None``).
 """
 from __future__ import annotations
 
@@ -178,7 +179,100 @@ class TorchPathView(ViewProvider):
             lines.numVertices.setNum(len(segments[key]))
 
 
-VIEWS = {"Beads": TorchPathView}
+class RobotView(ViewProvider):
+    """The robot of a Simulation: every collision solid of the robot model and the torch, each
+    under the transform of its link (``LinkPlacements``: forward kinematics at the object's Step),
+    the whole under the robot base's placement in the document (``RobotPlacement``). Setting the
+    Step moves the transforms only; the meshes are built again when the robot or the tool change."""
+
+    MODE = "Robot"
+    COLORS = {"base_link": (0.3, 0.3, 0.32), "torch": (0.35, 0.4, 0.5)}
+    LINK_COLOR = (0.96, 0.45, 0.05)          # KUKA orange
+
+    def attach(self, vobj):
+        from pivy import coin
+
+        self.ViewObject = vobj
+        self.root = coin.SoSeparator()
+        self.base = coin.SoTransform()
+        self.bodies = coin.SoSeparator()
+        self.root.addChild(self.base)
+        self.root.addChild(self.bodies)
+        self.link_transforms = []            # one SoTransform per link of the robot model
+        self.built = None                    # (robot, tool) the meshes were made for
+        vobj.addDisplayMode(self.root, self.MODE)
+        self.place(vobj.Object)
+
+    def getDisplayModes(self, vobj):
+        return [self.MODE]
+
+    def getDefaultDisplayMode(self):
+        return self.MODE
+
+    def setDisplayMode(self, mode):
+        return mode
+
+    def updateData(self, obj, prop):
+        if prop in ("RobotPlacement", "LinkPlacements", "ToolFrame", "LinkNames") and hasattr(self, "root"):
+            self.place(obj)
+
+    def place(self, obj) -> None:
+        """Move the links to the object's link placements (building the meshes first if needed)."""
+        if not obj.LinkNames or len(obj.LinkPlacements) != len(obj.LinkNames):
+            return
+        key = (obj.Robot, tuple(obj.ToolFrame.toMatrix().A))
+        if key != self.built and not self.build(obj, key):
+            return
+        for transform, placement in zip([self.base, *self.link_transforms], [obj.RobotPlacement, *obj.LinkPlacements]):
+            transform.translation.setValue(tuple(placement.Base))
+            transform.rotation.setValue(placement.Rotation.Q)   # (x, y, z, w) in both
+
+    def build(self, obj, key) -> bool:
+        from pivy import coin
+
+        from ..cad import shapes
+        from ..engine.robot.model import load_robot
+
+        self.bodies.removeAllChildren()
+        self.link_transforms, self.built = [], key
+        try:
+            model = load_robot(obj.Robot)
+            meshes = shapes.robot_meshes(model, shapes.frame_of(obj.ToolFrame))
+        except Exception as exc:   # a robot model that cannot be drawn: say so, leave the rest of the view
+            FreeCAD.Console.PrintError(f"Remanu: {obj.Label}: the robot cannot be drawn: {exc}\n")
+            return False
+        links = []
+        for _ in model.link_names:
+            separator, transform = coin.SoSeparator(), coin.SoTransform()
+            separator.addChild(transform)
+            self.bodies.addChild(separator)
+            links.append(separator)
+            self.link_transforms.append(transform)
+        for name, link, mesh in meshes:
+            links[link].addChild(_mesh_node(mesh, self.COLORS.get(name, self.LINK_COLOR)))
+        return True
+
+
+def _mesh_node(mesh, color):
+    """A Mesh.Mesh as a Coin shape (smooth shaded, both sides lit)."""
+    from pivy import coin
+
+    separator, material, hints = coin.SoSeparator(), coin.SoMaterial(), coin.SoShapeHints()
+    material.diffuseColor = color
+    material.specularColor = (0.2, 0.2, 0.2)
+    hints.vertexOrdering = coin.SoShapeHints.COUNTERCLOCKWISE
+    hints.creaseAngle = 0.5
+    points, facets = mesh.Topology
+    coords, faces = coin.SoCoordinate3(), coin.SoIndexedFaceSet()
+    coords.point.setValues(0, len(points), [tuple(p) for p in points])
+    index = [i for facet in facets for i in (*facet, -1)]
+    faces.coordIndex.setValues(0, len(index), index)
+    for node in (material, hints, coords, faces):
+        separator.addChild(node)
+    return separator
+
+
+VIEWS = {"Beads": TorchPathView, "Simulation": RobotView}
 
 _pending_sync: set[str] = set()
 

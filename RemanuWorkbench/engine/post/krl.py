@@ -668,18 +668,46 @@ def write_program(program: RobotProgram, out_dir: Path, options: KrlOptions | No
     return _write_rendered(out_dir, render_files(program, options))
 
 
+def _robot_program(item) -> RobotProgram | None:
+    """The RobotProgram an item of a post list stands for: the item itself, or what a document
+    object's proxy gives through its ``robot_program(obj)`` method (the workbench's Program, Beads,
+    Simulation and RepairJob objects have one); None for anything else."""
+    if isinstance(item, RobotProgram):
+        return item
+    adapter = getattr(getattr(item, "Proxy", None), "robot_program", None)
+    return adapter(item) if callable(adapter) else None
+
+
+def _cam_setup_item(item) -> bool:
+    """True for what FreeCAD CAM puts around the operations it posts: tool controllers and the
+    work-offset (fixture) objects it makes for the job (G54, G55, ...)."""
+    return hasattr(item, "ToolNumber") or re.fullmatch(r"G5[4-9](\.[1-9])?", str(getattr(item, "Label", ""))) is not None
+
+
 def export(objectslist, filename, argstring):
-    """FreeCAD CAM post entry point: post the one RobotProgram in ``objectslist`` to ``filename``
-    (its stem becomes the program name; ``"-"`` writes nothing). Returns the main .src text.
-    FreeCAD Path objects are not postable yet: they raise RemanuError."""
+    """FreeCAD CAM post entry point: post the one program in ``objectslist`` to ``filename`` (its
+    stem becomes the program name; ``"-"`` writes nothing). Returns the main .src text.
+
+    An item is a RobotProgram or a document object whose proxy has ``robot_program(obj)`` (the
+    Remanu workbench's Program, Beads, Simulation or RepairJob: that job's program, only when it
+    passed simulation); items standing for the same program count once. CAM's tool controllers and
+    fixtures are passed over; anything else raises RemanuError, as do two different programs."""
     options = parse_arguments(argstring)
-    others = [o for o in objectslist if not isinstance(o, RobotProgram)]
+    programs, others = [], []
+    for item in objectslist:
+        program = _robot_program(item)
+        if program is not None:
+            if all(program is not known for known in programs):
+                programs.append(program)
+        elif not _cam_setup_item(item):
+            others.append(item)
     if others:
-        raise RemanuError(f"KRL post: cannot post {type(others[0]).__name__} objects yet; "
-                          f"it takes a Remanu RobotProgram")
-    if len(objectslist) != 1:
-        raise RemanuError(f"KRL post: expected one RobotProgram, got {len(objectslist)}")
-    program = objectslist[0]
+        what = getattr(others[0], "Label", None) or type(others[0]).__name__
+        raise RemanuError(f"KRL post: cannot post {what}: it takes a Remanu Program, Beads or repair job "
+                          f"(or a RobotProgram)")
+    if len(programs) != 1:
+        raise RemanuError(f"KRL post: expected one robot program, got {len(programs)}")
+    program = programs[0]
     if filename != "-":
         program = replace(program, name=krl_name(Path(filename).stem, "file name"))
     files = render_files(program, options)

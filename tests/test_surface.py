@@ -1,0 +1,82 @@
+"""Surface reconstruction and mesh queries against known answers."""
+import numpy as np
+import pytest
+
+from RemanuWorkbench.engine import cloud, surface
+from RemanuWorkbench.engine.surface import MeshSurface
+
+
+def _sphere_cloud(n=120_000, radius=40.0, noise=0.0, seed=0):
+    rng = np.random.default_rng(seed)
+    d = rng.normal(size=(n, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    return cloud.Cloud(points=d * (radius + rng.normal(0, noise, (n, 1))) + [20.0, -30.0, 500.0]), radius
+
+
+def test_poisson_mesh_of_a_sphere_has_its_area():
+    c, r = _sphere_cloud(noise=0.02)
+    mesh = surface.poisson_mesh(c, depth=8)          # normals estimated and oriented outward
+    assert mesh.area == pytest.approx(4 * np.pi * r ** 2, rel=0.02)
+    assert mesh.is_watertight
+    assert mesh.volume == pytest.approx(4 / 3 * np.pi * r ** 3, rel=0.03)   # positive: normals out
+
+
+def test_poisson_trims_what_it_invents_past_an_open_border():
+    rng = np.random.default_rng(1)
+    xy = rng.uniform(-50, 50, (80_000, 2))
+    patch = cloud.Cloud(points=np.column_stack([xy, 0.3 * np.sin(xy[:, 0] / 15) + rng.normal(0, 0.02, len(xy))]))
+    patch = cloud.estimate_normals(patch, orient="viewpoint", viewpoint=(0, 0, 500))
+    mesh = surface.poisson_mesh(patch, depth=8)
+    assert mesh.area == pytest.approx(100 * 100, rel=0.04)
+    assert np.all(np.abs(mesh.vertices[:, :2]).max(axis=0) < 53)
+
+
+def test_ball_pivoting_interpolates_the_points():
+    c, r = _sphere_cloud(n=60_000)
+    c = cloud.estimate_normals(c, orient="outward")
+    mesh = surface.ball_pivoting_mesh(c)
+    assert mesh.area == pytest.approx(4 * np.pi * r ** 2, rel=0.03)
+    # Its vertices are the measured points themselves.
+    assert np.abs(np.linalg.norm(mesh.vertices - [20.0, -30.0, 500.0], axis=1) - r).max() < 1e-9
+
+
+def test_closest_points_are_exact_against_brute_force():
+    rng = np.random.default_rng(2)
+    corners = rng.uniform(-10, 10, (1, 3, 3)) * [[[12.0, 0.05, 1.0]]]     # long and thin
+    mesh = MeshSurface(corners[0], np.array([[0, 1, 2]]))
+    points = rng.uniform(-150, 150, (5000, 3)) * [1, 0.01, 0.1]
+    foot, triangle, weights = mesh.closest(points)
+    # Brute force: the best of a dense barycentric grid, refined on the plane.
+    a, b = np.meshgrid(np.linspace(0, 1, 801), np.linspace(0, 1, 801))
+    keep = a + b <= 1
+    grid = corners[0][0] + np.outer(a[keep], corners[0][1] - corners[0][0]) + np.outer(b[keep], corners[0][2] - corners[0][0])
+    from scipy.spatial import cKDTree
+
+    best, _ = cKDTree(grid).query(points)
+    mine = np.linalg.norm(points - foot, axis=1)
+    assert np.all(mine <= best + 1e-9)
+    assert np.all(weights >= -1e-12) and np.allclose(weights.sum(axis=1), 1)
+
+
+def test_virtual_scan_sees_only_what_faces_the_scanner():
+    import trimesh
+
+    box = MeshSurface.from_trimesh(trimesh.creation.box(extents=(40, 40, 40)))
+    points, views = virtual_scan_of(box, np.array([[0.0, 0.0, 300.0]]))
+    assert np.allclose(points[:, 2], 20.0, atol=0.15)                  # the top face only
+    assert len(points) > 0.9 * (40 / 0.5) ** 2 and np.all(views == 0)
+
+
+def virtual_scan_of(mesh, eyes):
+    return surface.virtual_scan(mesh, eyes, spacing_mm=0.5, noise_mm=0.03, seed=3)
+
+
+def test_open_border_is_found_and_a_closed_seam_is_not():
+    import trimesh
+
+    cylinder = trimesh.creation.cylinder(radius=10, height=30, sections=64)
+    barrel = cylinder.faces[np.abs(cylinder.face_normals[:, 2]) < 0.5]
+    open_tube = MeshSurface(cylinder.vertices, barrel)
+    closed = MeshSurface.from_trimesh(cylinder)
+    assert not closed.border.any()
+    assert open_tube.border.sum() == 2 * 64                            # the two rims
