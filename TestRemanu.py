@@ -100,8 +100,6 @@ class RepairJobCase(unittest.TestCase):
     def assertRobotOnPath(self, doc):
         """At the first weld point of the first pass, the robot's TCP as the document shows it
         (robot base placement, flange link, tool) is that point of the Beads path (scanner frame)."""
-        import numpy as np
-
         sim = doc.getObject("Simulation")
         samples = self.engine_samples(sim)
         weld_start = next(k for k in range(len(samples)) if samples.moves[samples.move[k]].kind == "LIN"
@@ -285,12 +283,20 @@ class RepairJobCase(unittest.TestCase):
         doc = self.new_job(plan=self.plan)
         beads = doc.getObject("Beads")
         beads.removeProperty("OverlapRatio")
+        for name in ("Step", "LinkNames", "LinkPlacements"):      # a Simulation from before the robot was shown
+            doc.getObject("Simulation").removeProperty(name)
         path = os.path.join(self.tmp, "old.FCStd")
         doc.saveAs(path)
         FreeCAD.closeDocument(doc.Name)
         doc = FreeCAD.openDocument(path)
         self.addCleanup(lambda: FreeCAD.closeDocument(doc.Name))
         self.assertAlmostEqual(doc.getObject("Beads").OverlapRatio, self.plan.process.overlap_ratio)
+        sim = doc.getObject("Simulation")
+        self.assertEqual((sim.Step, list(sim.LinkPlacements)), (0, []))
+        sim.Step = 3                                                 # poses the robot (the plan computed first)
+        self.assertEqual(sim.Status, "")
+        self.assertEqual((sim.Step, len(sim.LinkPlacements)), (3, len(sim.LinkNames)))
+        self.assertGreater(len(sim.LinkNames), 6)
 
     def test_errors_show_on_the_object(self):
         from RemanuWorkbench.gui import importer
@@ -326,3 +332,80 @@ class RepairJobCase(unittest.TestCase):
             self.assertTrue(os.path.isfile(os.path.join(out, name)), name)
         summary = json.load(open(os.path.join(out, "summary.json")))
         self.assertEqual(summary["totals"]["beads"], self.plan.totals()["beads"])
+
+
+class RobotDrawingCase(unittest.TestCase):
+    """The robot as the Simulation draws it (cad.shapes.robot_meshes), for every bundled robot."""
+
+    def test_every_bundled_robot_is_drawn_to_size_with_its_torch(self):
+        import numpy as np
+
+        from RemanuWorkbench.cad import shapes
+        from RemanuWorkbench.engine.robot.model import bundled_robots, load_robot
+
+        for name in bundled_robots():
+            model = load_robot(name)
+            bodies = shapes.robot_meshes(model, model.default_tool)
+            self.assertEqual([(body, link) for body, link, _ in bodies],
+                             [(s.link, model.link_names.index(s.link)) for s in model.link_shapes]
+                             + [("torch", len(model.link_names) - 1)], name)
+            for shape, (_, _, mesh) in zip(model.link_shapes, bodies):
+                self.assertGreater(mesh.CountFacets, 100, name)
+                if shape.kind in ("sphere", "capsule"):     # in the solid's own frame: 2r across, length + 2r long
+                    own = mesh.copy()
+                    own.transform(shapes.placement(shape.origin.inverse().matrix).toMatrix())
+                    r, length = shape.size_mm[0], shape.size_mm[1] if shape.kind == "capsule" else 0.0
+                    box = own.BoundBox
+                    np.testing.assert_allclose([box.XLength, box.YLength, box.ZLength], [2 * r, 2 * r, length + 2 * r],
+                                               rtol=0.02, err_msg=f"{name} {shape.link}")
+            torch = np.array([tuple(p) for p in bodies[-1][2].Topology[0]])
+            tcp = model.default_tool.translation
+            self.assertLess(np.linalg.norm(torch - tcp, axis=1).min(), model.torch.nozzle_radius_mm + 1.0, name)
+
+
+class TranslationCase(unittest.TestCase):
+    """What the workbench shows is translatable: every property help and every message goes
+    through QT_TRANSLATE_NOOP / translate with literal strings, all found in
+    resources/translations/Remanu.ts (regenerate it with pylupdate5, see its README)."""
+
+    @classmethod
+    def setUpClass(cls):
+        import xml.etree.ElementTree as ET
+
+        from RemanuWorkbench import RESOURCES
+
+        root = ET.parse(RESOURCES / "translations" / "Remanu.ts").getroot()
+        cls.catalogue = {(context.findtext("name"), message.findtext("source"))
+                         for context in root.iter("context") for message in context.iter("message")}
+
+    def test_property_help_is_in_the_catalogue(self):
+        from RemanuWorkbench.gui.base import STATUS
+        from RemanuWorkbench.gui.objects import STAGES
+
+        docs = {STATUS.doc} | {p.doc for cls in STAGES for p in cls.PROPERTIES + cls.INPUTS}
+        self.assertEqual(sorted(d for d in docs if ("App::Property", d) not in self.catalogue), [])
+
+    def test_every_translated_string_is_literal_and_in_the_catalogue(self):
+        import ast
+        from pathlib import Path
+
+        import RemanuWorkbench
+
+        root = Path(RemanuWorkbench.__file__).resolve().parent.parent
+        problems, calls = [], 0
+        for path in [root / "InitGui.py", *sorted((root / "RemanuWorkbench" / "gui").glob("*.py"))]:
+            for node in ast.walk(ast.parse(path.read_text())):
+                name = getattr(node, "func", None)
+                name = getattr(name, "id", None) or getattr(name, "attr", None)
+                if not isinstance(node, ast.Call) or name not in ("translate", "QT_TRANSLATE_NOOP"):
+                    continue
+                calls += 1
+                where = f"{path.name}:{node.lineno}"
+                args = [a.value if isinstance(a, ast.Constant) and isinstance(a.value, str) else None
+                        for a in node.args]
+                if len(args) != 2 or None in args:
+                    problems.append(f"{where}: {name} needs a literal context and text")
+                elif tuple(args) not in self.catalogue:
+                    problems.append(f"{where}: {args[1]!r} is not in Remanu.ts")
+        self.assertGreater(calls, 150)
+        self.assertEqual(problems, [])

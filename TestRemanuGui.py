@@ -6,12 +6,13 @@ Activates the workbench and runs the demo job (the paper's plate, fewer scan poi
 commands and task panels, driven from here as a user would fill them: import the scan, fit the
 nominal, map the deviation, detect defects with a live preview, layers and beads with the
 predicted flatness, TCP calibration from pasted poses, frame calibration from marker files (one
-wrong marker), simulation and the KRL post. Saves, reopens, and writes screenshots to
-docs/images/ (or $REMANU_SCREENSHOTS).
+wrong marker), simulation, the robot animated along it, and the KRL post. Saves, reopens, and
+writes screenshots to docs/images/ (or $REMANU_SCREENSHOTS).
 """
 import os
 import shutil
 import tempfile
+import time
 import unittest
 
 import FreeCAD
@@ -91,8 +92,9 @@ class RemanuGuiCase(unittest.TestCase):
             FreeCAD.closeDocument(doc.Name)
         shutil.rmtree(cls.tmp, ignore_errors=True)
 
-    def show_only(self, visible, tilt_deg=35.0, zoom=1.0):
-        """Only ``visible`` shown, looking at the plate from above, tilted by ``tilt_deg``."""
+    def show_only(self, visible, tilt_deg=35.0, zoom=1.0, orientation=None):
+        """Only ``visible`` shown, looking at the plate from above, tilted by ``tilt_deg`` (or with
+        the camera at ``orientation``)."""
         import numpy as np
         from scipy.spatial.transform import Rotation
 
@@ -100,12 +102,13 @@ class RemanuGuiCase(unittest.TestCase):
         for obj in doc.Objects:
             if obj.ViewObject is not None:
                 obj.ViewObject.Visibility = obj.Name in visible
-        nominal = doc.getObject("Nominal")
-        frame = nominal.Proxy.result(nominal).nominal.part_frame
-        r = frame.rotation @ Rotation.from_euler("x", tilt_deg, degrees=True).as_matrix()
-        matrix = FreeCAD.Matrix(*np.r_[r[0], 0, r[1], 0, r[2], 0, 0, 0, 0, 1])
+        if orientation is None:
+            nominal = doc.getObject("Nominal")
+            frame = nominal.Proxy.result(nominal).nominal.part_frame
+            r = frame.rotation @ Rotation.from_euler("x", tilt_deg, degrees=True).as_matrix()
+            orientation = FreeCAD.Rotation(FreeCAD.Matrix(*np.r_[r[0], 0, r[1], 0, r[2], 0, 0, 0, 0, 1]))
         view3d = Gui.ActiveDocument.ActiveView
-        view3d.setCameraOrientation(FreeCAD.Rotation(matrix))
+        view3d.setCameraOrientation(orientation)
         settle()
         view3d.fitAll()
         camera = view3d.getCameraNode()
@@ -114,8 +117,8 @@ class RemanuGuiCase(unittest.TestCase):
         settle()
         return view3d
 
-    def save_view(self, name, visible, tilt_deg=35.0, zoom=1.0):
-        view3d = self.show_only(visible, tilt_deg, zoom)
+    def save_view(self, name, visible, tilt_deg=35.0, zoom=1.0, orientation=None):
+        view3d = self.show_only(visible, tilt_deg, zoom, orientation)
         path = os.path.join(self.images, name)
         view3d.saveImage(path, 1200, 800, "White")
         self.assertGreater(os.path.getsize(path), 10000)
@@ -227,6 +230,7 @@ class RemanuGuiCase(unittest.TestCase):
         self.assertEqual([o.Name for o in doc.Objects if "Invalid" in o.State], [])
 
         self.save_view("beads.png", {"Beads", "Defect1", "Defect2"}, tilt_deg=25.0, zoom=1.5)
+        self.check_robot(simulation)
 
         # Save, reopen: same objects, same looks, numbers kept.
         path = os.path.join(self.tmp, "demo.FCStd")
@@ -246,6 +250,53 @@ class RemanuGuiCase(unittest.TestCase):
         self.assertNotIn(doc.getObject("Defect1"), children)
         self.assertIn(doc.getObject("Defect1"), doc.getObject("Defects").ViewObject.Proxy.claimChildren())
         self.save_view("reopened.png", {"Layers", "Deviation", "Defects"}, tilt_deg=0.0, zoom=1.5)
+
+        # A Step set on the reopened document poses the robot from its recomputed plan.
+        simulation = doc.getObject("Simulation")
+        simulation.Step = 2
+        self.assertEqual(simulation.Status, "")
+        self.assertEqual(len(simulation.Axes), 6)
+        self.assertViewFollows(simulation)
+
+    def assertViewFollows(self, simulation):
+        """The robot drawn is the robot posed: each link's Coin transform is its link placement."""
+        view = simulation.ViewObject.Proxy
+        self.assertEqual(type(view).__name__, "RobotView")
+        self.assertEqual(len(view.link_transforms), len(simulation.LinkNames))
+        for transform, placement in zip([view.base, *view.link_transforms],
+                                        [simulation.RobotPlacement, *simulation.LinkPlacements]):
+            self.assertLess((FreeCAD.Vector(*transform.translation.getValue()) - placement.Base).Length, 1e-3)
+
+    def check_robot(self, simulation):
+        """Animate (without blocking; the command again stops it), then the robot over the plate
+        in the middle of a weld pass (robot.png)."""
+        from RemanuWorkbench.gui import animation
+
+        self.assertViewFollows(simulation)
+        Gui.runCommand("Remanu_Animate")
+        self.assertTrue(animation.running(simulation))
+        for _ in range(25):
+            time.sleep(0.02)
+            settle(1)
+        moved = simulation.Step
+        self.assertGreater(moved, 0)
+        self.assertViewFollows(simulation)
+        Gui.runCommand("Remanu_Animate")
+        self.assertFalse(animation.running(simulation))
+        time.sleep(0.1)
+        settle()
+        self.assertEqual(simulation.Step, moved)
+
+        samples = simulation.Proxy.motion(simulation).samples
+        middle = len(simulation.Proxy.result(simulation).plan.program.passes) // 2
+        simulation.Step = next(k for k in range(len(samples)) if samples.moves[samples.move[k]].pass_index == middle
+                               and samples.place[k] >= 2.0)
+        self.assertIn("point", simulation.Where)
+        self.assertViewFollows(simulation)
+        # Looking at the robot from its front left, its base Z up on the screen.
+        look = FreeCAD.Rotation(FreeCAD.Vector(0, 0, 1), -30).multiply(FreeCAD.Rotation(FreeCAD.Vector(1, 0, 0), 62))
+        self.save_view("robot.png", {"Simulation", "Deviation", "Beads", "Defect1", "Defect2"}, zoom=1.7,
+                       orientation=simulation.RobotPlacement.Rotation.multiply(look))
 
     def test_preference_page_keeps_the_defaults(self):
         from RemanuWorkbench.gui.base import PREFERENCES, Defaults

@@ -251,3 +251,33 @@ def test_missing_face_and_bad_step_are_one_line_errors(parts, tmp_path):
     assert "\n" not in str(err.value)
     with pytest.raises(InputFileError, match="name the face"):
         mesh_nominal.read_reference(str(path))
+
+
+def test_cad_face_nominal_through_the_command_line_plans_offset_layers(parts, tmp_path, capsys):
+    """`remanu inspect/plan SCAN --nominal part.step#FaceN`: the scan in an unknown pose is
+    registered to the face, the dent found, and its layers are offsets of the CAD face."""
+    from RemanuWorkbench.cli import main
+    from RemanuWorkbench.engine import cloud
+    from RemanuWorkbench.engine.job import JobSpec, plan
+
+    path = parts["folder"] / "bracket.step"
+    top = _face_number(path, "plane", np.array([0.0, 0.0, 10.0]))
+    points, _ = virtual_scan(parts["dented"], EYES, 0.3, 0.03, seed=21)
+    scan = tmp_path / "bracket_scan.ply"
+    cloud.write_ply(scan, _pose(21).apply(points))
+    nominal = f"{path}#Face{top}"
+    assert main(["inspect", str(scan), "--nominal", nominal, "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["nominal"]["type"] == "cad-face" and len(result["defects"]) == 1
+    assert result["defects"][0]["volume_mm3"] == pytest.approx(parts["dent_volume"], rel=0.02)
+    assert abs(result["defects"][0]["max_depth_mm"] - 3.0) < 0.05
+    the_plan = plan(JobSpec(scan=scan, nominal=nominal, out=tmp_path / "out"))
+    dp = the_plan.defect_plans[0]
+    assert len(dp.layers) >= 3 and dp.prediction.underfill_area_mm2 == 0.0
+    face = the_plan.inspection.nominal
+    for bead in dp.beads:
+        layer = next(L for L in dp.layers if L.index == bead.layer)
+        # Each bead lies on its layer's offset of the face: w (distance along the face normal) = base.
+        assert bead.start[2] == pytest.approx(layer.base_mm) and bead.end[2] == pytest.approx(layer.base_mm)
+        on_scan = face.from_surface(np.array([bead.start]))
+        assert face.to_surface(on_scan)[0, 2] == pytest.approx(layer.base_mm, abs=1e-3)

@@ -51,5 +51,5 @@ def test_gui_suite_passes(tmp_path):
         pytest.fail(f"the FreeCAD GUI test did not finish in {TIMEOUT_S} s:\n{out[-3000:]}")
     assert proc.returncode == 0, out[-6000:]
     assert "Ran 2 tests" in out and "\nOK" in out, out[-3000:]
-    for name in ("deviation.png", "beads.png", "tcp_panel.png"):
+    for name in ("deviation.png", "beads.png", "tcp_panel.png", "robot.png"):
         assert (REPO / "docs" / "images" / name).stat().st_size > 10000

@@ -164,9 +164,11 @@ def _primitive(shape) -> Part.Shape:
     return Part.makeCompound([cylinder, *ends])
 
 
-def link_mesh(shape, deflection_mm: float = 1.0):
-    """One collision solid of a robot link (engine LinkShape) as a Mesh.Mesh in the link's frame, mm."""
+def link_mesh(shape):
+    """One collision solid of a robot link (engine LinkShape) as a Mesh.Mesh in the link's frame, mm;
+    a primitive drawn to 1 % of its size and 15 degrees."""
     import Mesh
+    import MeshPart
 
     if shape.kind == "mesh":
         mesh = Mesh.Mesh(str(shape.mesh_path))
@@ -174,8 +176,8 @@ def link_mesh(shape, deflection_mm: float = 1.0):
         scale.scale(*shape.mesh_scale_to_mm)
         mesh.transform(scale)
     else:
-        points, triangles = _primitive(shape).tessellate(deflection_mm)
-        mesh = Mesh.Mesh([[points[i] for i in tri] for tri in triangles])
+        mesh = MeshPart.meshFromShape(Shape=_primitive(shape), LinearDeflection=max(shape.size_mm) / 100.0,
+                                      AngularDeflection=np.radians(15.0))
     mesh.transform(placement(shape.origin.matrix).toMatrix())
     return mesh
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -27,6 +28,10 @@ from ..engine.frames import Frame
 from ..engine.job import (Inspection, JobSpec, Plan, plan_defect_beads, remove_markers,
                           slice_defects, work_frame)
 from ..engine.process import Process, load_process
+
+if TYPE_CHECKING:   # the robot stage is imported when a plan reaches it (it loads the collision library)
+    from ..engine.robot.model import RobotModel
+    from ..engine.robot.motion import MotionSamples
 
 
 @dataclass(frozen=True, eq=False)
@@ -141,11 +146,11 @@ class RobotMotion:
     a plan without a simulated pass is the robot at home (N = 1). ``scanner_to_base`` places the
     robot in the document; ``tool`` is the TCP in flange coordinates."""
 
-    model: object                     # RobotModel
+    model: RobotModel
     scanner_to_base: Frame
     tool: Frame
     axes_deg: np.ndarray
-    samples: object = None            # MotionSamples, None at home
+    samples: MotionSamples | None = None      # None: at home
     passes: tuple = ()
 
     def __len__(self) -> int:

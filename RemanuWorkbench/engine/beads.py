@@ -21,7 +21,9 @@ bead ending at a wall ramp levels out along its last pool length instead of pili
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from scipy.interpolate import RegularGridInterpolator
@@ -219,6 +221,11 @@ class SurfaceGrid:
     inside: np.ndarray
     cell_mm: float
 
+    @cached_property
+    def on_part(self) -> np.ndarray:
+        """(ny, nx) bool: the cells on the part (``scanned`` is a number there)."""
+        return np.isfinite(self.scanned)
+
     @property
     def points(self) -> np.ndarray:
         """(ny*nx, 2) u, v of every cell centre, row-major like ``scanned.ravel()``."""
@@ -260,71 +267,325 @@ def surface_grid(dmap, defect, margin_mm: float, cell_mm: float = 0.2) -> Surfac
     return SurfaceGrid(u=u, v=v, scanned=scanned, inside=inside, cell_mm=cell_mm)
 
 
-def deposit(surface: np.ndarray, grid: SurfaceGrid, start, end, bead: BeadShape, pool_length_mm: float,
-            step_mm: float | None = None) -> float:
-    """Lay one bead from ``start`` to ``end`` (part-frame u, v; mm) onto ``surface`` (a height
-    field on ``grid``, changed in place) with the pool model of the module docstring. Returns the
-    volume laid (mm³): A times the length."""
-    start, end = np.asarray(start, float)[:2], np.asarray(end, float)[:2]
-    length = float(np.linalg.norm(end - start))
+def centre_line(bead) -> np.ndarray:
+    """A bead's centre line as a (k, d) polyline (part frame, mm; d = 2 or 3 as its points are):
+    its ``path`` when it has one, else the straight line ``start`` -> ``end``."""
+    path = getattr(bead, "path", None)
+    return np.asarray(path, float) if path is not None else np.array([bead.start, bead.end], float)
+
+
+def extend_ends(points: np.ndarray, before_mm: float, after_mm: float) -> np.ndarray:
+    """The polyline ``points`` (k, d) with its first point moved ``before_mm`` back along its first
+    segment and its last point ``after_mm`` on along its last (the arc's run-on and run-off).
+    Repeated points are no segment; a polyline of one point stays as it is."""
+    points = np.array(points, float)
+    steps = np.diff(points, axis=0)
+    lengths = np.linalg.norm(steps, axis=1)
+    moving = np.flatnonzero(lengths > 0)
+    if len(moving) and (before_mm or after_mm):
+        first, last = moving[0], moving[-1]
+        points[0] = points[0] - steps[first] / lengths[first] * before_mm
+        points[-1] = points[-1] + steps[last] / lengths[last] * after_mm
+    return points
+
+
+def path_length(points: np.ndarray) -> float:
+    """Length (mm) of the polyline ``points`` (k, d)."""
+    return float(np.linalg.norm(np.diff(np.asarray(points, float), axis=0), axis=1).sum())
+
+
+@dataclass(frozen=True, eq=False)
+class BeadTrack:
+    """What the pool model needs of one bead on one :class:`SurfaceGrid`, whatever surface it is
+    laid on: the cells it reaches and when its pool covers them.
+
+    ``cells`` (n,): flat (row-major) indices of the on-part grid cells within the bead's support
+    of its centre line, each with ``s``, the distance along the line of its nearest point on it
+    (mm; up to half a cell past either end), and ``crown`` (n,) mm, the profile at its distance
+    from the line. The arc stops every step along the line; at stop i its pool covers the cells
+    with s in (stop − pool length, stop + cell/2] (the last stop: all s past stop − pool length)
+    and holds what was delivered so far, ``metal`` (mm³ per cell area) less what froze. The
+    bounds of those intervals cut the cells into chunks (``chunk`` (n,): each cell's); stop i's
+    pool is the chunks [``pool_first``, ``pool_end``), of which [``pool_first``,
+    ``freeze_end``) freeze when the arc moves on. Only stops whose pool holds a cell are kept.
+    ``volume_mm3``: the metal laid, A times the length."""
+
+    cells: np.ndarray
+    crown: np.ndarray
+    chunk: np.ndarray
+    n_chunks: int
+    pool_first: np.ndarray
+    pool_end: np.ndarray
+    freeze_end: np.ndarray
+    metal: np.ndarray
+    volume_mm3: float
+
+    @property
+    def stops(self) -> int:
+        return len(self.metal)
+
+    def levels(self, floor: np.ndarray) -> np.ndarray:
+        """The pool's level b_i at every stop (mm; the liquid's surface is b_i + crown) over
+        ``floor`` (n,) mm: the surface under the cells less their crown.
+
+        Stop i's pool holds what was delivered and has not frozen:
+        Φ_i(b_i) + Σ_{j<i} G_j(b_j) = metal_i, with Φ_i(b) = Σ max(0, b − floor) over its pool
+        and G_j the same sum over what froze at stop j. Each term is piecewise linear and convex
+        and the system is lower triangular, so Newton's method over all stops at once ends after
+        a few steps, when no cell changes between wet and dry: the level is then exact. The sums
+        come from the floors sorted within each chunk (one sort for the bead): a step costs a
+        search per (stop, chunk), not a pass over the pool's cells."""
+        n = len(floor)
+        by_floor = np.argsort(floor)
+        floor_sorted = floor[by_floor]
+        chunk_by_floor = self.chunk[by_floor]
+        rank = np.argsort(chunk_by_floor, kind="stable")      # by chunk, then by floor
+        key = chunk_by_floor[rank].astype(np.int64) * n + rank
+        ordered = np.concatenate((floor_sorted[rank], [np.inf]))
+        cum = np.concatenate(([0.0], np.cumsum(ordered[:-1])))
+        p = self._pairs
+        cum_first = cum[p.chunk_start]
+        level = np.maximum.reduceat(np.where(p.filled, ordered[p.chunk_last], -np.inf), p.first)   # all wet
+        lowest = np.minimum.reduceat(np.where(p.filled, ordered[p.chunk_start], np.inf), p.first)
+        held_sum = np.zeros(len(p.stop) + 1)
+        wet_sum = np.zeros(len(p.stop) + 1, np.int64)
+        for _ in range(_NEWTON_STEPS):
+            wet_end = np.searchsorted(key, p.base + np.searchsorted(floor_sorted, level, "right")[p.stop])
+            wet = wet_end - p.chunk_start                     # wet cells per (stop, chunk)
+            np.cumsum(wet * level[p.stop] - (cum[wet_end] - cum_first), out=held_sum[1:])
+            np.cumsum(wet, out=wet_sum[1:])
+            held = held_sum[p.end] - held_sum[p.first]
+            froze = held_sum[p.frozen_end] - held_sum[p.first]
+            gap = (self.metal - held - np.cumsum(froze) + froze).tolist()   # volume short, per stop
+            slope = (wet_sum[p.end] - wet_sum[p.first]).tolist()          # dΦ_i/db_i
+            freezing = (wet_sum[p.frozen_end] - wet_sum[p.first]).tolist()  # dG_i/db_i
+            step, shift = [], 0.0            # forward substitution through the triangular system
+            for g, d, f in zip(gap, slope, freezing):
+                step.append((g - shift) / d)
+                shift += f * step[-1]
+            level = level + step
+            if (level < lowest).any():
+                level = np.maximum(level, lowest)
+                continue
+            # exact if no cell turned wet or dry on the way: the linear model held all along
+            at = level[p.stop]
+            wet_floor = np.where(wet > 0, ordered[wet_end - 1], -np.inf)
+            dry_floor = np.where(wet_end < p.chunk_end, ordered[wet_end], np.inf)
+            if (wet_floor <= at).all() and (dry_floor > at).all():
+                break
+        return level
+
+    @cached_property
+    def _pairs(self) -> "_PoolChunks":
+        return _PoolChunks.of(self)
+
+    @cached_property
+    def reached(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The cells some pool covered: (which of ``cells``, their grid cells, their crowns, the
+        stop each froze at)."""
+        step_of_chunk = np.full(self.n_chunks, -1)
+        sizes = self.freeze_end - self.pool_first
+        step_of_chunk[_ranges(self.pool_first, sizes)] = np.repeat(np.arange(self.stops), sizes)
+        at = step_of_chunk[self.chunk]
+        hit = np.flatnonzero(at >= 0)
+        return hit, self.cells[hit], self.crown[hit], at[hit]
+
+
+_NEWTON_STEPS = 100     # a guard: a handful are taken
+
+
+@dataclass(frozen=True, eq=False)
+class _PoolChunks:
+    """The (stop, chunk) pairs of a :class:`BeadTrack`'s pools, stop after stop (stop i's pairs
+    are [first_i, end_i), the ones freezing there [first_i, frozen_end_i)): ``stop`` and
+    ``base`` (chunk × n, to search the by-chunk-then-floor keys) of each pair, and where its
+    chunk's cells lie in that order: [``chunk_start``, ``chunk_end``), the last at
+    ``chunk_last``; ``filled``: the chunk holds a cell."""
+
+    stop: np.ndarray
+    base: np.ndarray
+    chunk_start: np.ndarray
+    chunk_end: np.ndarray
+    chunk_last: np.ndarray
+    filled: np.ndarray
+    first: np.ndarray
+    frozen_end: np.ndarray
+    end: np.ndarray
+
+    @classmethod
+    def of(cls, track: BeadTrack) -> "_PoolChunks":
+        n = len(track.cells)
+        starts = np.concatenate(([0], np.cumsum(np.bincount(track.chunk, minlength=track.n_chunks))))
+        sizes = track.pool_end - track.pool_first
+        first = np.concatenate(([0], np.cumsum(sizes)[:-1]))
+        chunk = _ranges(track.pool_first, sizes)
+        start, stop_at = starts[chunk], starts[chunk + 1]
+        return cls(stop=np.repeat(np.arange(track.stops), sizes), base=chunk.astype(np.int64) * n,
+                   chunk_start=start, chunk_end=stop_at, chunk_last=np.maximum(stop_at - 1, 0),
+                   filled=stop_at > start, first=first, frozen_end=first + track.freeze_end - track.pool_first,
+                   end=first + sizes)
+
+
+def _ranges(firsts: np.ndarray, sizes: np.ndarray) -> np.ndarray:
+    """firsts[0], firsts[0] + 1, ... (sizes[0] of them), then the next range's, ..."""
+    offsets = np.concatenate(([0], np.cumsum(sizes)[:-1]))
+    return np.arange(int(sizes.sum())) - np.repeat(offsets - firsts, sizes)
+
+
+def bead_track(grid: SurfaceGrid, path, bead: BeadShape, pool_length_mm: float,
+               step_mm: float | None = None) -> BeadTrack:
+    """The :class:`BeadTrack` of a bead along ``path`` ((k, 2+) part-frame u, v mm: a polyline,
+    a straight bead being its start and end) on ``grid``. ``step_mm``: how far the arc moves
+    between two states of the pool (default a fifth of the pool, at most 1 mm, at least a
+    cell). Cells off the part (NaN in ``grid.scanned``) are left out: no metal stays there."""
     cell = grid.cell_mm
     half = cell / 2.0
-    t = (end - start) / length if length > 0 else np.array([1.0, 0.0])
-    n = np.array([-t[1], t[0]])
-    # Candidate cells: the bead's corridor, found through the grid's index ranges (no full scan).
-    reach = bead.half_support_mm + half
-    corners = np.array([start + n * reach, start - n * reach, end + n * reach, end - n * reach])
-    j0, i0 = np.searchsorted(grid.u, corners.min(axis=0)[0] - half), np.searchsorted(grid.v, corners.min(axis=0)[1] - half)
-    j1, i1 = np.searchsorted(grid.u, corners.max(axis=0)[0] + half), np.searchsorted(grid.v, corners.max(axis=0)[1] + half)
-    if j1 <= j0 or i1 <= i0:
-        return 0.0
-    jj, ii = np.meshgrid(np.arange(j0, j1), np.arange(i0, i1))
-    rel = np.column_stack([grid.u[jj.ravel()], grid.v[ii.ravel()]]) - start
-    s, x = rel @ t, rel @ n
-    keep = (np.abs(x) < bead.half_support_mm) & (s >= -half) & (s <= length + half)
-    keep &= np.isfinite(surface.reshape(-1)[ii.ravel() * len(grid.u) + jj.ravel()])   # no metal off the part
-    if not keep.any():
-        return 0.0
-    flat_index = (ii.ravel() * len(grid.u) + jj.ravel())[keep]
-    s, x = s[keep], x[keep]
-    order = np.argsort(s, kind="stable")
-    flat_index, s, crown = flat_index[order], s[order], bead.y(x[order])
-    flat = surface.reshape(-1)
-    height = flat[flat_index].copy()
-    area_cells = bead.area_mm2 / (cell * cell)      # cell-heights of metal per mm of travel
+    cells, s, distance, length = _corridor(grid, np.asarray(path, float)[:, :2], bead.half_support_mm)
     step = step_mm or max(cell, min(1.0, pool_length_mm / 5))
-    stops = np.linspace(0.0, length, max(1, int(math.ceil(length / step))) + 1)[1:] if length > 0 else np.array([0.0])
-    fronts = np.searchsorted(s, stops + half, side="right")
-    fronts[-1] = len(s)                             # the last pool takes the bead's end cells
-    backs = np.searchsorted(s, stops - pool_length_mm, side="right")
-    next_backs = np.minimum(np.r_[backs[1:], len(s)], fronts)
-    delivered = area_cells * np.maximum(stops, half)
-    frozen_end = 0                                  # cells [0, frozen_end) have frozen
-    frozen_volume = 0.0                             # cell-heights frozen so far above the old surface
-    old = height.copy()
-    for front, back, next_back, metal in zip(fronts, backs, next_backs, delivered):
-        back = min(max(back, frozen_end), front)
-        if front == back:
+    stops = np.linspace(0.0, length, max(1, int(math.ceil(length / step))) + 1)[1:] if length > 0 else np.zeros(1)
+    lower = stops - pool_length_mm                     # pool i: s in (lower_i, upper_i]
+    upper = np.maximum(np.concatenate((stops[:-1] + half, [np.inf])), lower)
+    freeze = np.maximum(np.minimum(np.concatenate((lower[1:], [np.inf])), upper), lower)
+    bounds = np.unique(np.concatenate((lower, upper, freeze)))
+    chunk = np.searchsorted(bounds, s, side="left")               # s in (bounds[k-1], bounds[k]]
+    n_chunks = len(bounds) + 1
+    pool_first, pool_end, freeze_end = (np.searchsorted(bounds, b) + 1 for b in (lower, upper, freeze))
+    in_chunks = np.concatenate(([0], np.cumsum(np.bincount(chunk, minlength=n_chunks))))
+    active = in_chunks[pool_end] > in_chunks[pool_first]
+    metal = bead.area_mm2 / (cell * cell) * np.maximum(stops, half)
+    return BeadTrack(cells=cells, crown=bead.y(distance),
+                     chunk=chunk.astype(np.uint16 if n_chunks < 2 ** 16 else np.int64), n_chunks=n_chunks,
+                     pool_first=pool_first[active], pool_end=pool_end[active], freeze_end=freeze_end[active],
+                     metal=metal[active], volume_mm3=bead.area_mm2 * max(length, half) if len(cells) else 0.0)
+
+
+def _corridor(grid: SurfaceGrid, path: np.ndarray, half_width_mm: float):
+    """The on-part cells within ``half_width_mm`` of the polyline ``path`` (k, 2) (past its two
+    ends only up to half a cell, straight on), each with the distance along the path of its
+    nearest point on it and its distance to that point (mm). Returns (flat cell indices, s,
+    distance, path length)."""
+    steps = np.diff(path, axis=0)
+    lengths = np.linalg.norm(steps, axis=1)
+    moving = lengths > 0
+    if moving.any():
+        vertices, steps, lengths = path[np.r_[True, moving]], steps[moving], lengths[moving]
+    else:                                               # a point: a bead of no length, along u
+        vertices, steps, lengths = path[:1], np.array([[1.0, 0.0]]), np.ones(1)
+    along = steps / lengths[:, None]
+    if not moving.any():
+        lengths = np.zeros(1)
+    offsets = np.concatenate(([0.0], np.cumsum(lengths)))
+    half = grid.cell_mm / 2.0
+    last = len(lengths) - 1
+    parts = []
+    for k in range(last + 1):
+        # a segment's own ends: the path's ends reach half a cell on; a bend's, its vertex
+        lo, hi = (-half if k == 0 else 0.0), (lengths[k] + half if k == last else lengths[k])
+        reach_lo, reach_hi = (lo if k == 0 else -half_width_mm), (hi if k == last else lengths[k] + half_width_mm)
+        found = _segment_cells(grid, vertices[k], along[k], reach_lo, reach_hi, half_width_mm)
+        if found is None:
             continue
-        pool = slice(back, front)
-        level = _fill_level(old[pool] - crown[pool], metal - frozen_volume)
-        height[pool] = np.maximum(old[pool], level + crown[pool])
-        if next_back > back:
-            frozen_volume += float((height[back:next_back] - old[back:next_back]).sum())
-            frozen_end = next_back
-    flat[flat_index] = height
-    return bead.area_mm2 * max(length, half)
+        flat, s, x = found
+        beyond = np.maximum(np.maximum(lo - s, s - hi), 0.0)       # past a bend's vertex
+        distance = np.hypot(beyond, x) if last > 0 else np.abs(x)
+        inside = (s >= reach_lo) & (s <= reach_hi) & (distance < half_width_mm)
+        parts.append((flat[inside], offsets[k] + np.clip(s[inside], lo, hi), distance[inside]))
+    if not parts:
+        return np.zeros(0, np.int64), np.zeros(0), np.zeros(0), float(offsets[-1])
+    flat, s, distance = (np.concatenate([p[i] for p in parts]) for i in range(3))
+    if len(parts) > 1:                                  # a cell near two segments: the nearer one
+        order = np.lexsort((distance, flat))
+        first = order[np.r_[True, flat[order][1:] != flat[order][:-1]]]
+        flat, s, distance = flat[first], s[first], distance[first]
+    return flat, s, distance, float(offsets[-1])
 
 
-def _fill_level(floor: np.ndarray, volume: float) -> float:
-    """The level b at which Σ max(0, b − floor) equals ``volume`` (exact: piecewise linear)."""
-    if volume <= 0:
-        return float(floor.min()) if len(floor) else 0.0
-    g = np.sort(floor)
-    below = np.cumsum(g)
-    filled_below = np.arange(1, len(g) + 1) * g - below          # volume when the level is g[j]
-    j = int(np.searchsorted(filled_below, volume, side="left"))  # the level lies above g[j-1]
-    return float((volume + below[j - 1]) / j)
+def _segment_cells(grid: SurfaceGrid, origin: np.ndarray, along: np.ndarray, lo: float, hi: float,
+                   half_width_mm: float):
+    """The on-part cells of ``grid`` whose centres may lie within ``half_width_mm`` of the line
+    ``origin + s·along``, s in [lo, hi] (found through the grid's index ranges, no full scan),
+    with their s and signed lateral offset x (mm); None if there are none."""
+    half = grid.cell_mm / 2.0
+    across = np.array([-along[1], along[0]])
+    reach = half_width_mm + half
+    ends = origin + np.outer([lo, lo, hi, hi], along) + np.outer([reach, -reach, reach, -reach], across)
+    (u_lo, v_lo), (u_hi, v_hi) = ends.min(axis=0) - half, ends.max(axis=0) + half
+    j0, j1 = np.searchsorted(grid.u, (u_lo, u_hi))
+    i0, i1 = np.searchsorted(grid.v, (v_lo, v_hi))
+    if j1 <= j0 or i1 <= i0:
+        return None
+    du = grid.u[j0:j1] - origin[0]
+    dv = grid.v[i0:i1, None] - origin[1]
+    s = du * along[0] + dv * along[1]
+    x = du * across[0] + dv * across[1]
+    flat = np.arange(i0, i1)[:, None] * len(grid.u) + np.arange(j0, j1)
+    near = (np.abs(x) < half_width_mm) & grid.on_part[i0:i1, j0:j1]
+    return flat[near], s[near], x[near]
+
+
+class TrackCache:
+    """The :class:`BeadTrack` of each bead laid on one grid, kept for when the same bead is laid
+    again (a planner trying variants of a layer lays many beads many times): the ``size`` most
+    recently used."""
+
+    def __init__(self, grid: SurfaceGrid, size: int = 64):
+        self.grid = grid
+        self.size = size
+        self._tracks: OrderedDict = OrderedDict()
+
+    def track(self, path: np.ndarray, bead: BeadShape, pool_length_mm: float) -> BeadTrack:
+        path = np.ascontiguousarray(path, float)
+        key = (path.shape, path.tobytes(), bead, pool_length_mm)
+        found = self._tracks.get(key)
+        if found is None:
+            found = self._tracks[key] = bead_track(self.grid, path, bead, pool_length_mm)
+            if len(self._tracks) > self.size:
+                self._tracks.popitem(last=False)
+        else:
+            self._tracks.move_to_end(key)
+        return found
+
+
+def lay_track(surface: np.ndarray, track: BeadTrack, journal: list | None = None) -> float:
+    """Lay the bead of ``track`` onto ``surface`` (a C-contiguous height field on the track's
+    grid, mm, NaN where the grid's is; changed in place) with the pool model of the module
+    docstring. ``journal``: if given, (cells, their heights before) is appended to it, for
+    :func:`unlay`. Returns the volume laid (mm³)."""
+    if not surface.flags.c_contiguous:
+        raise ValueError("the surface must be a C-contiguous array (it is changed in place)")
+    flat = surface.reshape(-1)
+    before = flat[track.cells]
+    if journal is not None:
+        journal.append((track.cells, before))
+    if track.stops:
+        hit, cells, crown, at = track.reached
+        level = track.levels(before - track.crown)
+        flat[cells] = np.maximum(before[hit], level[at] + crown)
+    return track.volume_mm3
+
+
+def unlay(surface: np.ndarray, journal: list) -> None:
+    """Take ``surface`` back to before the beads whose entries ``journal`` holds (from
+    :func:`lay_track`, in laying order)."""
+    flat = surface.reshape(-1)
+    for cells, before in reversed(journal):
+        flat[cells] = before
+
+
+def deposit(surface: np.ndarray, grid: SurfaceGrid, start, end, bead: BeadShape, pool_length_mm: float,
+            step_mm: float | None = None) -> float:
+    """Lay one straight bead from ``start`` to ``end`` (part-frame u, v; mm) onto ``surface`` (a
+    height field on ``grid``, changed in place) with the pool model of the module docstring.
+    Returns the volume laid (mm³): A times the length."""
+    return deposit_along(surface, grid, np.array([np.asarray(start, float)[:2], np.asarray(end, float)[:2]]),
+                         bead, pool_length_mm, step_mm)
+
+
+def deposit_along(surface: np.ndarray, grid: SurfaceGrid, path, bead: BeadShape, pool_length_mm: float,
+                  step_mm: float | None = None) -> float:
+    """Lay one bead along the polyline ``path`` ((k, 2+) part-frame u, v; mm) onto ``surface`` (a
+    height field on ``grid``, changed in place). Returns the volume laid (mm³)."""
+    return lay_track(surface, bead_track(grid, path, bead, pool_length_mm, step_mm))
 
 
 @dataclass(frozen=True, eq=False)
@@ -372,32 +633,56 @@ class Prediction:
 
 def flatness(u: np.ndarray, v: np.ndarray, heights: np.ndarray, inside: np.ndarray) -> float:
     """Peak-to-valley (mm) of ``heights`` over the cells ``inside``, from their best-fit plane."""
-    uu, vv = np.meshgrid(u, v)
-    a = np.column_stack([uu[inside], vv[inside], np.ones(int(inside.sum()))])
-    z = heights[inside]
-    if len(z) < 3:
-        return float(np.ptp(z)) if len(z) else 0.0
-    coef, *_ = np.linalg.lstsq(a, z, rcond=None)
-    r = z - a @ coef
-    return float(r.max() - r.min())
+    return FlatnessGauge(u, v, inside)(heights)
+
+
+class FlatnessGauge:
+    """The flatness of height fields over one footprint (``inside`` (ny, nx) of the cell centres
+    ``u`` (nx,), ``v`` (ny,), mm): peak-to-valley (mm) from the best-fit plane, whose basis (an
+    orthonormal one of the footprint's planes) is found once for all fields measured."""
+
+    def __init__(self, u: np.ndarray, v: np.ndarray, inside: np.ndarray):
+        self.inside = inside
+        rows, cols = np.nonzero(inside)
+        self.basis = None
+        if len(rows) >= 3:
+            uu, vv = u[cols], v[rows]
+            design = np.column_stack([uu - uu.mean(), vv - vv.mean(), np.ones(len(rows))])
+            left, singular, _ = np.linalg.svd(design, full_matrices=False)
+            self.basis = left[:, singular > singular[0] * 1e-12]
+
+    def __call__(self, heights: np.ndarray) -> float:
+        z = heights[self.inside]
+        if self.basis is None:
+            return float(np.ptp(z)) if len(z) else 0.0
+        residual = z - self.basis @ (self.basis.T @ z)
+        return float(residual.max() - residual.min())
+
+
+def bead_tracks(grid: SurfaceGrid, beads, bead: BeadShape, pool_length_mm: float, run_on_mm: float = 0.0,
+                run_off_mm: float = 0.0, cache: TrackCache | None = None) -> list[BeadTrack]:
+    """The :class:`BeadTrack` of each of ``beads`` (objects with ``start``/``end``, optionally a
+    polyline ``path`` and an ``area_mm2``; part-frame mm) on ``grid``, the arc running
+    ``run_on_mm`` before each start and ``run_off_mm`` past each end; from ``cache`` (of
+    ``grid``) when given."""
+    found = []
+    for b in beads:
+        path = extend_ends(centre_line(b)[:, :2], run_on_mm, run_off_mm)
+        area = getattr(b, "area_mm2", None)
+        shape = bead if area is None else bead.scaled_area(area / bead.area_mm2)
+        found.append(cache.track(path, shape, pool_length_mm) if cache is not None else
+                     bead_track(grid, path, shape, pool_length_mm))
+    return found
 
 
 def lay_beads(surface: np.ndarray, grid: SurfaceGrid, beads, bead: BeadShape, pool_length_mm: float,
-              run_on_mm: float = 0.0, run_off_mm: float = 0.0) -> float:
-    """Lay ``beads`` (objects with ``start``/``end`` and optionally ``area_mm2``) in order onto
-    ``surface``; the arc runs ``run_on_mm`` before each start and ``run_off_mm`` past each end.
-    Returns the volume laid (mm³)."""
-    laid = 0.0
-    for b in beads:
-        start, end = np.asarray(b.start, float)[:2], np.asarray(b.end, float)[:2]
-        along = end - start
-        norm = np.linalg.norm(along)
-        if norm > 0 and (run_on_mm or run_off_mm):
-            start, end = start - along / norm * run_on_mm, end + along / norm * run_off_mm
-        area = getattr(b, "area_mm2", None)
-        shape = bead if area is None else bead.scaled_area(area / bead.area_mm2)
-        laid += deposit(surface, grid, start, end, shape, pool_length_mm)
-    return laid
+              run_on_mm: float = 0.0, run_off_mm: float = 0.0, tracks: TrackCache | None = None,
+              journal: list | None = None) -> float:
+    """Lay ``beads`` (see :func:`bead_tracks`) in order onto ``surface``; ``tracks``: a
+    :class:`TrackCache` of ``grid`` to reuse; ``journal``: see :func:`lay_track`. Returns the
+    volume laid (mm³)."""
+    return sum(lay_track(surface, track, journal)
+               for track in bead_tracks(grid, beads, bead, pool_length_mm, run_on_mm, run_off_mm, tracks))
 
 
 def predict_deposition(dmap, defect, beads, process, cell_mm: float = 0.2) -> Prediction:

@@ -34,6 +34,15 @@ MESH_SUFFIXES = {".stl", ".obj", ".off"}
 SCAN_FORMATS = "PLY, PCD, XYZ/ASC/CSV/TXT, PTS, E57, STL or OBJ"
 
 
+
+def open3d_quiet():
+    """Open3D with its console messages limited to errors: it prints warnings on stdout, where
+    they would corrupt the JSON that ``--json`` prints."""
+    import open3d as o3d
+
+    o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
+    return o3d
+
 @dataclass(frozen=True, eq=False)
 class Cloud:
     """A point cloud: ``points`` (n, 3) mm, optional ``normals`` (n, 3) unit vectors and
@@ -366,7 +375,7 @@ def _read_pcd(path: Path):
 
 
 def _read_pcd_compressed(path: Path, header_len: int, n_points: int, size: int) -> dict:
-    import open3d as o3d
+    o3d = open3d_quiet()
 
     if size < header_len + 8:
         raise InputFileError(path, "PCD data is truncated (no compressed block)")
@@ -551,7 +560,7 @@ def _sample_mesh(mesh, count: int, seed: int):
 # --- clean-up --------------------------------------------------------------------------------------
 def to_open3d(points: np.ndarray, normals: np.ndarray | None = None):
     """An ``open3d.geometry.PointCloud`` of (n, 3) points (and normals)."""
-    import open3d as o3d
+    o3d = open3d_quiet()
 
     pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points, np.float64)))
     if normals is not None:
@@ -615,7 +624,7 @@ def estimate_normals(cloud: Cloud, k: int = 24, radius_mm: float | None = None, 
     if cloud.normals is not None and not recompute and orient == "auto":
         return cloud
     pcd = to_open3d(cloud.points)
-    import open3d as o3d
+    o3d = open3d_quiet()
 
     search = (o3d.geometry.KDTreeSearchParamHybrid(radius=radius_mm, max_nn=k) if radius_mm
               else o3d.geometry.KDTreeSearchParamKNN(k))
@@ -707,7 +716,7 @@ def smooth_bilateral(cloud: Cloud, radius_mm: float, sigma_height_mm: float | No
 def remove_dominant_plane(cloud: Cloud, distance_mm: float, iterations: int = 2000, seed: int = 0) -> Cloud:
     """Drop the points within ``distance_mm`` of the plane that holds the most points (RANSAC,
     Open3D): the table or fixture plate a part stands on, before the part is registered."""
-    import open3d as o3d
+    o3d = open3d_quiet()
 
     o3d.utility.random.seed(seed)
     _, index = to_open3d(cloud.points).segment_plane(distance_threshold=float(distance_mm), ransac_n=3,

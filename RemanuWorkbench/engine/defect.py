@@ -22,6 +22,7 @@ nominal not built on ``nominal.Nominal``, is taken as locally flat.)
 """
 from __future__ import annotations
 
+import inspect
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -149,9 +150,13 @@ def deviation_map(points: np.ndarray, nominal, cell_mm: float = 1.0,
     of revolution seen all round, u wraps (see the module docstring) and the cell edge becomes
     the period over the nearest whole number of cells. With the scan's ``normals``, points on the
     far face of a thin wall (``nominal.own_side``) are left out: they belong to the other side."""
-    uvw = np.asarray(nominal.to_surface(points), float)
-    if normals is not None:
-        uvw = uvw[nominal.own_side(uvw, normals)]
+    if normals is not None and "normals" in inspect.signature(nominal.to_surface).parameters:
+        # The nominal measures each point against the side it faces (a mesh of a thin wall).
+        uvw = np.asarray(nominal.to_surface(points, normals), float)
+    else:
+        uvw = np.asarray(nominal.to_surface(points), float)
+        if normals is not None:
+            uvw = uvw[nominal.own_side(uvw, normals)]
     u, v, w = uvw.T
     period = getattr(nominal, "period_u", None)
     closed = False

@@ -230,8 +230,13 @@ def inspect(spec: JobSpec, process: Process | None = None, timings: dict | None 
         nominal = nominal_mod.fit_nominal(cleaned.points, spec.nominal, source=str(spec.scan),
                                           normals=cleaned.normals)
     with _timer(timings, "defects"):
-        dmap = defect_mod.deviation_map(cleaned.points, nominal, cell_mm=process.map_cell_mm,
-                                        normals=cleaned.normals)
+        points, normals = cleaned.points, cleaned.normals
+        on_face = getattr(nominal, "on_face", None)
+        if on_face is not None:
+            # A CAD face: the points over its neighbouring faces are not this surface.
+            keep = on_face(points)
+            points, normals = points[keep], None if normals is None else normals[keep]
+        dmap = defect_mod.deviation_map(points, nominal, cell_mm=process.map_cell_mm, normals=normals)
         threshold = process.defect_threshold_mm if spec.threshold_mm is None else spec.threshold_mm
         if threshold <= 0:
             raise RemanuError(f"--threshold must be positive, got {threshold}")

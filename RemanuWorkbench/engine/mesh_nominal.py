@@ -165,6 +165,8 @@ class MeshNominal(Nominal):
     ``rms_mm``: RMS distance of the registration's kept points to the part (mm);
     ``inlier_fraction``: the registration's fitness (kept share of the scan points near it);
     ``registration``: how the scan was put on the nominal (None when it was already there);
+    ``face_params``: the face's analytic surface in the CAD file's coordinates (plane, cylinder,
+    cone, sphere), reported as ``cad_surface``;
     ``period_u``: the arc length of u all round a closed face (a full cylinder), else None;
     ``edge_tolerance_mm``: a point farther than this from the face whose foot lies within this
     of the face's open border is off the face (NaN coordinates: it belongs to a neighbouring
@@ -251,7 +253,8 @@ class MeshNominal(Nominal):
         params = {"surface_type": self.surface_type, "source": self.source,
                   "area_mm2": round(self.surface.area, 3),
                   "origin": _r(self.part_frame.translation), "normal": _r(self.part_frame.rotation[:, 2], 8)}
-        params.update(self.face_params)
+        if self.face_params:            # the analytic surface, in the CAD file's coordinates
+            params["cad_surface"] = self.face_params
         if self.registration is not None:
             params["registration"] = self.registration.to_json()
         return params

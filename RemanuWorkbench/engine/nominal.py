@@ -51,7 +51,7 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
-from .cloud import to_open3d, voxel_down_sample
+from .cloud import open3d_quiet, to_open3d, voxel_down_sample
 from .errors import DegenerateInputError, RemanuError
 from .frames import Frame, plane_frame
 
@@ -448,8 +448,10 @@ def fit_nominal(points: np.ndarray, kind: str = "plane", source: str = "scan",
     if key in FITTERS:
         return FITTERS[key](points, source=source, normals=normals)
     if "#" in key or Path(key).suffix in MODEL_SUFFIXES:
-        raise RemanuError(f"--nominal {kind}: a CAD face or a mesh as the nominal is not yet supported; "
-                          f"use one of {', '.join(FITTERS)}")
+        from .mesh_nominal import fit_mesh_nominal
+
+        # The kind is a file path: pass it as given, not lower-cased.
+        return fit_mesh_nominal(points, str(kind), normals=normals, source=source)
     raise RemanuError(f"--nominal {kind}: unknown kind (known: {', '.join(FITTERS)}, a CAD face "
                       "part.step#Face6 or a mesh good.stl)")
 
@@ -847,7 +849,7 @@ def _oriented_sample(points: np.ndarray):
     """A thinned copy of the points with unoriented unit normals, for RANSAC: voxel centroids
     (edge 1/250 of the scan's diagonal), normals from their 16 nearest neighbours (Open3D), at
     most :data:`RANSAC_SAMPLE` of them. Returns the points, normals and the voxel edge (mm)."""
-    import open3d as o3d
+    o3d = open3d_quiet()
 
     rng = np.random.default_rng(RANSAC_SEED)
 

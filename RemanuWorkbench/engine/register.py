@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from .cloud import Cloud, estimate_normals, mean_spacing, to_open3d
+from .cloud import Cloud, estimate_normals, mean_spacing, open3d_quiet, to_open3d
 from .errors import DegenerateInputError
 from .frames import Frame
 from .surface import MeshSurface
@@ -113,7 +113,7 @@ def register(scan_points: np.ndarray, nominal, initial: Frame | None = None, sca
 def global_candidates(scan_points, surface: MeshSurface, voxel_mm: float, scan_normals=None, seed: int = 0):
     """Coarse scanner -> part poses from FPFH + RANSAC (Open3D), both ways round:
     [("fpfh-ransac", Frame), ("fpfh-ransac-reverse", Frame)]."""
-    import open3d as o3d
+    o3d = open3d_quiet()
 
     reg = o3d.pipelines.registration
     scan = _features_cloud(scan_points, scan_normals, voxel_mm)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .cloud import Cloud, estimate_normals, mean_spacing, to_open3d
+from .cloud import Cloud, estimate_normals, mean_spacing, open3d_quiet, to_open3d
 from .errors import DegenerateInputError
 
 QUERY_CHUNK = 500_000       # points per closest-point query: keeps a 5 M point scan's temporaries small
@@ -25,7 +25,7 @@ def poisson_mesh(cloud: Cloud, depth: int = 9, density_drop: float = 0.5, max_ga
     spacing or the octree cell (whichever is larger) from every point, and vertices whose sample density (Open3D's, a log2 scale) is more than
     ``density_drop`` below the median. Normals are estimated (oriented outward) when the cloud
     has none; ``depth`` is the octree depth (2^depth cells across the points)."""
-    import open3d as o3d
+    o3d = open3d_quiet()
     from scipy.spatial import cKDTree
 
     cloud = _with_normals(cloud)
@@ -46,7 +46,7 @@ def ball_pivoting_mesh(cloud: Cloud, radii_mm=None):
     """Interpolating surface through the points (ball pivoting, Bernardini et al. 1999, Open3D) as
     a ``trimesh.Trimesh``: keeps the measured points as vertices, leaves holes where the scan has
     none. ``radii_mm``: ball radii, default 1, 2 and 4 times the median point spacing."""
-    import open3d as o3d
+    o3d = open3d_quiet()
 
     cloud = _with_normals(cloud)
     if radii_mm is None:
@@ -61,7 +61,7 @@ def ball_pivoting_mesh(cloud: Cloud, radii_mm=None):
 def clean_mesh(mesh):
     """Open3D (or trimesh) mesh -> ``trimesh.Trimesh`` without duplicated, degenerate or
     unreferenced elements and non-manifold edges."""
-    import open3d as o3d
+    o3d = open3d_quiet()
     import trimesh
 
     if isinstance(mesh, trimesh.Trimesh):
@@ -79,7 +79,7 @@ def clean_mesh(mesh):
 
 def to_open3d_mesh(mesh):
     """``trimesh.Trimesh`` -> ``open3d.geometry.TriangleMesh``."""
-    import open3d as o3d
+    o3d = open3d_quiet()
 
     return o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(np.asarray(mesh.vertices, np.float64)),
                                      o3d.utility.Vector3iVector(np.asarray(mesh.faces, np.int32)))
@@ -124,7 +124,7 @@ class MeshSurface:
     """
 
     def __init__(self, vertices, triangles, vertex_normals=None):
-        import open3d as o3d
+        o3d = open3d_quiet()
 
         self.vertices = np.ascontiguousarray(vertices, np.float64)
         self.triangles = np.ascontiguousarray(triangles, np.int64)
@@ -193,7 +193,7 @@ class MeshSurface:
     def closest(self, points: np.ndarray):
         """For (k, 3) points: the closest surface point (k, 3), its triangle (k,) and barycentric
         weights (k, 3) of the triangle's three vertices."""
-        import open3d as o3d
+        o3d = open3d_quiet()
 
         points = np.asarray(points, np.float64)
         foot = np.empty_like(points)
@@ -218,7 +218,7 @@ class MeshSurface:
 
     def cast(self, origins: np.ndarray, directions: np.ndarray):
         """First hit of each ray: distance along the unit direction (inf: none) and the triangle."""
-        import open3d as o3d
+        o3d = open3d_quiet()
 
         rays = np.hstack([np.asarray(origins) - self._centre, directions]).astype(np.float32)
         hit = self._scene.cast_rays(o3d.core.Tensor(rays))

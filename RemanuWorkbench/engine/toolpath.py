@@ -35,7 +35,7 @@ from the other side (or turned 90°); islands are welded nearest first to keep a
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy import ndimage
@@ -173,47 +173,73 @@ def raster_island(s, x, missing, cell_mm: float, bead: bead_model.BeadShape, cho
     """Passes over one island, as (x, s_start, s_end) mm in the raster frame, ordered across.
     ``s``, ``x`` (k,) are the island's cells in the raster frame and ``missing`` (k,) the metal
     each misses up to the layer's top (mm). See the module docstring for the rules."""
-    area = bead.area_mm2
-    x_lo, s_lo = x.min() - cell_mm / 2, s.min() - cell_mm / 2
-    xb = ((x - x_lo) / cell_mm).astype(np.int64)
-    sb = ((s - s_lo) / cell_mm).astype(np.int64)
-    n_x, n_s = xb.max() + 1, sb.max() + 1
-    volume = np.bincount(xb, weights=missing, minlength=n_x) * cell_mm ** 2
-    s_min = np.full(n_x, np.inf)
-    s_max = np.full(n_x, -np.inf)
-    np.minimum.at(s_min, xb, s)
-    np.maximum.at(s_max, xb, s)
-    extent = np.where(np.isfinite(s_min), s_max - s_min + cell_mm, 1.0)
-    section = volume / extent                   # mm² per mm of pass, per lateral bin
-    total = float(section.sum())
-    count = max(1, int(round(total / area)) + choice.extra_passes)
-    shares = np.r_[0.0, np.cumsum(section)] / total
-    x_edges = x_lo + np.arange(n_x + 1) * cell_mm
-    a = choice.edge_share
-    quantiles = np.array([0.5]) if count == 1 else (np.arange(count) + a) / (count - 1 + 2 * a)
-    quantiles = np.clip(quantiles + choice.phase / count, 0.0, 1.0)
-    centres = np.interp(quantiles, shares, x_edges)
-    if count > 1 and choice.widen != 1.0:
-        middle = np.interp(0.5, shares, x_edges)
-        centres = middle + (centres - middle) * choice.widen
-    bounds = np.r_[x_edges[0], (centres[1:] + centres[:-1]) / 2, x_edges[-1] + cell_mm]
-    s_edges = s_lo + np.arange(n_s + 1) * cell_mm
-    max_gap = max(1, int(round(pool_length_mm / 2 / cell_mm)))
-    passes = []
-    for centre, lo, hi in zip(centres, bounds[:-1], bounds[1:]):
-        strip = (x >= lo) & (x < hi)
-        if not strip.any():
-            continue
-        per_mm = np.bincount(sb[strip], weights=missing[strip], minlength=n_s) * cell_mm
-        positive = per_mm[per_mm > 0]
-        threshold = choice.end_share * min(area, float(np.percentile(positive, 75)))
-        for first, last in _runs(per_mm > threshold, max_gap):
-            a0, a1 = s_edges[first], s_edges[last]
-            if a1 - a0 < min_length_mm:
-                mid = (a0 + a1) / 2
-                a0, a1 = mid - min_length_mm / 2, mid + min_length_mm / 2
-            passes.append((float(centre), float(a0), float(a1)))
-    return passes
+    return IslandSection.of(s, x, missing, cell_mm).passes(bead, choice, min_length_mm, pool_length_mm)
+
+
+@dataclass(frozen=True, eq=False)
+class IslandSection:
+    """An island's missing metal binned in the raster frame, what every variant of its raster
+    reads: the cells sorted across (``x`` (k,) mm, ``s_bin`` their bin along, ``missing`` mm),
+    the cross-section ``section`` (mm², per mm of pass) of each lateral bin, bins ``cell_mm``
+    wide from ``x_lo`` and from ``s_lo`` along."""
+
+    x: np.ndarray
+    s_bin: np.ndarray
+    missing: np.ndarray
+    section: np.ndarray
+    x_lo: float
+    s_lo: float
+    n_s: int
+    cell_mm: float
+
+    @classmethod
+    def of(cls, s, x, missing, cell_mm: float) -> "IslandSection":
+        x_lo, s_lo = x.min() - cell_mm / 2, s.min() - cell_mm / 2
+        order = np.argsort(x, kind="stable")
+        x, s, missing = x[order], s[order], missing[order]
+        xb = ((x - x_lo) / cell_mm).astype(np.int64)
+        sb = ((s - s_lo) / cell_mm).astype(np.int64)
+        n_x = int(xb[-1]) + 1
+        volume = np.bincount(xb, weights=missing, minlength=n_x) * cell_mm ** 2
+        firsts = np.flatnonzero(np.r_[True, xb[1:] != xb[:-1]])
+        extent = np.ones(n_x)                    # the bin's run along the passes (mm)
+        extent[xb[firsts]] = np.maximum.reduceat(s, firsts) - np.minimum.reduceat(s, firsts) + cell_mm
+        return cls(x, sb, missing, volume / extent, x_lo, s_lo, int(sb.max()) + 1, cell_mm)
+
+    def passes(self, bead: bead_model.BeadShape, choice: RasterChoice, min_length_mm: float,
+               pool_length_mm: float) -> list[tuple[float, float, float]]:
+        """The passes of raster variant ``choice`` (see :func:`raster_island`)."""
+        area, cell = bead.area_mm2, self.cell_mm
+        total = float(self.section.sum())
+        count = max(1, int(round(total / area)) + choice.extra_passes)
+        shares = np.r_[0.0, np.cumsum(self.section)] / total
+        x_edges = self.x_lo + np.arange(len(self.section) + 1) * cell
+        a = choice.edge_share
+        quantiles = np.array([0.5]) if count == 1 else (np.arange(count) + a) / (count - 1 + 2 * a)
+        quantiles = np.clip(quantiles + choice.phase / count, 0.0, 1.0)
+        centres = np.interp(quantiles, shares, x_edges)
+        if count > 1 and choice.widen != 1.0:
+            middle = np.interp(0.5, shares, x_edges)
+            centres = middle + (centres - middle) * choice.widen
+        bounds = np.r_[x_edges[0], (centres[1:] + centres[:-1]) / 2, x_edges[-1] + cell]
+        cuts = np.searchsorted(self.x, bounds)               # each strip's cells: a run across
+        s_edges = self.s_lo + np.arange(self.n_s + 1) * cell
+        max_gap = max(1, int(round(pool_length_mm / 2 / cell)))
+        passes = []
+        for centre, first_cell, end_cell in zip(centres, cuts[:-1], cuts[1:]):
+            if end_cell <= first_cell:
+                continue
+            strip = slice(first_cell, end_cell)
+            per_mm = np.bincount(self.s_bin[strip], weights=self.missing[strip], minlength=self.n_s) * cell
+            positive = per_mm[per_mm > 0]
+            threshold = choice.end_share * min(area, float(np.percentile(positive, 75)))
+            for first, last in _runs(per_mm > threshold, max_gap):
+                a0, a1 = s_edges[first], s_edges[last]
+                if a1 - a0 < min_length_mm:
+                    mid = (a0 + a1) / 2
+                    a0, a1 = mid - min_length_mm / 2, mid + min_length_mm / 2
+                passes.append((float(centre), float(a0), float(a1)))
+        return passes
 
 
 def order_passes(passes, reverse: bool, pattern: str) -> list[tuple[float, float, float]]:
@@ -244,15 +270,42 @@ def _islands(missing: np.ndarray, cell_mm: float, min_volume_mm3: float) -> list
     return [by_label[starts[k]:starts[k + 1]] for k in order if volume[k] >= min_volume_mm3]
 
 
-def plan_layer(surface, grid, frame: _PassFrame, target_mm: float, bead, choice: RasterChoice,
-               min_length_mm: float, pool_length_mm: float, reverse: bool = False,
-               pattern: str = "zigzag", noise_mm: float = 0.05) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Passes that raise ``surface`` to ``target_mm`` over the defect's footprint, as (start,
-    end) (u, v) mm in welding order. Cells short by less than ``noise_mm`` are not counted."""
+@dataclass(frozen=True, eq=False)
+class LayerNeed:
+    """What a layer must add to reach its top: ``missing`` (ny*nx,) the metal (mm) short at each
+    cell of the footprint (0 where less than the noise), and its ``islands``, the flat cell
+    indices of each connected part, largest first (parts too small for a bead left out)."""
+
+    missing: np.ndarray
+    islands: list
+    sections: dict = field(default_factory=dict, repr=False)
+
+    def section(self, cells: np.ndarray, frame: "_PassFrame", cell_mm: float) -> IslandSection:
+        """The :class:`IslandSection` of the island ``cells`` (one of ``islands``) in ``frame``."""
+        key = (id(cells), id(frame))
+        if key not in self.sections:
+            self.sections[key] = IslandSection.of(frame.s[cells], frame.x[cells], self.missing[cells], cell_mm)
+        return self.sections[key]
+
+
+def layer_need(surface, grid, target_mm: float, bead, min_length_mm: float, noise_mm: float = 0.05) -> LayerNeed:
+    """The :class:`LayerNeed` of raising ``surface`` to ``target_mm`` over the defect's footprint;
+    cells short by less than ``noise_mm`` are not counted."""
     missing = np.where(grid.inside, target_mm - surface, 0.0)
     missing = np.where(missing > noise_mm, missing, 0.0)
     islands = _islands(missing, grid.cell_mm, min_volume_mm3=0.05 * bead.area_mm2 * min_length_mm)
-    flat_missing = missing.ravel()
+    return LayerNeed(missing.ravel(), islands)
+
+
+def plan_layer(surface, grid, frame: _PassFrame, target_mm: float, bead, choice: RasterChoice,
+               min_length_mm: float, pool_length_mm: float, reverse: bool = False,
+               pattern: str = "zigzag", noise_mm: float = 0.05, need: LayerNeed | None = None
+               ) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Passes that raise ``surface`` to ``target_mm`` over the defect's footprint, as (start,
+    end) (u, v) mm in welding order. Cells short by less than ``noise_mm`` are not counted;
+    ``need``: :func:`layer_need` of the same surface and target, when already known."""
+    need = need or layer_need(surface, grid, target_mm, bead, min_length_mm, noise_mm)
+    islands = list(need.islands)
     segments: list[tuple[np.ndarray, np.ndarray]] = []
     here = None                                  # where the torch is (raster frame s, x)
     while islands:
@@ -260,15 +313,14 @@ def plan_layer(surface, grid, frame: _PassFrame, target_mm: float, bead, choice:
         k = 0 if here is None else int(np.argmin([np.hypot(frame.s[c] - here[0], frame.x[c] - here[1]).min()
                                                    for c in islands]))
         cells = islands.pop(k)
-        passes = raster_island(frame.s[cells], frame.x[cells], flat_missing[cells], grid.cell_mm, bead,
-                               choice, min_length_mm, pool_length_mm)
+        passes = need.section(cells, frame, grid.cell_mm).passes(bead, choice, min_length_mm, pool_length_mm)
         for x, a, b in order_passes(passes, reverse, pattern):
             segments.append(tuple(frame.to_uv([a, b], [x, x])))
             here = (b, x)
     return segments
 
 
-def _layer_score(before, after, grid, target_mm: float, last: bool):
+def _layer_score(before, after, grid, target_mm: float, last: bool, gauge: bead_model.FlatnessGauge):
     """How well a laid layer did, smaller is better. The last layer: (underfilled cells, unevenness
     in 0.02 mm steps, metal laid to the mm³, the exact unevenness), the unevenness being the mean
     of the flatness (from the best-fit plane, as the paper measures it) and the spread max − min
@@ -280,7 +332,7 @@ def _layer_score(before, after, grid, target_mm: float, last: bool):
     metal = round(float(np.nansum(after - before)) * grid.cell_mm ** 2)
     if last:
         top = after[inside]
-        uneven = (bead_model.flatness(grid.u, grid.v, after, inside) + float(np.ptp(top))) / 2
+        uneven = (gauge(after) + float(np.ptp(top))) / 2
         return (int(np.count_nonzero(top < 0.0)), round(uneven / 0.02), metal, round(uneven, 9))
     region = inside & (before < target_mm)
     dev = after[region] - target_mm
@@ -315,8 +367,11 @@ def plan_beads(layers, process, pattern: str = "zigzag", angle_deg: float | None
     count = len(layers)
     for k, layer in enumerate(layers):
         if k == count - 2 and lookahead > 1:
-            options = planner.search(surface, k, room=True)[:lookahead]
-            finals = [(planner.search(option.surface, k + 1)[0], option) for option in options]
+            finals, bar = [], None
+            for option in planner.search(surface, k, room=True)[:lookahead]:
+                final = planner.search(option.surface, k + 1, bar=bar)[0]
+                bar = final.score[0] if bar is None else min(bar, final.score[0])
+                finals.append((final, option))
             final, option = min(finals, key=lambda f: f[0].score)
             final = planner.refine(option.surface, k + 1, final)
             plans += [(layers[k], option.segments), (layers[k + 1], final.segments)]
@@ -336,17 +391,21 @@ def plan_beads(layers, process, pattern: str = "zigzag", angle_deg: float | None
 
 @dataclass(frozen=True, eq=False)
 class _Trial:
-    """One variant of a layer laid on the predicted surface."""
+    """One variant of a layer laid on the predicted surface; ``journal``: what each of its beads
+    covered before it was laid (:func:`beads.lay_track`), to take the surface back to any pass."""
 
     score: tuple
     choice: RasterChoice
     segments: list
     surface: np.ndarray
+    journal: list
 
 
 @dataclass(frozen=True, eq=False)
 class _LayerPlanner:
-    """What the layers of one defect share while they are planned."""
+    """What the layers of one defect share while they are planned: the grid and its flatness
+    gauge, the raster frames, and the tracks of the beads laid so far (a bead tried again in
+    another variant is not traced again)."""
 
     layers: list
     process: object
@@ -358,6 +417,8 @@ class _LayerPlanner:
     pattern: str
     alternate: str
     choices: list | None
+    tracks: bead_model.TrackCache
+    gauge: bead_model.FlatnessGauge
 
     @classmethod
     def of(cls, layers, process, pattern, angle_deg, alternate, choices, cell_mm):
@@ -370,69 +431,126 @@ class _LayerPlanner:
         origin = np.array([uu[grid.inside].mean(), vv[grid.inside].mean()])
         frames = {a: _PassFrame.of(grid, origin, a) for a in {base_angle, (base_angle + 90.0) % 180.0}}
         return cls(list(layers), process, bead, bead_model.pool_length(process, bead), grid, frames,
-                   base_angle, pattern, alternate, list(choices) if choices else None)
+                   base_angle, pattern, alternate, list(choices) if choices else None,
+                   bead_model.TrackCache(grid), bead_model.FlatnessGauge(grid.u, grid.v, grid.inside))
 
-    def search(self, surface: np.ndarray, k: int, room: bool = False) -> list[_Trial]:
+    def search(self, surface: np.ndarray, k: int, room: bool = False, bar: int | None = None) -> list[_Trial]:
         """The variants of layer ``k`` laid on ``surface``, best first. The default search, for an
         intermediate layer: edge share, then pass count, then phase, each around the best so far;
         for the last layer: pass count, edge share and reach jointly, then phase. With ``room``
         also the layer with its top lowered by a third and by two thirds of its height (each
-        variant scored against its own top), to leave room for a denser last layer."""
+        variant scored against its own top), to leave room for a denser last layer.
+
+        For the last layer only the best counts: a variant is given up as soon as it leaves more
+        cells short for good than the best so far (or than ``bar``), and sorts after it."""
         last = k == len(self.layers) - 1
-        if self.choices is not None:
-            return sorted((self.attempt(surface, k, c) for c in self.choices), key=lambda t: t.score)
-        def best_of(variants, tried):
-            tried += [self.attempt(surface, k, c) for c in variants]
+        needs: dict = {}                    # the variants of one top share what they must fill
+        tried: list[_Trial] = []
+
+        def best_of(variants):
+            for choice in variants:
+                within = [t.score[0] for t in tried if t.surface is not None] + ([bar] if bar is not None else [])
+                tried.append(self.attempt(surface, k, choice, needs, min(within) if last and within else None))
             return min(tried, key=lambda t: t.score).choice
 
-        tried: list[_Trial] = []
-        if last:
-            # pass count and edge share jointly (they trade against each other at the rim), then
-            # the cover's reach and the phase around the best
-            best = best_of([RasterChoice(e, a, 0.0, widen=f) for e in (0, 1, 2, -1) for a in (0.5, 0.3, 0.1)
-                            for f in (1.0, 1.12, 1.25)], tried)
+        if self.choices is not None:
+            best_of(self.choices)
         else:
-            best = best_of([RasterChoice(0, a) for a in (0.5, 0.3)], tried)
-            best = best_of([replace(best, extra_passes=e) for e in (-1, 1)], tried)
-        best_of([replace(best, phase=p) for p in (0.15, -0.15, 0.3, -0.3)], tried)
-        if room:
-            h = self.layers[k].height_mm
-            tried += [self.attempt(surface, k, RasterChoice(target_offset_mm=-f * h)) for f in (1 / 3, 2 / 3)]
+            if last:
+                # pass count and edge share jointly (they trade against each other at the rim), then
+                # the cover's reach and the phase around the best
+                best = best_of([RasterChoice(e, a, 0.0, widen=f) for e in (0, 1, 2, -1) for a in (0.5, 0.3, 0.1)
+                                for f in (1.0, 1.12, 1.25)])
+            else:
+                best = best_of([RasterChoice(0, a) for a in (0.5, 0.3)])
+                best = best_of([replace(best, extra_passes=e) for e in (-1, 1)])
+            best_of([replace(best, phase=p) for p in (0.15, -0.15, 0.3, -0.3)])
+            if room:
+                h = self.layers[k].height_mm
+                best_of([RasterChoice(target_offset_mm=-f * h) for f in (1 / 3, 2 / 3)])
         return sorted(tried, key=lambda t: t.score)
 
     def frame(self, k: int) -> _PassFrame:
         cross = self.alternate == "cross" and k % 2 == 1
         return self.frames[(self.base_angle + 90.0) % 180.0 if cross else self.base_angle]
 
-    def attempt(self, surface: np.ndarray, k: int, choice: RasterChoice) -> _Trial:
+    def attempt(self, surface: np.ndarray, k: int, choice: RasterChoice, needs: dict, bar: int | None = None) -> _Trial:
+        """Plan variant ``choice`` of layer ``k`` on ``surface`` and lay it; ``needs``: the
+        :class:`LayerNeed` of each top already met on this surface; ``bar``: see :meth:`lay`."""
         layer = self.layers[k]
         reverse = self.alternate != "none" and k % 2 == 1
         top = layer.top_mm + choice.target_offset_mm
+        if top not in needs:
+            needs[top] = layer_need(surface, self.grid, top, self.bead, self.process.min_bead_length_mm)
         segments = plan_layer(surface, self.grid, self.frame(k), top, self.bead, choice,
-                              self.process.min_bead_length_mm, self.pool_mm, reverse, self.pattern)
-        return self.lay(surface, k, choice, segments)
+                              self.process.min_bead_length_mm, self.pool_mm, reverse, self.pattern,
+                              need=needs[top])
+        return self.lay(surface, k, choice, segments, bar=bar)
 
-    def lay(self, surface: np.ndarray, k: int, choice: RasterChoice, segments) -> _Trial:
-        trial = surface.copy()
-        bead_model.lay_beads(trial, self.grid, [_Segment(a, b) for a, b in segments], self.bead, self.pool_mm,
-                             self.process.run_on_mm, self.process.run_off_mm)
+    def lay(self, surface: np.ndarray, k: int, choice: RasterChoice, segments, after: _Trial | None = None,
+            kept: int = 0, bar: int | None = None) -> _Trial:
+        """Lay ``segments`` as layer ``k`` on ``surface``. With ``after``, a trial on the same
+        surface whose first ``kept`` passes are these segments' first: only the rest are laid, on
+        its surface taken back to before its pass ``kept``. ``bar`` (the last layer): the trial
+        is given up (no surface, a score after every trial within the bar) once more than ``bar``
+        cells of the footprint are below the nominal with no later pass to reach them."""
+        if after is None or kept == 0:
+            trial, journal = surface.copy(), []
+        else:
+            trial, journal = after.surface.copy(), after.journal[:kept]
+            bead_model.unlay(trial, after.journal[kept:])
+        tracks = bead_model.bead_tracks(self.grid, [_Segment(a, b) for a, b in segments], self.bead, self.pool_mm,
+                                        self.process.run_on_mm, self.process.run_off_mm, self.tracks)
+        last = k == len(self.layers) - 1
+        watch = _ShortForGood(self.grid, tracks, kept, trial) if last and bar is not None else None
+        for j in range(kept, len(tracks)):
+            bead_model.lay_track(trial, tracks[j], journal)
+            if watch is not None and watch.after(j, trial) > bar:
+                return _Trial((watch.count, math.inf), choice, segments, None, None)
         top = self.layers[k].top_mm + choice.target_offset_mm
-        return _Trial(_layer_score(surface, trial, self.grid, top, k == len(self.layers) - 1), choice, segments, trial)
+        score = _layer_score(surface, trial, self.grid, top, last, self.gauge)
+        return _Trial(score, choice, segments, trial, journal)
 
     def refine(self, surface: np.ndarray, k: int, best: _Trial, steps_mm=(0.8, 0.4, 0.2)) -> _Trial:
         """Fine-tune the passes of layer ``k`` across: for each of ``steps_mm`` in turn, move each
         pass, then spread or gather them all about their middle, to the better of a step either
-        way when that improves the layer's score."""
+        way when that improves the layer's score. A move re-lays the passes from the first one
+        it moves on."""
         across = self.frame(k).across
         for step in steps_mm:
             for i in range(len(best.segments) + 1):
                 moves = []
                 for sign in (1.0, -1.0):
                     offsets = _refine_offsets(best.segments, across, i, sign * step)
+                    if not offsets.any():
+                        continue
                     segments = [(a + d * across, b + d * across) for (a, b), d in zip(best.segments, offsets)]
-                    moves.append(self.lay(surface, k, best.choice, segments))
+                    moves.append(self.lay(surface, k, best.choice, segments, best, int(np.argmax(offsets != 0)),
+                                          bar=best.score[0]))
                 best = min([best] + moves, key=lambda t: t.score)
         return best
+
+
+class _ShortForGood:
+    """Counts the footprint's cells below the nominal that no pass still to come reaches, while
+    the passes of ``tracks`` (:class:`beads.BeadTrack`) are laid from pass ``kept`` on: their
+    heights are final, so the layer's underfill is at least ``count``."""
+
+    def __init__(self, grid, tracks, kept: int, surface: np.ndarray):
+        self.last_pass = np.full(surface.size, -1, np.int32)     # the last pass over each cell
+        for j, track in enumerate(tracks):
+            self.last_pass[track.cells] = j
+        self.inside = grid.inside.reshape(-1)
+        self.tracks = tracks
+        done = np.flatnonzero(self.inside & (self.last_pass < kept))
+        self.count = int(np.count_nonzero(surface.reshape(-1)[done] < 0.0))
+
+    def after(self, j: int, surface: np.ndarray) -> int:
+        """The count once pass ``j`` is laid on ``surface``."""
+        cells = self.tracks[j].cells
+        done = cells[(self.last_pass[cells] == j) & self.inside[cells]]
+        self.count += int(np.count_nonzero(surface.reshape(-1)[done] < 0.0))
+        return self.count
 
 
 def _refine_offsets(segments, across: np.ndarray, move: int, step_mm: float) -> np.ndarray:

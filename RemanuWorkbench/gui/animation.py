@@ -2,7 +2,7 @@
 simulated motion, ``AnimationStride`` samples a frame, 25 frames a second.
 
 Non-modal: the timer runs in FreeCAD's event loop, so the user can orbit the view, select and edit
-while the robot moves. The command again (or :func:`stop`) stops it; it stops by itself at the
+while the robot moves. The command again stops it (:func:`toggle`); it stops by itself at the
 last sample, when its object or document goes away, and at the first error (reported on the
 object and in the report view). The robot's pose is the object's (its Step): the animation keeps no
 state of its own besides the timer.
@@ -12,7 +12,8 @@ from __future__ import annotations
 import FreeCAD
 from PySide import QtCore
 
-from .base import CONTEXT, translate
+from .base import describe, translate
+from .panels import wait_cursor
 
 FRAME_MS = 40
 
@@ -20,6 +21,8 @@ _running: dict[tuple[str, str], "Animation"] = {}
 
 
 class Animation:
+    """The timer of one Simulation, found again by document and object name at every frame."""
+
     def __init__(self, obj):
         self.key = (obj.Document.Name, obj.Name)
         self.timer = QtCore.QTimer()
@@ -62,16 +65,15 @@ def toggle(obj) -> bool:
     if animation is not None:
         animation.stop()
         return False
+    try:
+        with wait_cursor():
+            obj.Proxy.motion(obj)          # a reopened document computes its plan first
+    except Exception as exc:
+        FreeCAD.Console.PrintError(f"Remanu: {obj.Label}: {describe(exc)}\n")
+        return False
     if obj.Status or not obj.Steps:
-        FreeCAD.Console.PrintError(translate(CONTEXT, "Remanu: {label} has no motion to animate: {why}").format(
-            label=obj.Label, why=obj.Status or translate(CONTEXT, "recompute it first")) + "\n")
+        FreeCAD.Console.PrintError(translate("Remanu", "Remanu: {label} has no motion to animate: {why}").format(
+            label=obj.Label, why=obj.Status or translate("Remanu", "recompute it first")) + "\n")
         return False
     Animation(obj).start()
     return True
-
-
-def stop(obj=None) -> None:
-    """Stop the animation of ``obj`` (every animation when None)."""
-    for key, animation in list(_running.items()):
-        if obj is None or key == (obj.Document.Name, obj.Name):
-            animation.stop()

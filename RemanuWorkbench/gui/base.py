@@ -29,9 +29,9 @@ from FreeCAD import Qt
 from ..engine.errors import RemanuError
 
 QT_TRANSLATE_NOOP = Qt.QT_TRANSLATE_NOOP
+#: Messages shown to the user are translated in context "Remanu" (property help: "App::Property", commands:
+#: their own names); the contexts are written out at each call, as pylupdate5 needs them.
 translate = Qt.translate
-#: Translation context of the workbench's messages (properties: "App::Property", commands: their names).
-CONTEXT = "Remanu"
 PREFERENCES = "User parameter:BaseApp/Preferences/Mod/Remanu"
 
 
@@ -99,7 +99,7 @@ class Defaults:
         try:
             process = load_process(preset)
         except RemanuError as exc:
-            FreeCAD.Console.PrintWarning(translate(CONTEXT, "Remanu: preferred preset {preset}: {error}; using paw-a3")
+            FreeCAD.Console.PrintWarning(translate("Remanu", "Remanu: preferred preset {preset}: {error}; using paw-a3")
                                          .format(preset=repr(preset), error=exc) + "\n")
             preset, process = "paw-a3", load_process("paw-a3")
         return cls(process=process, preset=str(preset),
@@ -228,10 +228,11 @@ class StageObject:
         target = getattr(obj, link.name, None)
         if target is None:
             if link.required:
-                raise RemanuError(translate(CONTEXT, "no {link} object is linked (property {link})").format(link=link.name))
+                raise RemanuError(translate("Remanu", "no {link} object is linked (property {link})")
+                                  .format(link=link.name))
             return None
         if not isinstance(getattr(target, "Proxy", None), StageObject):
-            raise RemanuError(translate(CONTEXT, "{link} links {label}, which is not a Remanu object")
+            raise RemanuError(translate("Remanu", "{link} links {label}, which is not a Remanu object")
                               .format(link=link.name, label=target.Label))
         return target
 
@@ -254,7 +255,7 @@ class StageObject:
             try:
                 results[link.name] = target.Proxy.result(target)
             except RemanuError as exc:
-                raise RemanuError(translate(CONTEXT, "input {label} failed: {error}")
+                raise RemanuError(translate("Remanu", "input {label} failed: {error}")
                                   .format(label=target.Label, error=exc)) from None
         return results
 
@@ -294,7 +295,7 @@ class StageObject:
     def onDocumentRestored(self, obj):
         added = self.add_properties(obj, Defaults.from_preferences())
         if added:
-            FreeCAD.Console.PrintLog(translate(CONTEXT, "Remanu: {label}: added {names} (file of an older version)")
+            FreeCAD.Console.PrintLog(translate("Remanu", "Remanu: {label}: added {names} (file of an older version)")
                                      .format(label=obj.Label, names=", ".join(added)) + "\n")
         attach_view(obj)
 

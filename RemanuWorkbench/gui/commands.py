@@ -14,7 +14,7 @@ import FreeCADGui as Gui
 from FreeCAD import Qt
 
 from . import objects, panels
-from .base import CONTEXT, translate
+from .base import translate
 from .view_providers import icon
 
 QT_TRANSLATE_NOOP = Qt.QT_TRANSLATE_NOOP
@@ -113,7 +113,7 @@ class StageCommand:
         if self.stage.run:
             return globals()[self.stage.run]()
         if Gui.Control.activeDialog():
-            FreeCAD.Console.PrintError(translate(CONTEXT, "Remanu: close the open task panel first") + "\n")
+            FreeCAD.Console.PrintError(translate("Remanu", "Remanu: close the open task panel first") + "\n")
             return None
         job = active_job() if self.stage.needs else None
         made = []
@@ -150,7 +150,7 @@ def run_demo():
     if os.path.isfile(fcstd):
         FreeCAD.openDocument(fcstd)
         Gui.SendMsgToActiveView("ViewFit")
-    FreeCAD.Console.PrintMessage(translate(CONTEXT, "Remanu demo: exit status {status}, files in {folder}")
+    FreeCAD.Console.PrintMessage(translate("Remanu", "Remanu demo: exit status {status}, files in {folder}")
                                  .format(status=outcome.exit_status, folder=out) + "\n")
 
 

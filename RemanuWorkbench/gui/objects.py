@@ -20,7 +20,7 @@ import FreeCAD
 from ..cad import shapes, stages
 from ..engine.errors import RemanuError
 from ..engine.frames import Frame
-from .base import (CONTEXT, QT_TRANSLATE_NOOP, Defaults, Input, Prop, StageObject, attach_view, describe,
+from .base import (QT_TRANSLATE_NOOP, Defaults, Input, Prop, StageObject, attach_view, describe,
                    file_stamp, translate)
 
 FRAME_KEYS = ("X", "Y", "Z", "A", "B", "C")
@@ -108,7 +108,7 @@ class Scan(StageObject):
             if os.path.isfile(beside):
                 return beside
         if not path:
-            raise RemanuError(translate(CONTEXT, "no scan file given (property File)"))
+            raise RemanuError(translate("Remanu", "no scan file given (property File)"))
         return path
 
 
@@ -266,7 +266,7 @@ class Defect(StageObject):
         ins = Defects.inspection
         found = [d for d in ins.defects if d.id == args["defect_id"]]
         if not found:
-            raise RemanuError(translate(CONTEXT, "defect {id} is not found any more ({count} defects)")
+            raise RemanuError(translate("Remanu", "defect {id} is not found any more ({count} defects)")
                               .format(id=args["defect_id"], count=len(ins.defects)))
         return found[0], defect_solid(ins.deviation, found[0])
 
@@ -624,8 +624,9 @@ class Simulation(StageObject):
             self._posing = False
 
     def onChanged(self, obj, prop):
-        # A new Step poses the robot once it has been shown (not while the object is made or read).
-        if prop != "Step" or self._posing or "Restore" in obj.State or not getattr(obj, "LinkNames", None):
+        # A new Step poses the robot, computing the plan if need be (a reopened document), but not
+        # while the object is made or read (its last property is not there yet).
+        if prop != "Step" or self._posing or "Restore" in obj.State or not hasattr(obj, "LinkPlacements"):
             return
         try:
             self.pose(obj)
@@ -704,8 +705,8 @@ class Program(StageObject):
         plan is not safe to run or has no weld pass (no controller file for it)."""
         plan, files = self.result(obj)
         if not files:
-            why = "; ".join(plan.problems) or translate(CONTEXT, "no weld pass")
-            raise RemanuError(translate(CONTEXT, "{label}: the plan is not safe to run, no program: {why}")
+            why = "; ".join(plan.problems) or translate("Remanu", "no weld pass")
+            raise RemanuError(translate("Remanu", "{label}: the plan is not safe to run, no program: {why}")
                               .format(label=obj.Label, why=why))
         return plan.program
 
@@ -727,7 +728,7 @@ def _json(text: str, what: str):
     try:
         return json.loads(text)
     except json.JSONDecodeError as exc:
-        raise RemanuError(translate(CONTEXT, "{what} is not JSON: {error}").format(what=what, error=exc)) from None
+        raise RemanuError(translate("Remanu", "{what} is not JSON: {error}").format(what=what, error=exc)) from None
 
 
 def job_program(obj):
@@ -735,7 +736,7 @@ def job_program(obj):
     Simulation or the job itself); RemanuError when the job has no Program."""
     program = stage(find_job(obj), Program)
     if program is None:
-        raise RemanuError(translate(CONTEXT, "{label}: its repair job has no Program (add one with KRL post...)")
+        raise RemanuError(translate("Remanu", "{label}: its repair job has no Program (add one with KRL post...)")
                           .format(label=obj.Label))
     return program.Proxy.robot_program(program)
 

@@ -23,7 +23,7 @@ from PySide import QtCore, QtGui
 
 from .. import RESOURCES
 from ..engine.errors import RemanuError
-from .base import Defaults
+from .base import Defaults, translate
 from .objects import CellFrame, RepairJob, Scan, Tool, build_job, find_job
 
 ERROR_STYLE = "color: #b00020"
@@ -230,7 +230,7 @@ def show(panel_class, job, obj=None, created=()) -> TaskPanel | None:
     """Open a panel (None, with a message, when another task panel is open)."""
     global _active
     if FreeCADGui.Control.activeDialog():
-        FreeCAD.Console.PrintError("Remanu: close the open task panel first\n")
+        FreeCAD.Console.PrintError(translate("Remanu", "Remanu: close the open task panel first") + "\n")
         return None
     panel = panel_class(job, obj, created)
     FreeCADGui.Control.showDialog(panel)
@@ -259,10 +259,12 @@ class JobPanel(TaskPanel):
 
         pattern = " ".join(f"*{s}" for s in sorted({".ply", ".pcd"} | TEXT_SUFFIXES | MESH_SUFFIXES))
         self.w("browseScan").clicked.connect(
-            lambda: self.w("scanFile").setText(choose_file(self.form, "Scan file", f"Scans ({pattern})")
+            lambda: self.w("scanFile").setText(choose_file(self.form, translate("Remanu", "Scan file"),
+                                                           translate("Remanu", "Scans ({patterns})")
+                                                           .format(patterns=pattern))
                                                or self.w("scanFile").text()))
         self.w("browseOutput").clicked.connect(
-            lambda: self.w("outputFolder").setText(choose_folder(self.form, "Output folder")
+            lambda: self.w("outputFolder").setText(choose_folder(self.form, translate("Remanu", "Output folder"))
                                                    or self.w("outputFolder").text()))
 
     def apply(self):
@@ -270,7 +272,7 @@ class JobPanel(TaskPanel):
 
         scan = self.w("scanFile").text().strip()
         if not os.path.isfile(scan):
-            raise RemanuError(f"no scan file {scan!r}: choose one with …")
+            raise RemanuError(translate("Remanu", "no scan file {file}: choose one with …").format(file=repr(scan)))
         if self.doc is None:
             self.doc = FreeCAD.newDocument("Repair")
         units = self.w("units").currentText()
@@ -347,7 +349,8 @@ class DefectsPanel(TaskPanel):
                 item.setFlags(QtCore.Qt.ItemIsEnabled | QtCore.Qt.ItemIsSelectable)
                 table.setItem(row, col, item)
         total = sum(d.volume_mm3 for d in found)
-        self.message("summary", f"{len(found)} defect(s), {total:.0f} mm³ missing in all")
+        self.message("summary", translate("Remanu", "{count} defect(s), {volume:.0f} mm³ missing in all")
+                     .format(count=len(found), volume=total))
 
     def apply(self):
         super().apply()
@@ -406,10 +409,12 @@ class LayersPanel(TaskPanel):
         if failed is not None:
             self.message("prediction", f"{failed.Label}: {failed.Status}", error=True)
             return
-        self.message("prediction",
-                     f"{layers.LayerCount} layers, {beads.BeadCount} beads, {beads.PathLength.Value:.0f} mm of weld, "
-                     f"arc time {beads.ArcTime:.0f} s\npredicted flatness {beads.Flatness.Value:.3f} mm; lowest point "
-                     f"{beads.MinOverbuild.Value:.3f} mm above the nominal; underfill {beads.UnderfillArea.Value:.1f} mm²")
+        self.message("prediction", translate(
+            "Remanu", "{layers} layers, {beads} beads, {length:.0f} mm of weld, arc time {arc:.0f} s\n"
+                      "predicted flatness {flatness:.3f} mm; lowest point {lowest:.3f} mm above the nominal; "
+                      "underfill {underfill:.1f} mm²").format(
+            layers=layers.LayerCount, beads=beads.BeadCount, length=beads.PathLength.Value, arc=beads.ArcTime,
+            flatness=beads.Flatness.Value, lowest=beads.MinOverbuild.Value, underfill=beads.UnderfillArea.Value))
 
 
 # --- calibration tables --------------------------------------------------------------------------------
@@ -514,7 +519,8 @@ class TcpPanel(TablePanel):
     def setup(self):
         super().setup()
         self.add_rows(self._initial)
-        self.w("readCsv").clicked.connect(lambda: self.read_csv(choose_file(self.form, "Flange poses", "CSV (*.csv)")))
+        self.w("readCsv").clicked.connect(lambda: self.read_csv(
+            choose_file(self.form, translate("Remanu", "Flange poses"), translate("Remanu", "CSV (*.csv)"))))
         self.w("planePose").textChanged.connect(lambda *_: self.recalculate())
 
     def read_csv(self, path: str) -> None:
@@ -533,7 +539,7 @@ class TcpPanel(TablePanel):
             return None
         values = [float(v) for v in numbers(text)]
         if len(values) != 6:
-            raise RemanuError("the plane pose is six numbers x, y, z, a, b, c")
+            raise RemanuError(translate("Remanu", "the plane pose is six numbers x, y, z, a, b, c"))
         return values
 
     def recalculate(self):
@@ -543,7 +549,8 @@ class TcpPanel(TablePanel):
         rows = self.rows()
         if len(rows) < 3:
             self.show_residuals({}, {})
-            self.message("result", f"{len(rows)} complete pose(s): at least 3 are needed")
+            self.message("result", translate("Remanu", "{count} complete pose(s): at least 3 are needed")
+                         .format(count=len(rows)))
             return
         try:
             plane = self.plane_pose()
@@ -557,18 +564,20 @@ class TcpPanel(TablePanel):
         marked = {rows[cal.suspect_pose - 1][0]: HIGHLIGHT} if cal.suspect_pose else {}
         self.show_residuals(residuals, marked)
         x, y, z, a, b, c = cal.tool.to_kuka()
-        orientation = f"; A {a:.3f}  B {b:.3f}  C {c:.3f} deg" if cal.orientation_known else " (orientation not calibrated)"
+        orientation = (f"; A {a:.3f}  B {b:.3f}  C {c:.3f} deg" if cal.orientation_known
+                       else translate("Remanu", " (orientation not calibrated)"))
         lines = [f"TCP X {x:.3f}  Y {y:.3f}  Z {z:.3f} mm{orientation}",
-                 f"RMS {cal.rms_mm:.4f} mm, max {cal.max_residual_mm:.4f} mm over {int(cal.used.sum())} poses",
+                 translate("Remanu", "RMS {rms:.4f} mm, max {max:.4f} mm over {count} poses")
+                 .format(rms=cal.rms_mm, max=cal.max_residual_mm, count=int(cal.used.sum())),
                  cal.conditioning_words()]
         if cal.suspect_pose:
-            lines.append(f"pose {cal.suspect_pose} looks bad: left out")
+            lines.append(translate("Remanu", "pose {number} looks bad: left out").format(number=cal.suspect_pose))
         self.message("result", "\n".join(lines + list(cal.notes)))
 
     def apply(self):
         rows = self.rows()
         if len(rows) < 3:
-            raise RemanuError("TCP calibration needs at least 3 complete poses")
+            raise RemanuError(translate("Remanu", "TCP calibration needs at least 3 complete poses"))
         plane = self.plane_pose()
         values = {"Poses": json.dumps([v for _, v in rows]), "PlanePose": json.dumps(plane) if plane else ""}
         tool = self.objects["Tool"]
@@ -604,9 +613,11 @@ class FramePanel(TablePanel):
         super().setup()
         self.add_rows(self._initial)
         self.w("readScanner").clicked.connect(
-            lambda: self.read_csv(choose_file(self.form, "Scanner markers", "CSV (*.csv)"), robot=False))
+            lambda: self.read_csv(choose_file(self.form, translate("Remanu", "Scanner markers"),
+                                              translate("Remanu", "CSV (*.csv)")), robot=False))
         self.w("readRobot").clicked.connect(
-            lambda: self.read_csv(choose_file(self.form, "Robot markers", "CSV (*.csv)"), robot=True))
+            lambda: self.read_csv(choose_file(self.form, translate("Remanu", "Robot markers"),
+                                              translate("Remanu", "CSV (*.csv)")), robot=True))
         self.w("fle").valueChanged.connect(lambda *_: self.recalculate())
 
     def read_csv(self, path: str, robot: bool) -> None:
@@ -655,7 +666,8 @@ class FramePanel(TablePanel):
         rows, markers = self.rows(), self.markers()
         if len(rows) < 3:
             self.show_residuals({}, {})
-            self.message("result", f"{len(rows)} complete marker(s): at least 3 are needed")
+            self.message("result", translate("Remanu", "{count} complete marker(s): at least 3 are needed")
+                         .format(count=len(rows)))
             return
         centroids = self.defect_centroids()
         try:
@@ -670,15 +682,18 @@ class FramePanel(TablePanel):
         self.show_residuals(residuals, marked)
         x, y, z, a, b, c = cal.frame.to_kuka()
         lines = [f"BASE X {x:.3f}  Y {y:.3f}  Z {z:.3f} mm; A {a:.3f}  B {b:.3f}  C {c:.3f} deg",
-                 f"RMS {cal.rms_mm:.4f} mm over {int(cal.inliers.sum())} markers"
-                 + (f"; left out as wrong: {', '.join(cal.outliers)}" if cal.outliers else "")]
+                 translate("Remanu", "RMS {rms:.4f} mm over {count} markers")
+                 .format(rms=cal.rms_mm, count=int(cal.inliers.sum()))
+                 + (translate("Remanu", "; left out as wrong: {markers}").format(markers=", ".join(cal.outliers))
+                    if cal.outliers else "")]
         for k, tre in enumerate(cal.tre_at(centroids) if centroids else []):
-            lines.append(f"expected error at defect {k + 1}: {float(tre):.4f} mm RMS")
+            lines.append(translate("Remanu", "expected error at defect {number}: {error:.4f} mm RMS")
+                         .format(number=k + 1, error=float(tre)))
         self.message("result", "\n".join(lines + list(cal.notes)))
 
     def apply(self):
         if len(self.rows()) < 3:
-            raise RemanuError("frame calibration needs at least 3 markers measured in both")
+            raise RemanuError(translate("Remanu", "frame calibration needs at least 3 markers measured in both"))
         values = {"Markers": json.dumps(self.markers()), "Fle": self.w("fle").value()}
         base = self.objects["CellFrame"]
         if base is None:
@@ -716,7 +731,7 @@ class PostPanel(TaskPanel):
                 widget.currentTextChanged if isinstance(widget, QtGui.QComboBox) else widget.valueChanged)
             signal.connect(lambda *_: self.timer.start())
         self.w("browseOutput").clicked.connect(
-            lambda: self.w("outputFolder").setText(choose_folder(self.form, "Output folder")
+            lambda: self.w("outputFolder").setText(choose_folder(self.form, translate("Remanu", "Output folder"))
                                                    or self.w("outputFolder").text()))
         self.show_program()
 
@@ -731,10 +746,13 @@ class PostPanel(TaskPanel):
         if program.Status:
             self.message("status", program.Status, error=True)
         elif not program.Safe:
-            self.message("status", "not safe to run, no program: " + "; ".join(sim.Problems), error=True)
+            self.message("status", translate("Remanu", "not safe to run, no program: {problems}")
+                         .format(problems="; ".join(sim.Problems)), error=True)
         else:
-            self.message("status", f"{', '.join(program.Files)}: {sim.Passes} passes, cycle time "
-                                   f"{sim.CycleTime:.0f} s, joint margin {sim.MinJointMargin.Value:.1f} deg")
+            self.message("status", translate("Remanu", "{files}: {passes} passes, cycle time {cycle:.0f} s, "
+                                                       "joint margin {margin:.1f} deg").format(
+                files=", ".join(program.Files), passes=sim.Passes, cycle=sim.CycleTime,
+                margin=sim.MinJointMargin.Value))
 
     def apply(self):
         super().apply()
@@ -744,9 +762,11 @@ class PostPanel(TaskPanel):
         if self.w("writeFiles").isChecked():
             written = program.Proxy.write(program)
             if written:
-                FreeCAD.Console.PrintMessage(f"Remanu: wrote {', '.join(written)}\n")
+                FreeCAD.Console.PrintMessage(translate("Remanu", "Remanu: wrote {files}")
+                                             .format(files=", ".join(written)) + "\n")
             else:
-                FreeCAD.Console.PrintWarning("Remanu: the plan is not safe to run: no program written\n")
+                FreeCAD.Console.PrintWarning(translate("Remanu", "Remanu: the plan is not safe to run: no program "
+                                                                 "written") + "\n")
 
 
 #: The panel a double-click on an object opens, by the object's class name.

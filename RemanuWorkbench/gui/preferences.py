@@ -9,7 +9,7 @@ import FreeCAD
 import FreeCADGui
 
 from . import panels
-from .base import PREFERENCES, Defaults
+from .base import PREFERENCES, Defaults, translate
 
 UI = "preferences.ui"
 
@@ -25,7 +25,7 @@ class PreferencePage:
         return self.form.findChild(panels.QtCore.QObject, name)
 
     def browse(self):
-        folder = panels.choose_folder(self.form, "Output folder")
+        folder = panels.choose_folder(self.form, translate("Remanu", "Output folder"))
         if folder:
             self.w("outputFolder").setText(folder)
 

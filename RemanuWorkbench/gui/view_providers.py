@@ -13,6 +13,7 @@ import FreeCAD
 import FreeCADGui
 
 from .. import RESOURCES
+from .base import translate
 
 #: Default looks per proxy class name: view properties set when the view provider is attached.
 LOOKS = {
@@ -33,11 +34,13 @@ def icon(name: str) -> str:
 
 
 def attach(obj) -> None:
-    """Give ``obj`` a Remanu view provider unless it has one (a document written headless)."""
+    """Give ``obj`` its Remanu view provider unless it has it (a document written headless, or by a
+    version that drew the object otherwise)."""
     vobj = getattr(obj, "ViewObject", None)
-    if vobj is None or isinstance(vobj.Proxy, ViewProvider):
+    view = VIEWS.get(type(obj.Proxy).__name__, ViewProvider)
+    if vobj is None or type(vobj.Proxy) is view:
         return
-    VIEWS.get(type(obj.Proxy).__name__, ViewProvider)(vobj)
+    view(vobj)
     for prop, value in LOOKS.get(type(obj.Proxy).__name__, {}).items():
         if prop in vobj.PropertiesList:
             try:
@@ -223,7 +226,8 @@ class RobotView(ViewProvider):
         key = (obj.Robot, tuple(obj.ToolFrame.toMatrix().A))
         if key != self.built and not self.build(obj, key):
             return
-        for transform, placement in zip([self.base, *self.link_transforms], [obj.RobotPlacement, *obj.LinkPlacements]):
+        for transform, placement in zip([self.base, *self.link_transforms],
+                                        [obj.RobotPlacement, *obj.LinkPlacements]):
             transform.translation.setValue(tuple(placement.Base))
             transform.rotation.setValue(placement.Rotation.Q)   # (x, y, z, w) in both
 
@@ -239,7 +243,8 @@ class RobotView(ViewProvider):
             model = load_robot(obj.Robot)
             meshes = shapes.robot_meshes(model, shapes.frame_of(obj.ToolFrame))
         except Exception as exc:   # a robot model that cannot be drawn: say so, leave the rest of the view
-            FreeCAD.Console.PrintError(f"Remanu: {obj.Label}: the robot cannot be drawn: {exc}\n")
+            FreeCAD.Console.PrintError(translate("Remanu", "Remanu: {label}: the robot cannot be drawn: {error}")
+                                       .format(label=obj.Label, error=exc) + "\n")
             return False
         links = []
         for _ in model.link_names:

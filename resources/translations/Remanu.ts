@@ -1,0 +1,1674 @@
+<?xml version="1.0" encoding="utf-8"?>
+<!DOCTYPE TS>
+<TS version="2.1">
+<context>
+    <name>App::Property</name>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/base.py" line="110"/>
+        <source>Empty when the last recompute worked, else what went wrong</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="59"/>
+        <source>Scan file: PLY, PCD, XYZ/ASC/CSV/TXT/PTS point lists, STL or OBJ meshes</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="59"/>
+        <source>Length unit of the file (auto: mm unless the format or the part&apos;s size says else)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="59"/>
+        <source>Diameter of the cell&apos;s tooling balls, whose points are left out (0: none)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="59"/>
+        <source>Outlier removal: neighbours whose mean distance is compared</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="59"/>
+        <source>Outlier removal: standard deviations above the mean that make an outlier</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="59"/>
+        <source>Points in the file</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="59"/>
+        <source>Points after outlier removal</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="59"/>
+        <source>How the units were decided</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="59"/>
+        <source>Tooling balls found and left out</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="119"/>
+        <source>The scan the nominal is fitted to</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="120"/>
+        <source>Nominal surface: plane, cylinder, sphere, cone, freeform or auto (the simplest that fits)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="120"/>
+        <source>RMS distance of the inliers from the fit</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="120"/>
+        <source>Share of the points used in the fit</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="120"/>
+        <source>Origin of the part frame (scanner frame, mm)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="120"/>
+        <source>Outward normal (out of the material)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="154"/>
+        <source>The fitted nominal</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="155"/>
+        <source>Edge of the deviation map&apos;s cells</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="155"/>
+        <source>Deviation drawn at full colour (0: the deepest defect&apos;s depth)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="155"/>
+        <source>Deviations smaller than this are drawn grey</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="155"/>
+        <source>Lowest cell of the map</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="155"/>
+        <source>Highest cell of the map</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="155"/>
+        <source>Colour of each drawn point</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="191"/>
+        <source>The deviation map</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="192"/>
+        <source>Depth below the nominal that is a defect</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="192"/>
+        <source>Smaller regions are not defects</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="192"/>
+        <source>Rim around each region counted in its volume (the shallow edge)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="192"/>
+        <source>Defects found</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="192"/>
+        <source>Missing material of all defects</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="192"/>
+        <source>One line per defect</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="247"/>
+        <source>The defects this one is taken from</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="248"/>
+        <source>Number of the defect (1: the largest)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="248"/>
+        <source>Missing material (integral of the depth)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="248"/>
+        <source>Depth at the bottom</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="248"/>
+        <source>Area below the nominal</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="248"/>
+        <source>Centroid (scanner frame)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="285"/>
+        <source>The defects to fill</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="286"/>
+        <source>Process preset: a bundled name or a JSON file</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="286"/>
+        <source>Height of one deposition layer</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="286"/>
+        <source>Material left above the nominal to machine off</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="286"/>
+        <source>even: equal layers; remainder: the last takes what is left; full: all full height</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="286"/>
+        <source>Layers of all defects</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="286"/>
+        <source>Height of each layer (mm)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="319"/>
+        <source>The layers to fill with beads</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="320"/>
+        <source>zigzag: every other pass backwards; one_way: all passes the same way</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="320"/>
+        <source>Between layers: reverse the start side, cross (also turn 90 deg) or none</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="320"/>
+        <source>Raster along the defect&apos;s long axis (else RasterAngle)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="320"/>
+        <source>Pass direction from the part&apos;s u axis</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="320"/>
+        <source>Distance between neighbouring bead centres</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="320"/>
+        <source>Bead overlap (w - L) / w</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="320"/>
+        <source>Welding travel speed</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="320"/>
+        <source>Beads of all layers</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="320"/>
+        <source>Welded length</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="320"/>
+        <source>Metal laid (length x bead area)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="320"/>
+        <source>Predicted peak-to-valley of the repaired surface (worst defect)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="320"/>
+        <source>Predicted lowest point of the repair above the nominal</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="320"/>
+        <source>Predicted area left below the nominal</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="510"/>
+        <source>Arc-on time (s)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="389"/>
+        <source>TCP in the flange frame (KUKA X, Y, Z mm, A, B, C deg); calibrated when Poses are given</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="390"/>
+        <source>Flange poses touching the tip: JSON [[x, y, z, a, b, c], ...] (robot base frame)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="390"/>
+        <source>Flange pose with the torch perpendicular to base XY: [x, y, z, a, b, c] or empty</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="390"/>
+        <source>RMS residual of the poses used</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="390"/>
+        <source>Largest residual of the poses used</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="390"/>
+        <source>Residual of each pose (mm)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="390"/>
+        <source>Pose left out as bad (1-based; 0: none)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="390"/>
+        <source>How well the poses fix the TCP</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="442"/>
+        <source>Defects: the expected error is given at the largest</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="444"/>
+        <source>Scanner frame in robot base coordinates (KUKA X, Y, Z mm, A, B, C deg); calibrated when Markers are given</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="446"/>
+        <source>Marker centres: JSON {&quot;scanner&quot;: {id: [x, y, z]}, &quot;robot&quot;: {id: [x, y, z]}}</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="446"/>
+        <source>Marker localisation error if known (0: estimated from the residuals)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="446"/>
+        <source>RMS marker residual</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="446"/>
+        <source>Expected error at the target (RMS)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="446"/>
+        <source>Markers left out as wrong</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="446"/>
+        <source>Residual of each marker</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="504"/>
+        <source>The beads to weld</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="504"/>
+        <source>Torch TCP (empty: the robot model&apos;s default tool)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="504"/>
+        <source>Scanner-to-robot frame (empty: part at the robot&apos;s work position)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="510"/>
+        <source>Robot model</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="510"/>
+        <source>Every pass reachable within limits and speeds</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="510"/>
+        <source>Safe to run: the post writes a program</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="510"/>
+        <source>Smallest distance of an axis from its limit</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="510"/>
+        <source>Largest axis speed over its maximum</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="510"/>
+        <source>Cycle time (s, a lower bound)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="510"/>
+        <source>Air moves (s)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="510"/>
+        <source>Arc on/off and interpass dwells (s)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="510"/>
+        <source>No contact of torch, links and obstacles</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="510"/>
+        <source>Smallest distance of torch and links from the obstacles (0: not checked)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="510"/>
+        <source>Smallest clearance of each body and where</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="510"/>
+        <source>Weld passes</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="510"/>
+        <source>Which base frame the program uses</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="510"/>
+        <source>Why the plan is not safe to run</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="510"/>
+        <source>Motion sample the robot is shown at: 0 is home, then every move in the order it runs (Remanu: Animate steps through them)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="510"/>
+        <source>Motion samples advanced per frame of the animation (25 frames a second)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="510"/>
+        <source>Motion samples (the simulation checked each)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="510"/>
+        <source>What the robot does at Step</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="510"/>
+        <source>Axis angles A1..A6 at Step (deg)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="510"/>
+        <source>The robot base in the document&apos;s (scanner) frame</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="510"/>
+        <source>The torch TCP in the flange frame (KUKA $TOOL) the program uses</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="510"/>
+        <source>The robot&apos;s links, base first, flange last</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="510"/>
+        <source>Pose of each link at Step in robot base coordinates (forward kinematics)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="651"/>
+        <source>The simulated plan</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="652"/>
+        <source>KRL program name (the .src/.dat file names)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="652"/>
+        <source>TOOL_DATA number the program selects</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="652"/>
+        <source>BASE_DATA number the program selects</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="652"/>
+        <source>Arc switching: digital outputs with waits, or KUKA.ArcTech</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="652"/>
+        <source>$OUT number that starts the arc</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="652"/>
+        <source>$IN number waited for after arc on (0: no wait)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="652"/>
+        <source>Folder the program is written to (empty: the document&apos;s folder)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="652"/>
+        <source>Files of the program</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="652"/>
+        <source>The main .src file</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="652"/>
+        <source>The plan passed simulation and prediction</source>
+        <translation type="unfinished"></translation>
+    </message>
+</context>
+<context>
+    <name>QObject</name>
+    <message>
+        <location filename="../../InitGui.py" line="41"/>
+        <source>Remanu</source>
+        <translation type="unfinished"></translation>
+    </message>
+</context>
+<context>
+    <name>Remanu</name>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/animation.py" line="75"/>
+        <source>Remanu: {label} has no motion to animate: {why}</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/animation.py" line="75"/>
+        <source>recompute it first</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/base.py" line="102"/>
+        <source>Remanu: preferred preset {preset}: {error}; using paw-a3</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/base.py" line="231"/>
+        <source>no {link} object is linked (property {link})</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/base.py" line="235"/>
+        <source>{link} links {label}, which is not a Remanu object</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/base.py" line="258"/>
+        <source>input {label} failed: {error}</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/base.py" line="298"/>
+        <source>Remanu: {label}: added {names} (file of an older version)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="233"/>
+        <source>Remanu: close the open task panel first</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/commands.py" line="153"/>
+        <source>Remanu demo: exit status {status}, files in {folder}</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="111"/>
+        <source>no scan file given (property File)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="269"/>
+        <source>defect {id} is not found any more ({count} defects)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="708"/>
+        <source>no weld pass</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="709"/>
+        <source>{label}: the plan is not safe to run, no program: {why}</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="731"/>
+        <source>{what} is not JSON: {error}</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="739"/>
+        <source>{label}: its repair job has no Program (add one with KRL post...)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="261"/>
+        <source>Scan file</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="261"/>
+        <source>Scans ({patterns})</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/preferences.py" line="28"/>
+        <source>Output folder</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="275"/>
+        <source>no scan file {file}: choose one with …</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="352"/>
+        <source>{count} defect(s), {volume:.0f} mm³ missing in all</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="412"/>
+        <source>{layers} layers, {beads} beads, {length:.0f} mm of weld, arc time {arc:.0f} s
+predicted flatness {flatness:.3f} mm; lowest point {lowest:.3f} mm above the nominal; underfill {underfill:.1f} mm²</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="522"/>
+        <source>Flange poses</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="618"/>
+        <source>CSV (*.csv)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="542"/>
+        <source>the plane pose is six numbers x, y, z, a, b, c</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="552"/>
+        <source>{count} complete pose(s): at least 3 are needed</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="567"/>
+        <source> (orientation not calibrated)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="570"/>
+        <source>RMS {rms:.4f} mm, max {max:.4f} mm over {count} poses</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="574"/>
+        <source>pose {number} looks bad: left out</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="580"/>
+        <source>TCP calibration needs at least 3 complete poses</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="615"/>
+        <source>Scanner markers</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="618"/>
+        <source>Robot markers</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="669"/>
+        <source>{count} complete marker(s): at least 3 are needed</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="685"/>
+        <source>RMS {rms:.4f} mm over {count} markers</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="687"/>
+        <source>; left out as wrong: {markers}</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="690"/>
+        <source>expected error at defect {number}: {error:.4f} mm RMS</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="696"/>
+        <source>frame calibration needs at least 3 markers measured in both</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="749"/>
+        <source>not safe to run, no program: {problems}</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="752"/>
+        <source>{files}: {passes} passes, cycle time {cycle:.0f} s, joint margin {margin:.1f} deg</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="765"/>
+        <source>Remanu: wrote {files}</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="768"/>
+        <source>Remanu: the plan is not safe to run: no program written</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/view_providers.py" line="246"/>
+        <source>Remanu: {label}: the robot cannot be drawn: {error}</source>
+        <translation type="unfinished"></translation>
+    </message>
+</context>
+<context>
+    <name>RemanuDefects</name>
+    <message>
+        <location filename="../ui/defects.ui" line="6"/>
+        <source>Defect detection</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/defects.ui" line="12"/>
+        <source>Detection</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/defects.ui" line="18"/>
+        <source>Threshold</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/defects.ui" line="124"/>
+        <source> mm</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/defects.ui" line="43"/>
+        <source>Depth below the nominal that counts as a defect</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/defects.ui" line="50"/>
+        <source>Minimum area</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/defects.ui" line="60"/>
+        <source> mm²</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/defects.ui" line="75"/>
+        <source>Smaller regions are not defects</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/defects.ui" line="82"/>
+        <source>Margin</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/defects.ui" line="107"/>
+        <source>Rim around each region counted in its volume</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/defects.ui" line="114"/>
+        <source>Map cell</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/defects.ui" line="139"/>
+        <source>Edge of the deviation map&apos;s cells</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/defects.ui" line="149"/>
+        <source>Live preview</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/defects.ui" line="155"/>
+        <source>Find the defects again as the values change</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/defects.ui" line="162"/>
+        <source>The defects found with these values</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/defects.ui" line="172"/>
+        <source>Defect</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/defects.ui" line="177"/>
+        <source>Volume (mm³)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/defects.ui" line="182"/>
+        <source>Depth (mm)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/defects.ui" line="187"/>
+        <source>Area (mm²)</source>
+        <translation type="unfinished"></translation>
+    </message>
+</context>
+<context>
+    <name>RemanuFrame</name>
+    <message>
+        <location filename="../ui/frame.ui" line="6"/>
+        <source>Frame calibration</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/frame.ui" line="12"/>
+        <source>Markers measured by the scanner and touched by the robot, matched by id: at least 3, not on one line, spread around the defect; 5 or more find a wrong one.</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/frame.ui" line="22"/>
+        <source>Marker centres in the scanner frame and in the robot base frame; outliers are highlighted</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/frame.ui" line="32"/>
+        <source>Id</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/frame.ui" line="37"/>
+        <source>Scanner X</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/frame.ui" line="42"/>
+        <source>Scanner Y</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/frame.ui" line="47"/>
+        <source>Scanner Z</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/frame.ui" line="52"/>
+        <source>Robot X</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/frame.ui" line="57"/>
+        <source>Robot Y</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/frame.ui" line="62"/>
+        <source>Robot Z</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/frame.ui" line="67"/>
+        <source>Residual (mm)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/frame.ui" line="77"/>
+        <source>Add</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/frame.ui" line="80"/>
+        <source>Add an empty marker</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/frame.ui" line="87"/>
+        <source>Remove</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/frame.ui" line="90"/>
+        <source>Remove the selected markers</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/frame.ui" line="97"/>
+        <source>Paste</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/frame.ui" line="100"/>
+        <source>Paste markers: id and six numbers per line</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/frame.ui" line="107"/>
+        <source>Scanner CSV…</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/frame.ui" line="110"/>
+        <source>Read scanner markers (id,x,y,z)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/frame.ui" line="117"/>
+        <source>Robot CSV…</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/frame.ui" line="120"/>
+        <source>Read robot markers (id,x,y,z)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/frame.ui" line="131"/>
+        <source>Marker error</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/frame.ui" line="141"/>
+        <source> mm</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/frame.ui" line="156"/>
+        <source>Marker localisation error if known (0: estimated)</source>
+        <translation type="unfinished"></translation>
+    </message>
+</context>
+<context>
+    <name>RemanuJob</name>
+    <message>
+        <location filename="../ui/job.ui" line="6"/>
+        <source>New repair job</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/job.ui" line="12"/>
+        <source>Scan</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/job.ui" line="18"/>
+        <source>File</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/job.ui" line="30"/>
+        <source>The scan: PLY, PCD, XYZ/ASC/CSV/TXT/PTS, STL or OBJ</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/job.ui" line="33"/>
+        <source>scan file</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/job.ui" line="143"/>
+        <source>…</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/job.ui" line="43"/>
+        <source>Choose the scan file</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/job.ui" line="52"/>
+        <source>Units</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/job.ui" line="62"/>
+        <source>Length unit of the file; auto: mm unless the part would be under 2 mm</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/job.ui" line="75"/>
+        <source>Process and cell</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/job.ui" line="81"/>
+        <source>Process preset</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/job.ui" line="91"/>
+        <source>A bundled preset or a preset JSON file</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/job.ui" line="101"/>
+        <source>Robot</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/job.ui" line="111"/>
+        <source>Robot model of the cell</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/job.ui" line="121"/>
+        <source>Output folder</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/job.ui" line="133"/>
+        <source>Where the KRL program is written (empty: beside the document)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/job.ui" line="146"/>
+        <source>Choose the output folder</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/job.ui" line="158"/>
+        <source>Create and compute every stage (nominal to program)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/job.ui" line="164"/>
+        <source>Off: only the job and its Scan; add the stages with the toolbar</source>
+        <translation type="unfinished"></translation>
+    </message>
+</context>
+<context>
+    <name>RemanuLayers</name>
+    <message>
+        <location filename="../ui/layers.ui" line="6"/>
+        <source>Layers and beads</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/layers.ui" line="12"/>
+        <source>Layers</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/layers.ui" line="18"/>
+        <source>Process preset</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/layers.ui" line="28"/>
+        <source>Process preset: sets the values below</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/layers.ui" line="38"/>
+        <source>Layer height</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/layers.ui" line="181"/>
+        <source> mm</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/layers.ui" line="63"/>
+        <source>Height of one deposition layer</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/layers.ui" line="70"/>
+        <source>Overbuild</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/layers.ui" line="95"/>
+        <source>Material left above the nominal to machine off</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/layers.ui" line="102"/>
+        <source>Layer heights</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/layers.ui" line="112"/>
+        <source>even: equal layers; remainder: the last takes what is left; full: all full</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/layers.ui" line="125"/>
+        <source>Beads</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/layers.ui" line="131"/>
+        <source>Pattern</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/layers.ui" line="141"/>
+        <source>zigzag: every other pass backwards; one_way: all the same way</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/layers.ui" line="151"/>
+        <source>Between layers</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/layers.ui" line="161"/>
+        <source>reverse the start side, cross (turn 90 deg) or none</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/layers.ui" line="171"/>
+        <source>Centre spacing</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/layers.ui" line="196"/>
+        <source>Distance between neighbouring bead centres</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/layers.ui" line="203"/>
+        <source>Overlap ratio</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/layers.ui" line="228"/>
+        <source>Bead overlap (w - L) / w</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/layers.ui" line="235"/>
+        <source>Travel speed</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/layers.ui" line="245"/>
+        <source> m/min</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/layers.ui" line="260"/>
+        <source>Welding travel speed</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/layers.ui" line="270"/>
+        <source>Predict</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/layers.ui" line="273"/>
+        <source>Plan the beads with these values and predict the repaired surface</source>
+        <translation type="unfinished"></translation>
+    </message>
+</context>
+<context>
+    <name>RemanuPost</name>
+    <message>
+        <location filename="../ui/post.ui" line="6"/>
+        <source>KRL post</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/post.ui" line="12"/>
+        <source>Program</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/post.ui" line="18"/>
+        <source>Name</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/post.ui" line="28"/>
+        <source>KRL program name (file names)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/post.ui" line="38"/>
+        <source>Tool number</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/post.ui" line="54"/>
+        <source>TOOL_DATA number the program selects</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/post.ui" line="61"/>
+        <source>Base number</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/post.ui" line="77"/>
+        <source>BASE_DATA number the program selects</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/post.ui" line="84"/>
+        <source>Output folder</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/post.ui" line="96"/>
+        <source>Where the .src/.dat are written (empty: beside the document)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/post.ui" line="106"/>
+        <source>…</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/post.ui" line="109"/>
+        <source>Choose the output folder</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/post.ui" line="121"/>
+        <source>Weld I/O</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/post.ui" line="127"/>
+        <source>Arc switching</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/post.ui" line="137"/>
+        <source>digital: $OUT with waits; arctech: KUKA.ArcTech</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/post.ui" line="147"/>
+        <source>Arc on output</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/post.ui" line="163"/>
+        <source>$OUT number that starts the arc</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/post.ui" line="170"/>
+        <source>Arc OK input</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/post.ui" line="186"/>
+        <source>$IN waited for after arc on (0: no wait)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/post.ui" line="196"/>
+        <source>Write the program on OK</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/post.ui" line="202"/>
+        <source>Write the .src and .dat into the output folder</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/post.ui" line="222"/>
+        <source>The main .src file</source>
+        <translation type="unfinished"></translation>
+    </message>
+</context>
+<context>
+    <name>RemanuPreferences</name>
+    <message>
+        <location filename="../ui/preferences.ui" line="6"/>
+        <source>Remanu</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/preferences.ui" line="12"/>
+        <source>Defaults of new repair jobs</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/preferences.ui" line="18"/>
+        <source>Process preset</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/preferences.ui" line="28"/>
+        <source>A bundled preset or a preset JSON file</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/preferences.ui" line="38"/>
+        <source>Robot model</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/preferences.ui" line="48"/>
+        <source>Robot model of the cell</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/preferences.ui" line="58"/>
+        <source>Output folder</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/preferences.ui" line="70"/>
+        <source>Where programs are written (empty: beside the document)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/preferences.ui" line="80"/>
+        <source>…</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/preferences.ui" line="83"/>
+        <source>Choose the output folder</source>
+        <translation type="unfinished"></translation>
+    </message>
+</context>
+<context>
+    <name>RemanuTcp</name>
+    <message>
+        <location filename="../ui/tcp.ui" line="6"/>
+        <source>TCP calibration</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/tcp.ui" line="12"/>
+        <source>Flange poses (robot base frame, KUKA X Y Z mm, A B C deg) touching one fixed tip, torch tilted 20 to 45 deg in different directions: at least 3, better 5 or more.</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/tcp.ui" line="22"/>
+        <source>Type, paste or read the poses; the residual of each is shown as you go</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/tcp.ui" line="32"/>
+        <source>X</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/tcp.ui" line="37"/>
+        <source>Y</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/tcp.ui" line="42"/>
+        <source>Z</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/tcp.ui" line="47"/>
+        <source>A</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/tcp.ui" line="52"/>
+        <source>B</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/tcp.ui" line="57"/>
+        <source>C</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/tcp.ui" line="62"/>
+        <source>Residual (mm)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/tcp.ui" line="72"/>
+        <source>Add</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/tcp.ui" line="75"/>
+        <source>Add an empty pose</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/tcp.ui" line="82"/>
+        <source>Remove</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/tcp.ui" line="85"/>
+        <source>Remove the selected poses</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/tcp.ui" line="92"/>
+        <source>Paste</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/tcp.ui" line="95"/>
+        <source>Paste poses: one per line, six numbers</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/tcp.ui" line="102"/>
+        <source>Read CSV…</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/tcp.ui" line="105"/>
+        <source>Read a CSV with header x,y,z,a,b,c</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/tcp.ui" line="116"/>
+        <source>Plane pose</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/tcp.ui" line="126"/>
+        <source>Flange pose with the torch perpendicular to base XY (tool orientation)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/tcp.ui" line="129"/>
+        <source>x, y, z, a, b, c (optional)</source>
+        <translation type="unfinished"></translation>
+    </message>
+</context>
+<context>
+    <name>Remanu_Animate</name>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/commands.py" line="39"/>
+        <source>Animate robot</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/commands.py" line="39"/>
+        <source>Move the robot along the simulated motion; again to stop (the Simulation&apos;s Step is the pose shown)</source>
+        <translation type="unfinished"></translation>
+    </message>
+</context>
+<context>
+    <name>Remanu_CalibrateFrame</name>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/commands.py" line="39"/>
+        <source>Calibrate frame...</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/commands.py" line="39"/>
+        <source>The scanner-to-robot frame from markers measured in both</source>
+        <translation type="unfinished"></translation>
+    </message>
+</context>
+<context>
+    <name>Remanu_CalibrateTcp</name>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/commands.py" line="39"/>
+        <source>Calibrate TCP...</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/commands.py" line="39"/>
+        <source>The torch TCP from flange poses touching one fixed tip</source>
+        <translation type="unfinished"></translation>
+    </message>
+</context>
+<context>
+    <name>Remanu_Defects</name>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/commands.py" line="39"/>
+        <source>Detect defects...</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/commands.py" line="39"/>
+        <source>Find the defects: threshold, margin, live preview; one solid per defect</source>
+        <translation type="unfinished"></translation>
+    </message>
+</context>
+<context>
+    <name>Remanu_Demo</name>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/commands.py" line="39"/>
+        <source>Remanu demo</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/commands.py" line="39"/>
+        <source>Plan the paper&apos;s sample repair (A3 plate with two grooves) and open it</source>
+        <translation type="unfinished"></translation>
+    </message>
+</context>
+<context>
+    <name>Remanu_Deviation</name>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/commands.py" line="39"/>
+        <source>Deviation map</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/commands.py" line="39"/>
+        <source>The scan&apos;s deviation from the nominal, shown as colours</source>
+        <translation type="unfinished"></translation>
+    </message>
+</context>
+<context>
+    <name>Remanu_Job</name>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/commands.py" line="39"/>
+        <source>New repair job...</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/commands.py" line="39"/>
+        <source>A repair job from a scan file: the Scan, or every stage computed</source>
+        <translation type="unfinished"></translation>
+    </message>
+</context>
+<context>
+    <name>Remanu_Layers</name>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/commands.py" line="39"/>
+        <source>Layers and beads...</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/commands.py" line="39"/>
+        <source>Slice the defects into layers and plan the beads; predicted flatness</source>
+        <translation type="unfinished"></translation>
+    </message>
+</context>
+<context>
+    <name>Remanu_Nominal</name>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/commands.py" line="39"/>
+        <source>Fit nominal</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/commands.py" line="39"/>
+        <source>Fit the nominal surface to the job&apos;s scan</source>
+        <translation type="unfinished"></translation>
+    </message>
+</context>
+<context>
+    <name>Remanu_PlanAll</name>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/commands.py" line="39"/>
+        <source>Plan all stages</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/commands.py" line="39"/>
+        <source>Add every missing stage after the scan and compute the job</source>
+        <translation type="unfinished"></translation>
+    </message>
+</context>
+<context>
+    <name>Remanu_Post</name>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/commands.py" line="39"/>
+        <source>KRL post...</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/commands.py" line="39"/>
+        <source>Write the KUKA KRL program (.src/.dat) of a plan that is safe to run</source>
+        <translation type="unfinished"></translation>
+    </message>
+</context>
+<context>
+    <name>Remanu_Simulate</name>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/commands.py" line="39"/>
+        <source>Simulate robot</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/commands.py" line="39"/>
+        <source>The program on the robot: reach, joint limits, cycle time</source>
+        <translation type="unfinished"></translation>
+    </message>
+</context>
+<context>
+    <name>Workbench</name>
+    <message>
+        <location filename="../../InitGui.py" line="40"/>
+        <source>Remanu</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../InitGui.py" line="22"/>
+        <source>Robotic weld repair: scan, defects, layers, beads, robot simulation, KUKA KRL</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../InitGui.py" line="34"/>
+        <source>Remanu: cannot load the workbench: {error}. Install its Python packages (make install in the Remanu checkout, or pip install numpy scipy open3d trimesh shapely matplotlib plyfile pyyaml)</source>
+        <translation type="unfinished"></translation>
+    </message>
+</context>
+</TS>
