@@ -25,8 +25,8 @@ from ..engine import defect as defect_mod
 from ..engine import nominal as nominal_mod
 from ..engine.errors import RemanuError
 from ..engine.frames import Frame
-from ..engine.job import (Inspection, JobSpec, Plan, plan_defect_beads, remove_markers,
-                          slice_defects, work_frame)
+from ..engine.job import (Inspection, JobSpec, Plan, plan_defect_beads, program_frames, remove_markers,
+                          slice_defects, surface_points)
 from ..engine.process import Process, load_process
 
 if TYPE_CHECKING:   # the robot stage is imported when a plan reaches it (it loads the collision library)
@@ -81,7 +81,8 @@ def fit_nominal(stage: Stage, kind: str = "plane") -> Stage:
 
 
 def map_deviation(stage: Stage, cell_mm: float) -> Stage:
-    return replace(stage, deviation=defect_mod.deviation_map(stage.scan.points, stage.nominal, cell_mm=cell_mm))
+    points, normals = surface_points(stage.nominal, stage.scan.points, stage.scan.normals)
+    return replace(stage, deviation=defect_mod.deviation_map(points, stage.nominal, cell_mm=cell_mm, normals=normals))
 
 
 def find_defects(stage: Stage, threshold_mm: float, min_area_mm2: float, rim_mm: float = 3.0) -> Stage:
@@ -135,8 +136,10 @@ def scanner_to_base(plan: Plan) -> Frame:
     """The map from scanner (document) coordinates to robot base coordinates that the plan's
     program uses: the calibrated base frame when the job has one, else the part's work frame
     placed at the robot's work position (the two cases of ``job.robot_program``)."""
-    scan_to_program = Frame.identity() if plan.spec.base is not None else work_frame(plan.inspection).inverse()
-    return plan.program.base @ scan_to_program
+    from ..engine.robot.model import load_robot
+
+    program_base, scan_to_program, _ = program_frames(plan.inspection, load_robot(plan.spec.robot), plan.spec.base)
+    return program_base @ scan_to_program
 
 
 @dataclass(frozen=True, eq=False)

@@ -300,25 +300,76 @@ class BeadTrack:
     laid on: the cells it reaches and when its pool covers them.
 
     ``cells`` (n,): flat (row-major) indices of the on-part grid cells within the bead's support
-    of its centre line, each with ``s``, the distance along the line of its nearest point on it
-    (mm; up to half a cell past either end), and ``crown`` (n,) mm, the profile at its distance
-    from the line. The arc stops every step along the line; at stop i its pool covers the cells
-    with s in (stop − pool length, stop + cell/2] (the last stop: all s past stop − pool length)
-    and holds what was delivered so far, ``metal`` (mm³ per cell area) less what froze. The
-    bounds of those intervals cut the cells into chunks (``chunk`` (n,): each cell's); stop i's
-    pool is the chunks [``pool_first``, ``pool_end``), of which [``pool_first``,
-    ``freeze_end``) freeze when the arc moves on. Only stops whose pool holds a cell are kept.
-    ``volume_mm3``: the metal laid, A times the length."""
+    of its centre line, each with ``s`` (n,), the distance along the line of its nearest point
+    on it (mm; up to half a cell past either end), and ``distance`` (n,) from that point (mm):
+    its ``crown`` is the profile there. The arc stops every ``step_mm`` along the line
+    (``length_mm``); at stop i its pool covers the cells with s in (stop − pool length,
+    stop + cell/2] (the last stop: all s past stop − pool length) and holds what was delivered
+    so far, ``metal`` (mm³ per cell area), less what froze. The bounds of those intervals cut
+    the cells into chunks (``chunk`` (n,): each cell's); stop i's pool is the chunks
+    [``pool_first``, ``pool_end``), of which [``pool_first``, ``freeze_end``) freeze when the
+    arc moves on. Only stops whose pool holds a cell are kept. ``volume_mm3``: the metal laid,
+    A times the length."""
 
     cells: np.ndarray
-    crown: np.ndarray
-    chunk: np.ndarray
-    n_chunks: int
-    pool_first: np.ndarray
-    pool_end: np.ndarray
-    freeze_end: np.ndarray
-    metal: np.ndarray
-    volume_mm3: float
+    s: np.ndarray
+    distance: np.ndarray
+    length_mm: float
+    bead: BeadShape
+    pool_length_mm: float
+    step_mm: float
+    cell_mm: float
+
+    @cached_property
+    def crown(self) -> np.ndarray:
+        return self.bead.y(self.distance)
+
+    @property
+    def volume_mm3(self) -> float:
+        return self.bead.area_mm2 * max(self.length_mm, self.cell_mm / 2) if len(self.cells) else 0.0
+
+    @cached_property
+    def _schedule(self) -> tuple:
+        half = self.cell_mm / 2.0
+        length = self.length_mm
+        count = max(1, int(math.ceil(length / self.step_mm)))
+        stops = np.linspace(0.0, length, count + 1)[1:] if length > 0 else np.zeros(1)
+        lower = stops - self.pool_length_mm                     # pool i: s in (lower_i, upper_i]
+        upper = np.maximum(np.concatenate((stops[:-1] + half, [np.inf])), lower)
+        freeze = np.maximum(np.minimum(np.concatenate((lower[1:], [np.inf])), upper), lower)
+        bounds = np.unique(np.concatenate((lower, upper, freeze)))
+        chunk = np.searchsorted(bounds, self.s, side="left")     # s in (bounds[k-1], bounds[k]]
+        n_chunks = len(bounds) + 1
+        first, end, freeze_end = (np.searchsorted(bounds, b) + 1 for b in (lower, upper, freeze))
+        in_chunks = np.concatenate(([0], np.cumsum(np.bincount(chunk, minlength=n_chunks))))
+        active = in_chunks[end] > in_chunks[first]
+        metal = self.bead.area_mm2 / self.cell_mm ** 2 * np.maximum(stops, half)
+        return (chunk.astype(np.uint16 if n_chunks < 2 ** 16 else np.int64), n_chunks,
+                first[active], end[active], freeze_end[active], metal[active])
+
+    @property
+    def chunk(self) -> np.ndarray:
+        return self._schedule[0]
+
+    @property
+    def n_chunks(self) -> int:
+        return self._schedule[1]
+
+    @property
+    def pool_first(self) -> np.ndarray:
+        return self._schedule[2]
+
+    @property
+    def pool_end(self) -> np.ndarray:
+        return self._schedule[3]
+
+    @property
+    def freeze_end(self) -> np.ndarray:
+        return self._schedule[4]
+
+    @property
+    def metal(self) -> np.ndarray:
+        return self._schedule[5]
 
     @property
     def stops(self) -> int:
@@ -438,25 +489,9 @@ def bead_track(grid: SurfaceGrid, path, bead: BeadShape, pool_length_mm: float,
     a straight bead being its start and end) on ``grid``. ``step_mm``: how far the arc moves
     between two states of the pool (default a fifth of the pool, at most 1 mm, at least a
     cell). Cells off the part (NaN in ``grid.scanned``) are left out: no metal stays there."""
-    cell = grid.cell_mm
-    half = cell / 2.0
     cells, s, distance, length = _corridor(grid, np.asarray(path, float)[:, :2], bead.half_support_mm)
-    step = step_mm or max(cell, min(1.0, pool_length_mm / 5))
-    stops = np.linspace(0.0, length, max(1, int(math.ceil(length / step))) + 1)[1:] if length > 0 else np.zeros(1)
-    lower = stops - pool_length_mm                     # pool i: s in (lower_i, upper_i]
-    upper = np.maximum(np.concatenate((stops[:-1] + half, [np.inf])), lower)
-    freeze = np.maximum(np.minimum(np.concatenate((lower[1:], [np.inf])), upper), lower)
-    bounds = np.unique(np.concatenate((lower, upper, freeze)))
-    chunk = np.searchsorted(bounds, s, side="left")               # s in (bounds[k-1], bounds[k]]
-    n_chunks = len(bounds) + 1
-    pool_first, pool_end, freeze_end = (np.searchsorted(bounds, b) + 1 for b in (lower, upper, freeze))
-    in_chunks = np.concatenate(([0], np.cumsum(np.bincount(chunk, minlength=n_chunks))))
-    active = in_chunks[pool_end] > in_chunks[pool_first]
-    metal = bead.area_mm2 / (cell * cell) * np.maximum(stops, half)
-    return BeadTrack(cells=cells, crown=bead.y(distance),
-                     chunk=chunk.astype(np.uint16 if n_chunks < 2 ** 16 else np.int64), n_chunks=n_chunks,
-                     pool_first=pool_first[active], pool_end=pool_end[active], freeze_end=freeze_end[active],
-                     metal=metal[active], volume_mm3=bead.area_mm2 * max(length, half) if len(cells) else 0.0)
+    step = step_mm or max(grid.cell_mm, min(1.0, pool_length_mm / 5))
+    return BeadTrack(cells, s, distance, length, bead, pool_length_mm, step, grid.cell_mm)
 
 
 def _corridor(grid: SurfaceGrid, path: np.ndarray, half_width_mm: float):
@@ -467,45 +502,32 @@ def _corridor(grid: SurfaceGrid, path: np.ndarray, half_width_mm: float):
     steps = np.diff(path, axis=0)
     lengths = np.linalg.norm(steps, axis=1)
     moving = lengths > 0
-    if moving.any():
-        vertices, steps, lengths = path[np.r_[True, moving]], steps[moving], lengths[moving]
-    else:                                               # a point: a bead of no length, along u
-        vertices, steps, lengths = path[:1], np.array([[1.0, 0.0]]), np.ones(1)
-    along = steps / lengths[:, None]
-    if not moving.any():
-        lengths = np.zeros(1)
+    if not moving.any():                                # a point: a bead of no length, along u
+        return _segment_cells(grid, path[0], np.array([1.0, 0.0]), 0.0, 0.0, half_width_mm, True, True) + (0.0,)
+    vertices, steps, lengths = path[np.r_[True, moving]], steps[moving], lengths[moving]
+    if len(lengths) == 1:
+        return _segment_cells(grid, vertices[0], steps[0] / lengths[0], 0.0, float(lengths[0]),
+                              half_width_mm, True, True) + (float(lengths[0]),)
     offsets = np.concatenate(([0.0], np.cumsum(lengths)))
-    half = grid.cell_mm / 2.0
     last = len(lengths) - 1
-    parts = []
-    for k in range(last + 1):
-        # a segment's own ends: the path's ends reach half a cell on; a bend's, its vertex
-        lo, hi = (-half if k == 0 else 0.0), (lengths[k] + half if k == last else lengths[k])
-        reach_lo, reach_hi = (lo if k == 0 else -half_width_mm), (hi if k == last else lengths[k] + half_width_mm)
-        found = _segment_cells(grid, vertices[k], along[k], reach_lo, reach_hi, half_width_mm)
-        if found is None:
-            continue
-        flat, s, x = found
-        beyond = np.maximum(np.maximum(lo - s, s - hi), 0.0)       # past a bend's vertex
-        distance = np.hypot(beyond, x) if last > 0 else np.abs(x)
-        inside = (s >= reach_lo) & (s <= reach_hi) & (distance < half_width_mm)
-        parts.append((flat[inside], offsets[k] + np.clip(s[inside], lo, hi), distance[inside]))
-    if not parts:
-        return np.zeros(0, np.int64), np.zeros(0), np.zeros(0), float(offsets[-1])
+    parts = [_segment_cells(grid, vertices[k], steps[k] / lengths[k], offsets[k], offsets[k + 1],
+                            half_width_mm, k == 0, k == last) for k in range(last + 1)]
     flat, s, distance = (np.concatenate([p[i] for p in parts]) for i in range(3))
-    if len(parts) > 1:                                  # a cell near two segments: the nearer one
-        order = np.lexsort((distance, flat))
-        first = order[np.r_[True, flat[order][1:] != flat[order][:-1]]]
-        flat, s, distance = flat[first], s[first], distance[first]
-    return flat, s, distance, float(offsets[-1])
+    order = np.lexsort((distance, flat))                # a cell near two segments: the nearer one
+    first = order[np.r_[True, flat[order][1:] != flat[order][:-1]]] if len(flat) else order
+    return flat[first], s[first], distance[first], float(offsets[-1])
 
 
-def _segment_cells(grid: SurfaceGrid, origin: np.ndarray, along: np.ndarray, lo: float, hi: float,
-                   half_width_mm: float):
-    """The on-part cells of ``grid`` whose centres may lie within ``half_width_mm`` of the line
-    ``origin + s·along``, s in [lo, hi] (found through the grid's index ranges, no full scan),
-    with their s and signed lateral offset x (mm); None if there are none."""
+def _segment_cells(grid: SurfaceGrid, origin: np.ndarray, along: np.ndarray, s0: float, s1: float,
+                   half_width_mm: float, path_start: bool, path_end: bool):
+    """The on-part cells of ``grid`` within ``half_width_mm`` of the segment from ``origin`` along
+    the unit vector ``along``, which runs from s0 to s1 (mm) along its path, found through the
+    grid's index ranges (no full scan); with their s and distance from the segment (mm). A path
+    end reaches half a cell on, straight; at a bend the distance is from the vertex."""
     half = grid.cell_mm / 2.0
+    length = s1 - s0
+    lo = -half if path_start else -half_width_mm          # how far cells may lie before / after
+    hi = length + (half if path_end else half_width_mm)
     across = np.array([-along[1], along[0]])
     reach = half_width_mm + half
     ends = origin + np.outer([lo, lo, hi, hi], along) + np.outer([reach, -reach, reach, -reach], across)
@@ -513,14 +535,20 @@ def _segment_cells(grid: SurfaceGrid, origin: np.ndarray, along: np.ndarray, lo:
     j0, j1 = np.searchsorted(grid.u, (u_lo, u_hi))
     i0, i1 = np.searchsorted(grid.v, (v_lo, v_hi))
     if j1 <= j0 or i1 <= i0:
-        return None
+        return np.zeros(0, np.int64), np.zeros(0), np.zeros(0)
     du = grid.u[j0:j1] - origin[0]
     dv = grid.v[i0:i1, None] - origin[1]
     s = du * along[0] + dv * along[1]
-    x = du * across[0] + dv * across[1]
-    flat = np.arange(i0, i1)[:, None] * len(grid.u) + np.arange(j0, j1)
-    near = (np.abs(x) < half_width_mm) & grid.on_part[i0:i1, j0:j1]
-    return flat[near], s[near], x[near]
+    x = np.abs(du * across[0] + dv * across[1])
+    near = (x < half_width_mm) & (s >= lo) & (s <= hi) & grid.on_part[i0:i1, j0:j1]
+    flat = (np.arange(i0, i1)[:, None] * len(grid.u) + np.arange(j0, j1))[near]
+    s, x = s[near], x[near]
+    if path_start and path_end:                          # a straight bead: the line's own offsets
+        return flat, s0 + s, x
+    beyond = np.maximum(np.maximum(-s if not path_start else 0.0, s - length if not path_end else 0.0), 0.0)
+    distance = np.hypot(beyond, x)                      # past a bend: from its vertex
+    keep = distance < half_width_mm
+    return flat[keep], s0 + np.clip(s[keep], lo if path_start else 0.0, hi if path_end else length), distance[keep]
 
 
 class TrackCache:

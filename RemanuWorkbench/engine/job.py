@@ -230,12 +230,7 @@ def inspect(spec: JobSpec, process: Process | None = None, timings: dict | None 
         nominal = nominal_mod.fit_nominal(cleaned.points, spec.nominal, source=str(spec.scan),
                                           normals=cleaned.normals)
     with _timer(timings, "defects"):
-        points, normals = cleaned.points, cleaned.normals
-        on_face = getattr(nominal, "on_face", None)
-        if on_face is not None:
-            # A CAD face: the points over its neighbouring faces are not this surface.
-            keep = on_face(points)
-            points, normals = points[keep], None if normals is None else normals[keep]
+        points, normals = surface_points(nominal, cleaned.points, cleaned.normals)
         dmap = defect_mod.deviation_map(points, nominal, cell_mm=process.map_cell_mm, normals=normals)
         threshold = process.defect_threshold_mm if spec.threshold_mm is None else spec.threshold_mm
         if threshold <= 0:
@@ -317,12 +312,7 @@ def robot_program(inspection: Inspection, defect_plans: list, process: Process, 
     """
     from .robot.simulate import simulate
 
-    if base is not None:
-        program_base, scan_to_program = base, Frame.identity()
-        placement = "calibrated base frame (scanner to robot)"
-    else:
-        program_base, scan_to_program = robot.work_position, work_frame(inspection).inverse()
-        placement = "assumed: part frame at the robot's work position (no --base given)"
+    program_base, scan_to_program, placement = program_frames(inspection, robot, base)
     passes = [p for dp in defect_plans
               for p in toolpath.weld_passes(dp.beads, inspection.nominal, scan_to_program, process)]
     program = RobotProgram(
@@ -346,6 +336,27 @@ def robot_program(inspection: Inspection, defect_plans: list, process: Process, 
             problems.append(f"defect {dp.defect.id}: predicted underfill {dp.prediction.underfill_area_mm2:.1f} mm2 "
                             f"(surface {-dp.prediction.min_overbuild_mm:.2f} mm below nominal)")
     return program, placement, simulation, problems
+
+
+def program_frames(inspection: Inspection, robot, base: Frame | None = None):
+    """The frames a program is written in: (its KUKA BASE in robot base coordinates, the map from
+    scanner coordinates to that base, the placement in words). With a calibrated ``base``
+    (scanner -> robot base) the points stay in scanner coordinates; without one they are in the
+    part's :func:`work_frame`, placed at the robot's work position."""
+    if base is not None:
+        return base, Frame.identity(), "calibrated base frame (scanner to robot)"
+    return (robot.work_position, work_frame(inspection).inverse(),
+            "assumed: part frame at the robot's work position (no --base given)")
+
+
+def surface_points(nominal, points: np.ndarray, normals: np.ndarray | None = None):
+    """The scan points (and normals) that belong to the nominal surface: all of them, except for
+    a CAD face, whose neighbouring faces' points are left out."""
+    on_face = getattr(nominal, "on_face", None)
+    if on_face is None:
+        return points, normals
+    keep = on_face(points)
+    return points[keep], None if normals is None else normals[keep]
 
 
 def work_frame(inspection: Inspection) -> Frame:
