@@ -79,6 +79,16 @@ def test_demo_document_holds_scan_defects_and_toolpaths(demo):
         doc = z.read("Document.xml").decode()
     assert 'name="Scan"' in doc and 'name="Defect1"' in doc and 'name="Defect2"' in doc
     assert 'name="Layers"' in doc and 'name="Beads"' in doc
+    # The defect solids as STEP, read back by FreeCAD's own kernel in a separate process.
+    step = out / "defects.step"
+    assert step.read_text(errors="replace").startswith("ISO-10303-21")
+    script = ("import sys; sys.path.append('/usr/lib/freecad-python3/lib'); import FreeCAD, Part; "
+              f"s = Part.read({str(step)!r}); print('SOLIDS', len(s.Solids), sum(x.Volume for x in s.Solids))")
+    run = subprocess.run(["/usr/bin/python3", "-c", script], capture_output=True, text=True, timeout=300)
+    count, volume = run.stdout.split("SOLIDS")[1].split()
+    summary = json.loads((out / "summary.json").read_text())
+    assert int(count) >= 2
+    assert float(volume) == pytest.approx(sum(d["volume_mm3"] for d in summary["defects"]), rel=0.05)
 
 
 def _scan_file(tmp_path, suffix=".ply", seed=4):

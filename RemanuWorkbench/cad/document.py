@@ -31,22 +31,36 @@ def _recompute_and_save(doc, path: Path) -> None:
     os.replace(tmp, path)
 
 
-def write_repair_document(the_plan, path: Path) -> str | None:
+def write_repair_document(the_plan, path: Path, defects_step: Path | None = None) -> str | None:
     """Write ``the_plan`` as a RepairJob document at ``path`` (atomically); returns its file name,
-    or None when FreeCAD is not installed."""
+    or None when FreeCAD is not installed. With ``defects_step``, the defect solids (Part solids,
+    scanner frame, mm) are also exported there as one STEP file, for CAM or inspection software."""
     App = import_freecad()
     if App is None:
         return None
-    from ..gui.objects import build_job
+    from ..gui.objects import Defect, build_job
 
     path = Path(path)
     doc = App.newDocument("Repair")
     try:
         build_job(doc, the_plan.spec, plan=the_plan)
         _recompute_and_save(doc, path)
+        if defects_step is not None:
+            solids = [o for o in doc.Objects if isinstance(getattr(o, "Proxy", None), Defect)]
+            if solids:
+                export_step([o.Shape for o in solids], Path(defects_step))
     finally:
         App.closeDocument(doc.Name)
     return path.name
+
+
+def export_step(shapes, path: Path) -> None:
+    """Write Part shapes as one STEP file, atomically (temporary file, then rename)."""
+    import Part
+
+    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
+    Part.Compound(list(shapes)).exportStep(str(tmp))
+    os.replace(tmp, path)
 
 
 def run_job_file(job_file, out=None) -> Path:

@@ -27,6 +27,7 @@ from functools import cached_property
 
 import numpy as np
 from scipy.interpolate import RegularGridInterpolator
+from scipy.linalg.lapack import dtrtrs
 
 PROFILES = ("parabola", "cosine", "circular_arc", "gaussian")
 
@@ -383,46 +384,44 @@ class BeadTrack:
         Φ_i(b_i) + Σ_{j<i} G_j(b_j) = metal_i, with Φ_i(b) = Σ max(0, b − floor) over its pool
         and G_j the same sum over what froze at stop j. Each term is piecewise linear and convex
         and the system is lower triangular, so Newton's method over all stops at once ends after
-        a few steps, when no cell changes between wet and dry: the level is then exact. The sums
-        come from the floors sorted within each chunk (one sort for the bead): a step costs a
-        search per (stop, chunk), not a pass over the pool's cells."""
-        n = len(floor)
-        by_floor = np.argsort(floor)
-        floor_sorted = floor[by_floor]
-        chunk_by_floor = self.chunk[by_floor]
-        rank = np.argsort(chunk_by_floor, kind="stable")      # by chunk, then by floor
-        key = chunk_by_floor[rank].astype(np.int64) * n + rank
-        ordered = np.concatenate((floor_sorted[rank], [np.inf]))
-        cum = np.concatenate(([0.0], np.cumsum(ordered[:-1])))
+        a few steps, when no cell turned wet or dry on the last one: the levels are then exact.
+        The sums come from the floors sorted within each chunk (one sort for the bead, on keys
+        chunk × width + floor, exact to ~1e-11 mm): a step costs a search per (stop, chunk), not a
+        pass over the pool's cells."""
         p = self._pairs
-        cum_first = cum[p.chunk_start]
+        m = self.stops
+        floor_min, floor_max = float(floor.min()), float(floor.max())
+        width = 2.0 ** math.ceil(math.log2(floor_max - floor_min + 1.0))
+        key = self.chunk * width + (floor - floor_min)
+        order = np.argsort(key)
+        key = np.concatenate((key[order], [np.inf]))
+        ordered = floor[order]
+        cum = np.concatenate(([0.0], np.cumsum(ordered)))
+        base = p.chunk * width - floor_min       # + a level (at most floor_max + 0.5): its key in the chunk
+        cum_start = cum[p.chunk_start]
         level = np.maximum.reduceat(np.where(p.filled, ordered[p.chunk_last], -np.inf), p.first)   # all wet
-        lowest = np.minimum.reduceat(np.where(p.filled, ordered[p.chunk_start], np.inf), p.first)
-        held_sum = np.zeros(len(p.stop) + 1)
-        wet_sum = np.zeros(len(p.stop) + 1, np.int64)
+        lowest = np.minimum.reduceat(np.where(p.filled, ordered[np.minimum(p.chunk_start, len(ordered) - 1)],
+                                              np.inf), p.first)
+        at = level[p.stop]
+        query = base + np.minimum(at, floor_max + 0.5)
+        sums = np.zeros((2, len(p.stop) + 1))     # running (volume held, wet cells) over the pairs
         for _ in range(_NEWTON_STEPS):
-            wet_end = np.searchsorted(key, p.base + np.searchsorted(floor_sorted, level, "right")[p.stop])
+            wet_end = np.searchsorted(key, query, "right")
             wet = wet_end - p.chunk_start                     # wet cells per (stop, chunk)
-            np.cumsum(wet * level[p.stop] - (cum[wet_end] - cum_first), out=held_sum[1:])
-            np.cumsum(wet, out=wet_sum[1:])
-            held = held_sum[p.end] - held_sum[p.first]
-            froze = held_sum[p.frozen_end] - held_sum[p.first]
-            gap = (self.metal - held - np.cumsum(froze) + froze).tolist()   # volume short, per stop
-            slope = (wet_sum[p.end] - wet_sum[p.first]).tolist()          # dΦ_i/db_i
-            freezing = (wet_sum[p.frozen_end] - wet_sum[p.first]).tolist()  # dG_i/db_i
-            step, shift = [], 0.0            # forward substitution through the triangular system
-            for g, d, f in zip(gap, slope, freezing):
-                step.append((g - shift) / d)
-                shift += f * step[-1]
-            level = level + step
-            if (level < lowest).any():
+            np.cumsum((wet * at - (cum[wet_end] - cum_start), wet), axis=1, out=sums[:, 1:])
+            (held, wet_cells), (froze, freezing) = sums[:, p.end] - sums[:, p.first], \
+                sums[:, p.frozen_end] - sums[:, p.first]
+            jacobian = p.below * freezing               # dG_j/db_j, j < i
+            jacobian.flat[::m + 1] = wet_cells          # dΦ_i/db_i
+            short = self.metal - held - np.cumsum(froze) + froze
+            level = level + dtrtrs(jacobian.T, short, lower=0, trans=1)[0]
+            clamped = (level < lowest).any()
+            if clamped:
                 level = np.maximum(level, lowest)
-                continue
-            # exact if no cell turned wet or dry on the way: the linear model held all along
             at = level[p.stop]
-            wet_floor = np.where(wet > 0, ordered[wet_end - 1], -np.inf)
-            dry_floor = np.where(wet_end < p.chunk_end, ordered[wet_end], np.inf)
-            if (wet_floor <= at).all() and (dry_floor > at).all():
+            query = base + np.minimum(at, floor_max + 0.5)
+            # exact if no cell turned wet or dry on the way: the linear model held all along
+            if not clamped and (key[wet_end - 1] <= query)[wet > 0].all() and (key[wet_end] > query).all():
                 break
         return level
 
@@ -431,13 +430,15 @@ class BeadTrack:
         return _PoolChunks.of(self)
 
     @cached_property
-    def reached(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """The cells some pool covered: (which of ``cells``, their grid cells, their crowns, the
-        stop each froze at)."""
+    def reached(self) -> tuple:
+        """The cells some pool covered: (which of ``cells`` (an index or a slice), their grid
+        cells, their crowns, the stop each froze at)."""
         step_of_chunk = np.full(self.n_chunks, -1)
         sizes = self.freeze_end - self.pool_first
         step_of_chunk[_ranges(self.pool_first, sizes)] = np.repeat(np.arange(self.stops), sizes)
         at = step_of_chunk[self.chunk]
+        if at.min() >= 0:                      # as a rule every cell is
+            return slice(None), self.cells, self.crown, at
         hit = np.flatnonzero(at >= 0)
         return hit, self.cells[hit], self.crown[hit], at[hit]
 
@@ -449,12 +450,12 @@ _NEWTON_STEPS = 100     # a guard: a handful are taken
 class _PoolChunks:
     """The (stop, chunk) pairs of a :class:`BeadTrack`'s pools, stop after stop (stop i's pairs
     are [first_i, end_i), the ones freezing there [first_i, frozen_end_i)): ``stop`` and
-    ``base`` (chunk × n, to search the by-chunk-then-floor keys) of each pair, and where its
-    chunk's cells lie in that order: [``chunk_start``, ``chunk_end``), the last at
-    ``chunk_last``; ``filled``: the chunk holds a cell."""
+    ``chunk`` of each pair, and where its chunk's cells lie sorted by chunk:
+    [``chunk_start``, ``chunk_end``), the last at ``chunk_last``; ``filled``: the chunk holds a
+    cell; ``below``: (stops, stops) ones below the diagonal."""
 
     stop: np.ndarray
-    base: np.ndarray
+    chunk: np.ndarray
     chunk_start: np.ndarray
     chunk_end: np.ndarray
     chunk_last: np.ndarray
@@ -462,6 +463,7 @@ class _PoolChunks:
     first: np.ndarray
     frozen_end: np.ndarray
     end: np.ndarray
+    below: np.ndarray
 
     @classmethod
     def of(cls, track: BeadTrack) -> "_PoolChunks":
@@ -471,10 +473,10 @@ class _PoolChunks:
         first = np.concatenate(([0], np.cumsum(sizes)[:-1]))
         chunk = _ranges(track.pool_first, sizes)
         start, stop_at = starts[chunk], starts[chunk + 1]
-        return cls(stop=np.repeat(np.arange(track.stops), sizes), base=chunk.astype(np.int64) * n,
+        return cls(stop=np.repeat(np.arange(track.stops), sizes), chunk=chunk.astype(float),
                    chunk_start=start, chunk_end=stop_at, chunk_last=np.maximum(stop_at - 1, 0),
                    filled=stop_at > start, first=first, frozen_end=first + track.freeze_end - track.pool_first,
-                   end=first + sizes)
+                   end=first + sizes, below=np.tri(track.stops, k=-1))
 
 
 def _ranges(firsts: np.ndarray, sizes: np.ndarray) -> np.ndarray:

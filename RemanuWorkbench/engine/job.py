@@ -427,9 +427,11 @@ def write_outputs(the_plan: Plan, report=lambda s: None, extra_summary=None, wri
         with _timer(the_plan.timings, "document"):
             from ..cad import document
 
-            name = document.write_repair_document(the_plan, out / "repair.FCStd")
+            name = document.write_repair_document(the_plan, out / "repair.FCStd", defects_step=out / "defects.step")
             if name:
                 files.append(name)
+                if (out / "defects.step").is_file():
+                    files.append("defects.step")
     files.append("summary.json")
     summary = the_plan.summary(files)
     if extra_summary:
