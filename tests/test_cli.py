@@ -236,3 +236,12 @@ def test_every_point_of_the_demo_program_is_reachable_by_an_independent_solver(d
         same_status = [f for f in found if status_turn_from_chain(model, f.axes_deg)[0] == m.status]
         assert same_status, f"{m.file}:{m.line}: {m.target} has no solution with S {m.status}"
         previous = same_status[0].axes_deg
+
+
+def test_defect_deeper_than_the_plate_is_refused(tmp_path, capsys):
+    path, grooves = _scan_file(tmp_path, ".ply", seed=5)   # a 2 mm deep groove
+    out = tmp_path / "out"
+    assert main(["plan", str(path), "--part-thickness", "1.5", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "deep but the part is 1.5 mm thick" in err
+    assert not out.exists()

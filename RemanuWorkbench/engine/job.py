@@ -251,6 +251,7 @@ def plan(spec: JobSpec, report: Callable[[str], None] = lambda s: None) -> Plan:
     inspection = inspect(spec, process, timings)
     for line in inspection.summary_lines():
         report(line)
+    check_depth_within_part(inspection, spec.part_thickness_mm, str(spec.scan))
     with _timer(timings, "layers_beads_prediction"):
         defect_plans = plan_defects(inspection, process)
     with _timer(timings, "robot"):
@@ -260,6 +261,18 @@ def plan(spec: JobSpec, report: Callable[[str], None] = lambda s: None) -> Plan:
     return Plan(spec=spec, inspection=inspection, process=process, defect_plans=defect_plans,
                 program=program, simulation=simulation, placement=placement, problems=problems,
                 timings=timings)
+
+
+def check_depth_within_part(inspection: Inspection, part_thickness_mm: float, source: str) -> None:
+    """Refuse a defect that reaches through the part: deposition from one side cannot rebuild a
+    hole with nothing under it (it needs a backing plate or a different repair)."""
+    if part_thickness_mm <= 0:
+        raise RemanuError(f"--part-thickness must be positive, got {part_thickness_mm}")
+    for d in inspection.defects:
+        if d.max_depth_mm >= part_thickness_mm:
+            raise RemanuError(f"{source}: defect {d.id} is {d.max_depth_mm:.2f} mm deep but the part is "
+                              f"{part_thickness_mm:g} mm thick: it goes through, and deposition cannot "
+                              "rebuild it without a backing (check --part-thickness)")
 
 
 def remove_markers(scan: cloud_mod.Cloud, diameter_mm: float):
