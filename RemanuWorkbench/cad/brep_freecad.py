@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..engine.errors import InputFileError
+from ..engine.errors import InputFileError, require_file
 from ..engine.mesh_nominal import CadFace, TessellatedFace, arc_length_uv, merge_faces
 
 SURFACE_TYPES = {"Plane": "plane", "Cylinder": "cylinder", "Cone": "cone", "Sphere": "sphere",
@@ -27,9 +27,7 @@ def read_face(path, number: int, deflection_mm: float = 0.005) -> CadFace:
     ``deflection_mm``, and the whole part (for registration)."""
     import Part
 
-    path = Path(path)
-    if not path.is_file():
-        raise InputFileError(path, "no such file")
+    path = require_file(path)
     try:
         shape = Part.read(str(path))
     except Exception as exc:  # FreeCAD raises Part.OCCError / RuntimeError with OCCT's message

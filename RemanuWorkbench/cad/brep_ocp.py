@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..engine.errors import InputFileError
+from ..engine.errors import InputFileError, require_file
 from ..engine.mesh_nominal import CadFace, TessellatedFace, arc_length_uv, merge_faces
 
 SURFACE_TYPES = {"GeomAbs_Plane": "plane", "GeomAbs_Cylinder": "cylinder", "GeomAbs_Cone": "cone",
@@ -36,11 +36,7 @@ def read_shape(path):
     from OCP.IFSelect import IFSelect_RetDone
     from OCP.TopoDS import TopoDS_Shape
 
-    path = Path(path)
-    if not path.is_file():
-        raise InputFileError(path, "no such file")
-    if path.stat().st_size == 0:
-        raise InputFileError(path, "the file is empty")
+    path = require_file(path)
     suffix = path.suffix.lower()
     if suffix == ".brep":
         shape = TopoDS_Shape()

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputFileError
+from .errors import InputFileError, require_file
 
 UNIT_SCALE = {"mm": 1.0, "m": 1000.0, "cm": 10.0, "in": 25.4}
 TEXT_SUFFIXES = {".xyz", ".asc", ".csv", ".txt", ".pts"}
@@ -79,11 +79,7 @@ def read_cloud(path, units: str | None = None, mesh_sample_points: int | None = 
     their vertices with area-weighted vertex normals, or, with ``mesh_sample_points``, that many
     points sampled uniformly over their surface (with the faces' normals; ``seed`` fixes them).
     """
-    path = Path(path)
-    if not path.is_file():
-        raise InputFileError(path, "no such file")
-    if path.stat().st_size == 0:
-        raise InputFileError(path, "the file is empty")
+    path = require_file(path)
     if units is not None and units not in UNIT_SCALE:
         raise InputFileError(path, f"unknown length unit {units!r} (use {', '.join(UNIT_SCALE)})")
     suffix = path.suffix.lower()
@@ -124,11 +120,7 @@ def read_mesh(path, units: str | None = None):
     :func:`read_cloud`."""
     import trimesh
 
-    path = Path(path)
-    if not path.is_file():
-        raise InputFileError(path, "no such file")
-    if path.stat().st_size == 0:
-        raise InputFileError(path, "the file is empty")
+    path = require_file(path)
     suffix = path.suffix.lower()
     if suffix not in MESH_SUFFIXES | {".ply"}:
         raise InputFileError(path, f"unknown mesh format {suffix or '(no extension)'}; use STL, OBJ, OFF or PLY")

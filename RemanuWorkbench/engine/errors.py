@@ -29,3 +29,15 @@ class UnsafePlanError(RemanuError):
         self.problems = list(problems)
         super().__init__("plan is not safe to run: " + "; ".join(self.problems[:5])
                          + (f" (+{len(self.problems) - 5} more)" if len(self.problems) > 5 else ""))
+
+
+def require_file(path, allow_empty: bool = False):
+    """``path`` as a Path when it is a readable, non-empty file; else :class:`InputFileError`."""
+    from pathlib import Path
+
+    path = Path(path)
+    if not path.is_file():
+        raise InputFileError(path, "no such file")
+    if not allow_empty and path.stat().st_size == 0:
+        raise InputFileError(path, "the file is empty")
+    return path
