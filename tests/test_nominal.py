@@ -254,8 +254,8 @@ def test_points_on_a_line(kind):
     assert "\n" not in str(err.value)
 
 
-@pytest.mark.parametrize("kind,message", [("torus", "unknown kind"), ("part.step#Face6", "not yet supported"),
-                                          ("good.stl", "not yet supported")])
+@pytest.mark.parametrize("kind,message", [("torus", "unknown kind"), ("part.step#Face6", "part.step: no such file"),
+                                          ("good.stl", "good.stl: no such file")])
 def test_kinds_that_are_not_fitted(kind, message):
     with pytest.raises(RemanuError, match=message) as err:
         nominal.fit_nominal(np.zeros((200, 3)), kind)
