@@ -80,7 +80,7 @@ def test_islands_are_welded_apart(process):
     assert beads.predict_deposition(dmap, defect, planned, process).underfill_area_mm2 == 0.0
 
 
-@pytest.mark.parametrize("pattern", toolpath.PATTERNS)
+@pytest.mark.parametrize("pattern", toolpath.RASTER_PATTERNS)
 def test_pass_patterns(process, pattern):
     _, _, sliced, planned = plan(slot(40, 20, 0.9), process, pattern=pattern, **QUICK)
     directions = [np.sign(b.direction[0]) for b in per_layer(sliced, planned)[0]]
@@ -98,6 +98,97 @@ def test_raster_angle_and_layer_alternation(process):
     assert along == [k % 2 == 0 for k in range(len(sliced))]
     with pytest.raises(RemanuError, match="pattern"):
         toolpath.plan_beads(sliced, process, pattern="spiral")
+    with pytest.raises(RemanuError, match="alternation"):
+        toolpath.plan_beads(sliced, process, alternate="twist")
+
+
+def test_offset_alternation_sets_each_layer_half_a_spacing_across(process):
+    _, _, sliced, planned = plan(slot(40, 20, 1.8), process, alternate="offset", **QUICK)
+    first, second = ([b.start[1] for b in layer_beads] for layer_beads in per_layer(sliced, planned)[:2])
+    assert len(first) == len(second) >= 2
+    spacing = np.diff(sorted(first)).mean()
+    assert np.diff(sorted(second)).mean() == pytest.approx(spacing, abs=0.3)
+    assert np.array(sorted(second)) - np.array(sorted(first)) == pytest.approx(np.full(len(first), spacing / 2), abs=0.3)
+    # and each layer starts from the other side
+    assert np.sign(first[-1] - first[0]) == -np.sign(second[-1] - second[0])
+
+
+def test_contour_rings_of_a_rectangle():
+    """Offsets of a 40 x 20 pocket, the first 2.5 mm inside, then every 5 mm: 35 x 15 and
+    25 x 5 (a third, 12.5 mm in, would need 25 mm of width)."""
+    rings = toolpath.contour_rings(box(-20, -10, 20, 10), 2.5, 5.0)
+    assert [len(found) for found in rings] == [1, 1]
+    (outer,), (inner,) = rings
+    for ring, (half_u, half_v) in zip((outer, inner), ((17.5, 7.5), (12.5, 2.5))):
+        assert np.array_equal(ring[0], ring[-1])                          # closed
+        assert np.abs(ring).max(axis=0) == pytest.approx([half_u, half_v])
+        assert np.allclose(np.sort(np.abs(ring[:-1]), axis=0), [[half_u, half_v]] * (len(ring) - 1))
+        assert beads.path_length(ring) == pytest.approx(4 * (half_u + half_v))
+        area = 0.5 * np.sum(ring[:-1, 0] * ring[1:, 1] - ring[1:, 0] * ring[:-1, 1])
+        assert area > 0                                                     # counter-clockwise
+    assert sum(beads.path_length(r) for found in rings for r in found) == pytest.approx(160.0)
+    assert toolpath.contour_rings(box(-20, -10, 20, 10), 2.5, 5.0, count=1)[0][0].shape == outer.shape
+    # a hole gets a ring round it, clockwise
+    holed = box(-20, -10, 20, 10).difference(box(-4, -2, 4, 2))
+    (found,) = toolpath.contour_rings(holed, 2.5, 5.0, count=1)
+    assert len(found) == 2 and beads.path_length(found[1]) > 4 * (4 + 2)
+
+
+def test_contour_passes_in_a_rectangular_pocket(process):
+    """A 60 x 30 pocket 1.2 mm deep, 2 layers, each of closed rings from the walls inward: the
+    first half a spacing inside the walls, each next one a spacing further in, the spacing
+    L = A / (depth missing): A / (layer height) on the flat floor of the first layer."""
+    dmap, defect, sliced, planned = plan(slot(60, 30, 1.2), process, size_mm=(100.0, 60.0), pattern="contour",
+                                         **QUICK)
+    area = beads.process_bead(process).area_mm2
+    for k, (layer, layer_beads) in enumerate(zip(sliced, per_layer(sliced, planned))):
+        assert len(layer_beads) >= 2 and all(b.closed for b in layer_beads)
+        assert all(b.start[2] == pytest.approx(layer.base_mm) for b in layer_beads)
+        halves = np.array([np.abs(b.points[:, :2]).max(axis=0) for b in layer_beads])
+        offsets = np.array([30.0, 15.0]) - halves               # each ring's distance in from the walls
+        assert offsets[:, 0] == pytest.approx(offsets[:, 1], abs=0.5)      # a rectangle, evenly in
+        spacing = np.diff(offsets[:, 0]).mean()
+        assert np.diff(offsets[:, 0]) == pytest.approx(np.full(len(offsets) - 1, spacing), abs=0.1)
+        assert offsets[0] == pytest.approx([spacing / 2] * 2, abs=0.5)
+        for bead, (half_u, half_v) in zip(layer_beads, halves):       # a rectangle's length
+            assert bead.length_mm == pytest.approx(4 * (half_u + half_v), abs=1.0)      # corners a little cut
+        if k == 0:
+            assert spacing == pytest.approx(area / layer.height_mm, abs=0.3)
+    prediction = beads.predict_deposition(dmap, defect, planned, process)
+    laid = sum(b.length_mm for b in planned) * area
+    assert prediction.deposited_mm3 == pytest.approx(laid, rel=0.01)
+
+
+def test_contour_raster_is_one_ring_then_passes_inside_it(process):
+    dmap, defect, sliced, planned = plan(slot(60, 30, 1.2), process, size_mm=(100.0, 60.0),
+                                         pattern="contour_raster")
+    for layer_beads in per_layer(sliced, planned):
+        ring, *inside = layer_beads
+        assert ring.closed and inside and not any(b.closed for b in inside)
+        ring_half = np.abs(ring.points[:, :2]).max(axis=0)
+        for bead in inside:                                    # within the ring, along the pocket
+            assert abs(bead.direction[1]) < 1e-9
+            assert np.all(np.abs(bead.points[:, 1]) < ring_half[1])
+    assert beads.predict_deposition(dmap, defect, planned, process).underfill_area_mm2 == 0.0
+
+
+def test_a_narrow_defect_gets_a_straight_pass_when_no_ring_fits(process):
+    dmap, defect, sliced, planned = plan(slot(30, 2, 0.4), process, pattern="contour", **QUICK)
+    assert planned and not any(b.closed for b in planned)
+    assert beads.predict_deposition(dmap, defect, planned, process).underfill_area_mm2 == 0.0
+
+
+def test_giving_up_hopeless_variants_does_not_change_the_plan(process, monkeypatch):
+    """A variant is dropped as soon as the cells no later pass reaches show it cannot beat the
+    best so far; laying every variant in full picks the same passes."""
+    pits = lambda u, v: np.maximum(slot(30, 14, 2.4)(u, v), slot(12, 22, 1.2, (-8, 0))(u, v))
+    _, _, _, quick = plan(pits, process)
+    monkeypatch.setattr(toolpath._ScoreBound, "beyond", lambda self, bar: False)
+    _, _, _, full = plan(pits, process)
+    assert len(quick) == len(full)
+    for a, b in zip(quick, full):
+        assert (a.layer, a.index) == (b.layer, b.index)
+        assert np.allclose(a.points, b.points, atol=1e-9)
 
 
 def test_groove_running_off_the_plate_edge(process):
@@ -119,6 +210,30 @@ def test_layers_built_by_hand_are_planned_on_their_terraced_floor(process):
     for bead in planned:
         assert region.buffer(1.0).contains(box(*np.minimum(bead.start[:2], bead.end[:2]),
                                                *np.maximum(bead.start[:2], bead.end[:2])).buffer(1e-6))
+
+
+def test_weld_passes_follow_a_polyline_and_run_on_along_a_ring(process):
+    p = replace(process, run_on_mm=3.0, run_off_mm=2.0)
+    flat = PlaneNominal(part_frame=Frame.identity(), rms_mm=0.0, inlier_fraction=1.0)
+    corner = np.array([[0.0, 0.0, -1.0], [20.0, 0.0, -1.0], [20.0, 12.0, -1.0]])
+    bent = toolpath.Bead(layer=1, defect=1, index=1, start=corner[0], end=corner[-1], path=corner)
+    assert bent.length_mm == pytest.approx(32.0) and not bent.closed
+    assert bent.direction == pytest.approx([1.0, 0.0, 0.0])
+    (wp,) = toolpath.weld_passes([bent], flat, Frame.identity(), p, max_step_mm=4.0)
+    points = np.array([pose.translation for pose in wp.points])
+    assert points[0] == pytest.approx([-3.0, 0.0, -1.0])                 # run-on back along the first leg
+    assert points[-1] == pytest.approx([20.0, 14.0, -1.0])               # run-off on along the last
+    assert any(np.allclose(q, [20.0, 0.0, -1.0]) for q in points)         # through the corner
+    assert np.linalg.norm(np.diff(points, axis=0), axis=1).max() <= 4.0 + 1e-9
+    assert wp.length_mm == pytest.approx(3.0 + 32.0 + 2.0)
+    square = np.array([[0, 0, -1], [10, 0, -1], [10, 10, -1], [0, 10, -1], [0, 0, -1]], float)
+    ring = toolpath.Bead(layer=1, defect=1, index=2, start=square[0], end=square[-1], path=square)
+    assert ring.closed and ring.length_mm == pytest.approx(40.0)
+    (wp,) = toolpath.weld_passes([ring], flat, Frame.identity(), p, max_step_mm=4.0)
+    points = np.array([pose.translation for pose in wp.points])
+    assert points[0] == pytest.approx([0.0, 3.0, -1.0])                  # starts on the ring's last side
+    assert points[-1] == pytest.approx([2.0, 0.0, -1.0])                 # ends past its start, on the ring
+    assert wp.length_mm == pytest.approx(45.0)
 
 
 def test_weld_passes_run_on_off_and_speed(process):

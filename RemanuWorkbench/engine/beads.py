@@ -17,12 +17,22 @@ below, with b such that the liquid holds exactly the metal delivered and not yet
 arc moves on, the pool's tail freezes at the level it has. So metal fills what lies below (a
 bead next to a wall or in a valley runs into the low side), volume is conserved exactly, and a
 bead ending at a wall ramp levels out along its last pool length instead of piling up.
+
+A bead runs along a polyline (a straight bead is its two ends; a contour ring closes on itself):
+each cell goes with the stretch of the line nearest it, at the distance along the line of its
+nearest point there, and the pool moves along that distance.
+
+How it is computed: what a bead reaches and when (:class:`BeadTrack`, :class:`PoolSchedule`)
+depends on the grid only, so it is found once per bead and kept (:class:`TrackCache`); the pool's
+levels at all the arc's stops solve one lower-triangular system of piecewise-linear volume
+balances, which Newton's method ends exactly in a few steps (:meth:`BeadTrack.levels`) where
+filling the pool stop after stop would sort it at every stop.
 """
 from __future__ import annotations
 
 import math
 from collections import OrderedDict
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
@@ -34,12 +44,13 @@ PROFILES = ("parabola", "cosine", "circular_arc", "gaussian")
 
 # --------------------------------------------------------------------------- cross-sections
 
-def profile(kind: str, x: np.ndarray, width: float, height: float) -> np.ndarray:
+def profile(kind: str, x: np.ndarray, width: float, height: float, within: bool = False) -> np.ndarray:
     """Bead height (mm) at lateral offsets ``x`` (mm) from the centre line; 0 outside its
-    support (|x| ≤ w/2; |x| ≤ w = 4σ for the Gaussian)."""
+    support (|x| ≤ w/2; |x| ≤ w = 4σ for the Gaussian). ``within``: every |x| is known to lie
+    inside the support (the test is skipped)."""
     x = np.asarray(x, float)
     if kind == "parabola":
-        y = height * (1.0 - 4.0 * x * x / (width * width))
+        y = height - (4.0 * height / (width * width)) * (x * x)
     elif kind == "cosine":
         y = height * np.cos(np.pi * np.clip(x / width, -0.5, 0.5))
     elif kind == "circular_arc":
@@ -50,7 +61,9 @@ def profile(kind: str, x: np.ndarray, width: float, height: float) -> np.ndarray
         y = height * np.exp(-x * x / (2 * sigma * sigma))
     else:
         raise ValueError(f"unknown bead profile {kind!r} (known: {', '.join(PROFILES)})")
-    return np.where(np.abs(x) <= support_half_width(kind, width), np.clip(y, 0, None), 0.0)
+    if within:
+        return np.maximum(y, 0.0)
+    return np.where(np.abs(x) <= support_half_width(kind, width), np.maximum(y, 0.0), 0.0)
 
 
 def support_half_width(kind: str, width: float) -> float:
@@ -222,10 +235,28 @@ class SurfaceGrid:
     inside: np.ndarray
     cell_mm: float
 
+    @property
+    def u0(self) -> float:
+        """u (mm) of the grid's first cell edge (its cells cover [u0 + j·cell, u0 + (j+1)·cell))."""
+        return float(self.u[0] - self.cell_mm / 2)
+
+    @property
+    def v0(self) -> float:
+        return float(self.v[0] - self.cell_mm / 2)
+
     @cached_property
     def on_part(self) -> np.ndarray:
         """(ny, nx) bool: the cells on the part (``scanned`` is a number there)."""
         return np.isfinite(self.scanned)
+
+    @cached_property
+    def all_on_part(self) -> bool:
+        return bool(self.on_part.all())
+
+    @cached_property
+    def inside_cells(self) -> np.ndarray:
+        """Flat (row-major) indices of the footprint's cells."""
+        return np.flatnonzero(self.inside)
 
     @property
     def points(self) -> np.ndarray:
@@ -276,18 +307,38 @@ def centre_line(bead) -> np.ndarray:
 
 
 def extend_ends(points: np.ndarray, before_mm: float, after_mm: float) -> np.ndarray:
-    """The polyline ``points`` (k, d) with its first point moved ``before_mm`` back along its first
-    segment and its last point ``after_mm`` on along its last (the arc's run-on and run-off).
+    """The polyline ``points`` (k, d) started ``before_mm`` earlier and ended ``after_mm`` later
+    (the arc's run-on and run-off): straight on along its first and last segments, or, for a
+    closed ring (its last point its first), on along the ring, so that its ends overlap.
     Repeated points are no segment; a polyline of one point stays as it is."""
+    if not (before_mm or after_mm):
+        return np.asarray(points, float)
     points = np.array(points, float)
     steps = np.diff(points, axis=0)
     lengths = np.linalg.norm(steps, axis=1)
     moving = np.flatnonzero(lengths > 0)
-    if len(moving) and (before_mm or after_mm):
-        first, last = moving[0], moving[-1]
-        points[0] = points[0] - steps[first] / lengths[first] * before_mm
-        points[-1] = points[-1] + steps[last] / lengths[last] * after_mm
+    if not len(moving):
+        return points
+    if len(points) > 2 and np.array_equal(points[0], points[-1]):
+        tail = _head(points[::-1], before_mm)[::-1]           # the ring's last stretch, then itself
+        return np.vstack([tail[:-1], points, _head(points, after_mm)[1:]])
+    first, last = moving[0], moving[-1]
+    points[0] = points[0] - steps[first] / lengths[first] * before_mm
+    points[-1] = points[-1] + steps[last] / lengths[last] * after_mm
     return points
+
+
+def _head(points: np.ndarray, length_mm: float) -> np.ndarray:
+    """The first ``length_mm`` of the polyline ``points`` (k, d) (all of it if it is shorter)."""
+    lengths = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    along = np.concatenate(([0.0], np.cumsum(lengths)))
+    if length_mm <= 0:
+        return points[:1]
+    if length_mm >= along[-1]:
+        return points
+    k = int(np.searchsorted(along, length_mm, side="right"))    # the cut lies in segment k - 1
+    t = (length_mm - along[k - 1]) / lengths[k - 1]
+    return np.vstack([points[:k], points[k - 1] + t * (points[k] - points[k - 1])])
 
 
 def path_length(points: np.ndarray) -> float:
@@ -304,13 +355,7 @@ class BeadTrack:
     of its centre line, each with ``s`` (n,), the distance along the line of its nearest point
     on it (mm; up to half a cell past either end), and ``distance`` (n,) from that point (mm):
     its ``crown`` is the profile there. The arc stops every ``step_mm`` along the line
-    (``length_mm``); at stop i its pool covers the cells with s in (stop − pool length,
-    stop + cell/2] (the last stop: all s past stop − pool length) and holds what was delivered
-    so far, ``metal`` (mm³ per cell area), less what froze. The bounds of those intervals cut
-    the cells into chunks (``chunk`` (n,): each cell's); stop i's pool is the chunks
-    [``pool_first``, ``pool_end``), of which [``pool_first``, ``freeze_end``) freeze when the
-    arc moves on. Only stops whose pool holds a cell are kept. ``volume_mm3``: the metal laid,
-    A times the length."""
+    (``length_mm`` long); the pools of those stops are :attr:`pools`."""
 
     cells: np.ndarray
     s: np.ndarray
@@ -320,61 +365,21 @@ class BeadTrack:
     pool_length_mm: float
     step_mm: float
     cell_mm: float
+    last_laid: dict = field(default_factory=dict, repr=False)    # where :meth:`levels` starts again
 
     @cached_property
     def crown(self) -> np.ndarray:
-        return self.bead.y(self.distance)
+        """(n,) mm: the bead's profile over each cell."""
+        return profile(self.bead.kind, self.distance, self.bead.width_mm, self.bead.height_mm, within=True)
 
     @property
     def volume_mm3(self) -> float:
+        """The metal the bead delivers (mm³): A times its length (half a cell at least)."""
         return self.bead.area_mm2 * max(self.length_mm, self.cell_mm / 2) if len(self.cells) else 0.0
 
     @cached_property
-    def _schedule(self) -> tuple:
-        half = self.cell_mm / 2.0
-        length = self.length_mm
-        count = max(1, int(math.ceil(length / self.step_mm)))
-        stops = np.linspace(0.0, length, count + 1)[1:] if length > 0 else np.zeros(1)
-        lower = stops - self.pool_length_mm                     # pool i: s in (lower_i, upper_i]
-        upper = np.maximum(np.concatenate((stops[:-1] + half, [np.inf])), lower)
-        freeze = np.maximum(np.minimum(np.concatenate((lower[1:], [np.inf])), upper), lower)
-        bounds = np.unique(np.concatenate((lower, upper, freeze)))
-        chunk = np.searchsorted(bounds, self.s, side="left")     # s in (bounds[k-1], bounds[k]]
-        n_chunks = len(bounds) + 1
-        first, end, freeze_end = (np.searchsorted(bounds, b) + 1 for b in (lower, upper, freeze))
-        in_chunks = np.concatenate(([0], np.cumsum(np.bincount(chunk, minlength=n_chunks))))
-        active = in_chunks[end] > in_chunks[first]
-        metal = self.bead.area_mm2 / self.cell_mm ** 2 * np.maximum(stops, half)
-        return (chunk.astype(np.uint16 if n_chunks < 2 ** 16 else np.int64), n_chunks,
-                first[active], end[active], freeze_end[active], metal[active])
-
-    @property
-    def chunk(self) -> np.ndarray:
-        return self._schedule[0]
-
-    @property
-    def n_chunks(self) -> int:
-        return self._schedule[1]
-
-    @property
-    def pool_first(self) -> np.ndarray:
-        return self._schedule[2]
-
-    @property
-    def pool_end(self) -> np.ndarray:
-        return self._schedule[3]
-
-    @property
-    def freeze_end(self) -> np.ndarray:
-        return self._schedule[4]
-
-    @property
-    def metal(self) -> np.ndarray:
-        return self._schedule[5]
-
-    @property
-    def stops(self) -> int:
-        return len(self.metal)
+    def pools(self) -> "PoolSchedule":
+        return PoolSchedule.of(self)
 
     def levels(self, floor: np.ndarray) -> np.ndarray:
         """The pool's level b_i at every stop (mm; the liquid's surface is b_i + crown) over
@@ -383,100 +388,125 @@ class BeadTrack:
         Stop i's pool holds what was delivered and has not frozen:
         Φ_i(b_i) + Σ_{j<i} G_j(b_j) = metal_i, with Φ_i(b) = Σ max(0, b − floor) over its pool
         and G_j the same sum over what froze at stop j. Each term is piecewise linear and convex
-        and the system is lower triangular, so Newton's method over all stops at once ends after
-        a few steps, when no cell turned wet or dry on the last one: the levels are then exact.
-        The sums come from the floors sorted within each chunk (one sort for the bead, on keys
-        chunk × width + floor, exact to ~1e-11 mm): a step costs a search per (stop, chunk), not a
-        pass over the pool's cells."""
-        p = self._pairs
-        m = self.stops
+        and the system is lower triangular, so Newton's method over all stops at once (from
+        every cell wet) ends after a few steps, when no cell turned wet or dry on the last one:
+        the levels are then exact. The sums come from the floors sorted within each chunk (one
+        sort for the bead, on keys chunk × width + floor, exact to ~1e-11 mm): a step costs a
+        search per (stop, chunk), not a pass over the pool's cells.
+
+        A track laid again (on a surface a little changed, as when a neighbouring pass moved)
+        starts from its last order and levels: the sort has little left to do, and Newton's
+        method a step or two."""
+        p = self.pools
+        m, n = p.stops, len(floor)
         floor_min, floor_max = float(floor.min()), float(floor.max())
         width = 2.0 ** math.ceil(math.log2(floor_max - floor_min + 1.0))
-        key = self.chunk * width + (floor - floor_min)
-        order = np.argsort(key)
-        key = np.concatenate((key[order], [np.inf]))
+        key = p.chunk * width + floor             # by chunk, then by floor (width > the floors' span)
+        last = self.last_laid
+        if last:
+            order = last["order"][np.argsort(key[last["order"]], kind="stable")]   # nearly sorted already
+        else:
+            order = np.argsort(key)
+        key = np.append(key[order], np.inf)
         ordered = floor[order]
-        cum = np.concatenate(([0.0], np.cumsum(ordered)))
-        base = p.chunk * width - floor_min       # + a level (at most floor_max + 0.5): its key in the chunk
+        cum = np.zeros(n + 1)
+        np.cumsum(ordered, out=cum[1:])
+        base = p.pair_chunk * width               # + a level (at most floor_max + 0.5): its key in the chunk
+        cap = floor_max + 0.5
         cum_start = cum[p.chunk_start]
-        level = np.maximum.reduceat(np.where(p.filled, ordered[p.chunk_last], -np.inf), p.first)   # all wet
-        lowest = np.minimum.reduceat(np.where(p.filled, ordered[np.minimum(p.chunk_start, len(ordered) - 1)],
-                                              np.inf), p.first)
-        at = level[p.stop]
-        query = base + np.minimum(at, floor_max + 0.5)
-        sums = np.zeros((2, len(p.stop) + 1))     # running (volume held, wet cells) over the pairs
+        lowest = np.minimum.reduceat(np.where(p.filled, ordered[np.minimum(p.chunk_start, n - 1)], np.inf), p.first)
+        sums = np.zeros((2, len(p.pair_stop) + 1))     # running (volume held, wet cells) over the pairs
+        if last:
+            level = np.maximum(last["level"], lowest)
+            at = level[p.pair_stop]
+            wet_end = np.searchsorted(key, base + np.minimum(at, cap), "right")
+        else:                                         # every cell wet, from level 0
+            level, at, wet_end = np.zeros(m), np.zeros(len(p.pair_stop)), p.chunk_end
         for _ in range(_NEWTON_STEPS):
-            wet_end = np.searchsorted(key, query, "right")
             wet = wet_end - p.chunk_start                     # wet cells per (stop, chunk)
             np.cumsum((wet * at - (cum[wet_end] - cum_start), wet), axis=1, out=sums[:, 1:])
-            (held, wet_cells), (froze, freezing) = sums[:, p.end] - sums[:, p.first], \
-                sums[:, p.frozen_end] - sums[:, p.first]
-            jacobian = p.below * freezing               # dG_j/db_j, j < i
-            jacobian.flat[::m + 1] = wet_cells          # dΦ_i/db_i
-            short = self.metal - held - np.cumsum(froze) + froze
+            ends = sums[:, p.ends]                 # at each stop's pairs' end, frozen end, first
+            (held, wet_cells), (froze, freezing) = ends[:, :m] - ends[:, 2 * m:], ends[:, m:2 * m] - ends[:, 2 * m:]
+            jacobian = p.below * freezing          # dG_j/db_j, j < i
+            jacobian.flat[::m + 1] = wet_cells     # dΦ_i/db_i
+            short = p.metal - held - np.cumsum(froze) + froze
             level = level + dtrtrs(jacobian.T, short, lower=0, trans=1)[0]
             clamped = (level < lowest).any()
             if clamped:
                 level = np.maximum(level, lowest)
-            at = level[p.stop]
-            query = base + np.minimum(at, floor_max + 0.5)
-            # exact if no cell turned wet or dry on the way: the linear model held all along
-            if not clamped and (key[wet_end - 1] <= query)[wet > 0].all() and (key[wet_end] > query).all():
-                break
+            at = level[p.pair_stop]
+            taken_on, wet_end = wet_end, np.searchsorted(key, base + np.minimum(at, cap), "right")
+            if not clamped and np.array_equal(wet_end, taken_on):
+                break                # no cell turned wet or dry: the linear model held all the way
+        self.last_laid.update(order=order, level=level)
         return level
-
-    @cached_property
-    def _pairs(self) -> "_PoolChunks":
-        return _PoolChunks.of(self)
-
-    @cached_property
-    def reached(self) -> tuple:
-        """The cells some pool covered: (which of ``cells`` (an index or a slice), their grid
-        cells, their crowns, the stop each froze at)."""
-        step_of_chunk = np.full(self.n_chunks, -1)
-        sizes = self.freeze_end - self.pool_first
-        step_of_chunk[_ranges(self.pool_first, sizes)] = np.repeat(np.arange(self.stops), sizes)
-        at = step_of_chunk[self.chunk]
-        if at.min() >= 0:                      # as a rule every cell is
-            return slice(None), self.cells, self.crown, at
-        hit = np.flatnonzero(at >= 0)
-        return hit, self.cells[hit], self.crown[hit], at[hit]
 
 
 _NEWTON_STEPS = 100     # a guard: a handful are taken
 
 
 @dataclass(frozen=True, eq=False)
-class _PoolChunks:
-    """The (stop, chunk) pairs of a :class:`BeadTrack`'s pools, stop after stop (stop i's pairs
-    are [first_i, end_i), the ones freezing there [first_i, frozen_end_i)): ``stop`` and
-    ``chunk`` of each pair, and where its chunk's cells lie sorted by chunk:
-    [``chunk_start``, ``chunk_end``), the last at ``chunk_last``; ``filled``: the chunk holds a
-    cell; ``below``: (stops, stops) ones below the diagonal."""
+class PoolSchedule:
+    """When a :class:`BeadTrack`'s pool covers its cells. At stop i (every ``step_mm`` along the
+    line) the pool covers the cells with s in (stop − pool length, stop + cell/2] (the last
+    stop: all s past stop − pool length) and holds what was delivered so far, ``metal`` (m,)
+    (mm³ per cell area, i.e. mm over one cell), less what froze. The bounds of those intervals
+    cut the cells into chunks (``chunk`` (n,): each cell's); stop i's pool is
+    chunks [pool_first_i, pool_end_i), of which [pool_first_i, freeze_end_i) freeze when the arc
+    moves on. Only stops whose pool holds a cell are kept.
 
-    stop: np.ndarray
+    The pools as (stop, chunk) pairs, stop after stop: ``pair_stop``, ``pair_chunk``; the
+    chunk's cells lie in [``chunk_start``, ``chunk_end``) when sorted by chunk (``filled``: it
+    has some); stop i's pairs are [first_i, end_i), the freezing ones [first_i, frozen_end_i)
+    (``ends``: end, frozen_end and first end to end). ``below``: (m, m) ones under the
+    diagonal. ``chunk_stop`` (chunks,): the stop each chunk freezes at (−1: no pool reaches it)."""
+
     chunk: np.ndarray
+    metal: np.ndarray
+    pair_stop: np.ndarray
+    pair_chunk: np.ndarray
     chunk_start: np.ndarray
     chunk_end: np.ndarray
-    chunk_last: np.ndarray
     filled: np.ndarray
     first: np.ndarray
-    frozen_end: np.ndarray
-    end: np.ndarray
+    ends: np.ndarray
     below: np.ndarray
+    chunk_stop: np.ndarray
+
+    @property
+    def stops(self) -> int:
+        return len(self.metal)
 
     @classmethod
-    def of(cls, track: BeadTrack) -> "_PoolChunks":
-        n = len(track.cells)
-        starts = np.concatenate(([0], np.cumsum(np.bincount(track.chunk, minlength=track.n_chunks))))
-        sizes = track.pool_end - track.pool_first
+    def of(cls, track: BeadTrack) -> "PoolSchedule":
+        half = track.cell_mm / 2.0
+        length = track.length_mm
+        count = max(1, int(math.ceil(length / track.step_mm)))
+        stops = np.linspace(0.0, length, count + 1)[1:] if length > 0 else np.zeros(1)
+        lower = stops - track.pool_length_mm                      # pool i: s in (lower_i, upper_i]
+        upper = np.maximum(np.concatenate((stops[:-1] + half, [np.inf])), lower)
+        freeze = np.maximum(np.minimum(np.concatenate((lower[1:], [np.inf])), upper), lower)
+        bounds = np.unique(np.concatenate((lower, upper, freeze)))
+        chunk = np.searchsorted(bounds, track.s, side="left")      # s in (bounds[k-1], bounds[k]]
+        n_chunks = len(bounds) + 1
+        pool_first, pool_end, freeze_end = (np.searchsorted(bounds, b) + 1 for b in (lower, upper, freeze))
+        starts = np.zeros(n_chunks + 1, np.int64)                 # cells before each chunk
+        np.cumsum(np.bincount(chunk, minlength=n_chunks), out=starts[1:])
+        active = starts[pool_end] > starts[pool_first]
+        pool_first, pool_end, freeze_end = pool_first[active], pool_end[active], freeze_end[active]
+        m = len(pool_first)
+        sizes = pool_end - pool_first
         first = np.concatenate(([0], np.cumsum(sizes)[:-1]))
-        chunk = _ranges(track.pool_first, sizes)
-        start, stop_at = starts[chunk], starts[chunk + 1]
-        return cls(stop=np.repeat(np.arange(track.stops), sizes), chunk=chunk.astype(float),
-                   chunk_start=start, chunk_end=stop_at, chunk_last=np.maximum(stop_at - 1, 0),
-                   filled=stop_at > start, first=first, frozen_end=first + track.freeze_end - track.pool_first,
-                   end=first + sizes, below=np.tri(track.stops, k=-1))
+        pair_chunk = _ranges(pool_first, sizes)
+        freezing = freeze_end - pool_first
+        chunk_stop = np.full(n_chunks, -1)
+        chunk_stop[_ranges(pool_first, freezing)] = np.repeat(np.arange(m), freezing)
+        return cls(chunk=chunk, metal=(track.bead.area_mm2 / track.cell_mm ** 2 * np.maximum(stops, half))[active],
+                   pair_stop=np.repeat(np.arange(m), sizes), pair_chunk=pair_chunk.astype(float),
+                   chunk_start=starts[pair_chunk], chunk_end=starts[pair_chunk + 1],
+                   filled=starts[pair_chunk + 1] > starts[pair_chunk], first=first,
+                   ends=np.concatenate((first + sizes, first + freezing, first)), below=np.tri(m, k=-1),
+                   chunk_stop=chunk_stop)
 
 
 def _ranges(firsts: np.ndarray, sizes: np.ndarray) -> np.ndarray:
@@ -486,12 +516,18 @@ def _ranges(firsts: np.ndarray, sizes: np.ndarray) -> np.ndarray:
 
 
 def bead_track(grid: SurfaceGrid, path, bead: BeadShape, pool_length_mm: float,
-               step_mm: float | None = None) -> BeadTrack:
+               step_mm: float | None = None, band: "LineBand | None" = None) -> BeadTrack:
     """The :class:`BeadTrack` of a bead along ``path`` ((k, 2+) part-frame u, v mm: a polyline,
     a straight bead being its start and end) on ``grid``. ``step_mm``: how far the arc moves
     between two states of the pool (default a fifth of the pool, at most 1 mm, at least a
-    cell). Cells off the part (NaN in ``grid.scanned``) are left out: no metal stays there."""
-    cells, s, distance, length = _corridor(grid, np.asarray(path, float)[:, :2], bead.half_support_mm)
+    cell). Cells off the part (NaN in ``grid.scanned``) are left out: no metal stays there.
+    ``band``: a :class:`LineBand` of a straight bead's direction, to find its cells faster."""
+    path = np.asarray(path, float)[:, :2]
+    if band is not None:
+        length = float(np.hypot(*(path[-1] - path[0])))
+        cells, s, distance = band.corridor(path[0], path[-1], bead.half_support_mm, grid.cell_mm / 2)
+    else:
+        cells, s, distance, length = _corridor(grid, path, bead.half_support_mm)
     step = step_mm or max(grid.cell_mm, min(1.0, pool_length_mm / 5))
     return BeadTrack(cells, s, distance, length, bead, pool_length_mm, step, grid.cell_mm)
 
@@ -512,12 +548,16 @@ def _corridor(grid: SurfaceGrid, path: np.ndarray, half_width_mm: float):
                               half_width_mm, True, True) + (float(lengths[0]),)
     offsets = np.concatenate(([0.0], np.cumsum(lengths)))
     last = len(lengths) - 1
-    parts = [_segment_cells(grid, vertices[k], steps[k] / lengths[k], offsets[k], offsets[k + 1],
-                            half_width_mm, k == 0, k == last) for k in range(last + 1)]
-    flat, s, distance = (np.concatenate([p[i] for p in parts]) for i in range(3))
-    order = np.lexsort((distance, flat))                # a cell near two segments: the nearer one
-    first = order[np.r_[True, flat[order][1:] != flat[order][:-1]]] if len(flat) else order
-    return flat[first], s[first], distance[first], float(offsets[-1])
+    # each cell goes with its nearest segment: keep, per grid cell, the nearest one's s so far
+    nearest = np.full(grid.scanned.size, np.inf)
+    s_of = np.empty(grid.scanned.size)
+    for k in range(last + 1):
+        flat, s, distance = _segment_cells(grid, vertices[k], steps[k] / lengths[k], offsets[k], offsets[k + 1],
+                                           half_width_mm, k == 0, k == last)
+        nearer = distance < nearest[flat]
+        nearest[flat[nearer]], s_of[flat[nearer]] = distance[nearer], s[nearer]
+    cells = np.flatnonzero(np.isfinite(nearest))
+    return cells, s_of[cells], nearest[cells], float(offsets[-1])
 
 
 def _segment_cells(grid: SurfaceGrid, origin: np.ndarray, along: np.ndarray, s0: float, s1: float,
@@ -530,20 +570,22 @@ def _segment_cells(grid: SurfaceGrid, origin: np.ndarray, along: np.ndarray, s0:
     length = s1 - s0
     lo = -half if path_start else -half_width_mm          # how far cells may lie before / after
     hi = length + (half if path_end else half_width_mm)
-    across = np.array([-along[1], along[0]])
+    (ou, ov), (au, av) = origin, along
     reach = half_width_mm + half
-    ends = origin + np.outer([lo, lo, hi, hi], along) + np.outer([reach, -reach, reach, -reach], across)
-    (u_lo, v_lo), (u_hi, v_hi) = ends.min(axis=0) - half, ends.max(axis=0) + half
-    j0, j1 = np.searchsorted(grid.u, (u_lo, u_hi))
-    i0, i1 = np.searchsorted(grid.v, (v_lo, v_hi))
+    corners_u = [ou + t * au - r * av for t in (lo, hi) for r in (reach, -reach)]
+    corners_v = [ov + t * av + r * au for t in (lo, hi) for r in (reach, -reach)]
+    j0, j1 = np.searchsorted(grid.u, (min(corners_u) - half, max(corners_u) + half))
+    i0, i1 = np.searchsorted(grid.v, (min(corners_v) - half, max(corners_v) + half))
     if j1 <= j0 or i1 <= i0:
         return np.zeros(0, np.int64), np.zeros(0), np.zeros(0)
-    du = grid.u[j0:j1] - origin[0]
-    dv = grid.v[i0:i1, None] - origin[1]
-    s = du * along[0] + dv * along[1]
-    x = np.abs(du * across[0] + dv * across[1])
-    near = (x < half_width_mm) & (s >= lo) & (s <= hi) & grid.on_part[i0:i1, j0:j1]
-    flat = (np.arange(i0, i1)[:, None] * len(grid.u) + np.arange(j0, j1))[near]
+    du = grid.u[j0:j1] - ou
+    dv = grid.v[i0:i1, None] - ov
+    s = du * au + dv * av
+    x = np.abs(dv * au - du * av)
+    near = (x < half_width_mm) & (np.abs(s - (lo + hi) / 2) <= (hi - lo) / 2)
+    if not grid.all_on_part:
+        near &= grid.on_part[i0:i1, j0:j1]
+    flat = (np.arange(i0 * len(grid.u), i1 * len(grid.u), len(grid.u))[:, None] + np.arange(j0, j1))[near]
     s, x = s[near], x[near]
     if path_start and path_end:                          # a straight bead: the line's own offsets
         return flat, s0 + s, x
@@ -553,27 +595,110 @@ def _segment_cells(grid: SurfaceGrid, origin: np.ndarray, along: np.ndarray, s0:
     return flat[keep], s0 + np.clip(s[keep], lo if path_start else 0.0, hi if path_end else length), distance[keep]
 
 
+@dataclass(frozen=True, eq=False)
+class LineBand:
+    """A grid's on-part cells sorted by their offset across one direction (``along``, a unit
+    vector; part frame): the cells near any straight line in that direction are then one slice
+    of them, found by two searches instead of a scan of the line's box. ``cells`` (k,): flat
+    indices; ``s``, ``x`` (k,) mm: their place along and (sorted) across, from the frame's
+    origin."""
+
+    along: np.ndarray
+    cells: np.ndarray
+    s: np.ndarray
+    x: np.ndarray
+
+    @classmethod
+    def of(cls, grid: SurfaceGrid, along: np.ndarray) -> "LineBand":
+        cells = np.flatnonzero(grid.on_part)
+        points = grid.points[cells]
+        x = points @ np.array([-along[1], along[0]])
+        order = np.argsort(x, kind="stable")
+        return cls(along, cells[order], points[order] @ along, x[order])
+
+    def corridor(self, start: np.ndarray, end: np.ndarray, half_width_mm: float, half_cell_mm: float):
+        """(cells, s, distance) of the straight bead ``start`` -> ``end`` (u, v mm, parallel to
+        ``along``) as :func:`_corridor` gives them."""
+        length = float(np.hypot(*(end - start)))
+        forward = float(np.dot(end - start, self.along)) >= 0.0
+        s_start, x_start = float(start @ self.along), float(start[1] * self.along[0] - start[0] * self.along[1])
+        i0 = np.searchsorted(self.x, x_start - half_width_mm, "right")
+        i1 = np.searchsorted(self.x, x_start + half_width_mm, "left")
+        s = self.s[i0:i1] - s_start if forward else s_start - self.s[i0:i1]
+        keep = (s >= -half_cell_mm) & (s <= length + half_cell_mm)
+        return self.cells[i0:i1][keep], s[keep], np.abs(self.x[i0:i1][keep] - x_start)
+
+
 class TrackCache:
     """The :class:`BeadTrack` of each bead laid on one grid, kept for when the same bead is laid
     again (a planner trying variants of a layer lays many beads many times): the ``size`` most
-    recently used."""
+    recently used. Straight beads in a direction met before are traced through a
+    :class:`LineBand` of that direction."""
 
     def __init__(self, grid: SurfaceGrid, size: int = 64):
         self.grid = grid
         self.size = size
         self._tracks: OrderedDict = OrderedDict()
+        self._bands: dict = {}                 # direction -> LineBand, or a count of its beads
 
     def track(self, path: np.ndarray, bead: BeadShape, pool_length_mm: float) -> BeadTrack:
         path = np.ascontiguousarray(path, float)
         key = (path.shape, path.tobytes(), bead, pool_length_mm)
         found = self._tracks.get(key)
         if found is None:
-            found = self._tracks[key] = bead_track(self.grid, path, bead, pool_length_mm)
+            found = self._tracks[key] = bead_track(self.grid, path, bead, pool_length_mm, band=self._band(path))
             if len(self._tracks) > self.size:
                 self._tracks.popitem(last=False)
         else:
             self._tracks.move_to_end(key)
         return found
+
+    def _band(self, path: np.ndarray) -> LineBand | None:
+        """The :class:`LineBand` of a straight ``path``'s direction, once a few beads ran that way."""
+        step = path[-1] - path[0]
+        length = float(np.hypot(*step))
+        if len(path) != 2 or length == 0:
+            return None
+        along = step / length if (step[0], step[1]) > (0.0, 0.0) else -step / length
+        direction = (round(float(along[0]), 12), round(float(along[1]), 12))
+        band = self._bands.get(direction, 0)
+        if isinstance(band, int):
+            if band < 3:                       # not worth a band for a bead or two
+                self._bands[direction] = band + 1
+                return None
+            band = self._bands[direction] = LineBand.of(self.grid, along)
+        return band
+
+
+def bead_paths(beads, bead: BeadShape, run_on_mm: float = 0.0, run_off_mm: float = 0.0) -> list:
+    """(path, shape) of each of ``beads`` (objects with ``start``/``end``, optionally a polyline
+    ``path`` and an ``area_mm2``; part-frame mm) as the arc runs it: its (k, 2) u, v centre line
+    from ``run_on_mm`` before its start to ``run_off_mm`` past its end, and its cross-section
+    (``bead``, or ``bead`` at the bead's own ``area_mm2``)."""
+    found = []
+    for b in beads:
+        area = getattr(b, "area_mm2", None)
+        found.append((extend_ends(centre_line(b)[:, :2], run_on_mm, run_off_mm),
+                      bead if area is None else bead.scaled_area(area / bead.area_mm2)))
+    return found
+
+
+def bead_tracks(grid: SurfaceGrid, beads, bead: BeadShape, pool_length_mm: float, run_on_mm: float = 0.0,
+                run_off_mm: float = 0.0, cache: TrackCache | None = None) -> list[BeadTrack]:
+    """The :class:`BeadTrack` of each of ``beads`` (see :func:`bead_paths`) on ``grid``; from
+    ``cache`` (of ``grid``) when given."""
+    return [cache.track(path, shape, pool_length_mm) if cache is not None else
+            bead_track(grid, path, shape, pool_length_mm)
+            for path, shape in bead_paths(beads, bead, run_on_mm, run_off_mm)]
+
+
+def reach_box(grid: SurfaceGrid, path: np.ndarray, bead: BeadShape) -> tuple[slice, slice]:
+    """(rows, columns) of ``grid`` holding every cell a bead along ``path`` ((k, 2) u, v mm) may
+    reach: a box a little wider than its track's."""
+    margin = bead.half_support_mm + grid.cell_mm
+    lo, hi = path.min(axis=0) - margin, path.max(axis=0) + margin
+    (j0, j1), (i0, i1) = np.searchsorted(grid.u, (lo[0], hi[0])), np.searchsorted(grid.v, (lo[1], hi[1]))
+    return slice(i0, i1), slice(j0, j1)
 
 
 def lay_track(surface: np.ndarray, track: BeadTrack, journal: list | None = None) -> float:
@@ -587,10 +712,12 @@ def lay_track(surface: np.ndarray, track: BeadTrack, journal: list | None = None
     before = flat[track.cells]
     if journal is not None:
         journal.append((track.cells, before))
-    if track.stops:
-        hit, cells, crown, at = track.reached
+    pools = track.pools
+    if pools.stops:
         level = track.levels(before - track.crown)
-        flat[cells] = np.maximum(before[hit], level[at] + crown)
+        # each cell freezes at its chunk's stop; a cell no pool reached keeps its height
+        frozen_at = np.where(pools.chunk_stop >= 0, level[pools.chunk_stop], -np.inf)
+        flat[track.cells] = np.maximum(before, frozen_at[pools.chunk] + track.crown)
     return track.volume_mm3
 
 
@@ -616,6 +743,16 @@ def deposit_along(surface: np.ndarray, grid: SurfaceGrid, path, bead: BeadShape,
     """Lay one bead along the polyline ``path`` ((k, 2+) part-frame u, v; mm) onto ``surface`` (a
     height field on ``grid``, changed in place). Returns the volume laid (mm³)."""
     return lay_track(surface, bead_track(grid, path, bead, pool_length_mm, step_mm))
+
+
+def lay_beads(surface: np.ndarray, grid: SurfaceGrid, beads, bead: BeadShape, pool_length_mm: float,
+              run_on_mm: float = 0.0, run_off_mm: float = 0.0, tracks: TrackCache | None = None,
+              journal: list | None = None) -> float:
+    """Lay ``beads`` (see :func:`bead_tracks`) in order onto ``surface``; ``tracks``: a
+    :class:`TrackCache` of ``grid`` to reuse; ``journal``: see :func:`lay_track`. Returns the
+    volume laid (mm³)."""
+    return sum(lay_track(surface, track, journal)
+               for track in bead_tracks(grid, beads, bead, pool_length_mm, run_on_mm, run_off_mm, tracks))
 
 
 @dataclass(frozen=True, eq=False)
@@ -687,32 +824,6 @@ class FlatnessGauge:
             return float(np.ptp(z)) if len(z) else 0.0
         residual = z - self.basis @ (self.basis.T @ z)
         return float(residual.max() - residual.min())
-
-
-def bead_tracks(grid: SurfaceGrid, beads, bead: BeadShape, pool_length_mm: float, run_on_mm: float = 0.0,
-                run_off_mm: float = 0.0, cache: TrackCache | None = None) -> list[BeadTrack]:
-    """The :class:`BeadTrack` of each of ``beads`` (objects with ``start``/``end``, optionally a
-    polyline ``path`` and an ``area_mm2``; part-frame mm) on ``grid``, the arc running
-    ``run_on_mm`` before each start and ``run_off_mm`` past each end; from ``cache`` (of
-    ``grid``) when given."""
-    found = []
-    for b in beads:
-        path = extend_ends(centre_line(b)[:, :2], run_on_mm, run_off_mm)
-        area = getattr(b, "area_mm2", None)
-        shape = bead if area is None else bead.scaled_area(area / bead.area_mm2)
-        found.append(cache.track(path, shape, pool_length_mm) if cache is not None else
-                     bead_track(grid, path, shape, pool_length_mm))
-    return found
-
-
-def lay_beads(surface: np.ndarray, grid: SurfaceGrid, beads, bead: BeadShape, pool_length_mm: float,
-              run_on_mm: float = 0.0, run_off_mm: float = 0.0, tracks: TrackCache | None = None,
-              journal: list | None = None) -> float:
-    """Lay ``beads`` (see :func:`bead_tracks`) in order onto ``surface``; ``tracks``: a
-    :class:`TrackCache` of ``grid`` to reuse; ``journal``: see :func:`lay_track`. Returns the
-    volume laid (mm³)."""
-    return sum(lay_track(surface, track, journal)
-               for track in bead_tracks(grid, beads, bead, pool_length_mm, run_on_mm, run_off_mm, tracks))
 
 
 def predict_deposition(dmap, defect, beads, process, cell_mm: float = 0.2) -> Prediction:

@@ -98,8 +98,10 @@ def slice_defect(dmap, defect, layer_height_mm: float, overbuild_mm: float = 0.0
 
 
 def cells_to_region(dmap, rows: np.ndarray, cols: np.ndarray):
-    """Union of the given grid cells as a polygon in part-frame u, v (mm). Runs of cells along a
-    row become one box first, so the union is of a few hundred boxes, not thousands of cells."""
+    """Union of the given cells (``rows``, ``cols``) of a grid as a polygon in part-frame u, v
+    (mm); ``dmap``: the grid, anything with ``u0``, ``v0`` (its first cell's corner) and
+    ``cell_mm`` (a DeviationMap, a beads.SurfaceGrid). Runs of cells along a row become one box
+    first, so the union is of a few hundred boxes, not thousands of cells."""
     if len(rows) == 0:
         return box(0, 0, 0, 0).buffer(0)
     order = np.lexsort((cols, rows))

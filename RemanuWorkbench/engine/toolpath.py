@@ -1,36 +1,55 @@
-"""Passes inside each layer: layers -> beads (straight passes) -> robot weld passes.
+"""Passes inside each layer: layers -> beads (straight passes and contour rings) -> robot weld passes.
 
 In: a defect's :class:`Layer` objects (bottom first; part frame u, v, w mm) and the process (bead
 model, minimum bead length, run-on/off). Out: :class:`Bead` centre lines in the part frame, in
-welding order, and :class:`WeldPass` objects (engine/program.py) with TCP poses in the program's
-base frame.
+welding order (straight lines, or polylines for contour passes), and :class:`WeldPass` objects
+(engine/program.py) with TCP poses in the program's base frame.
 
 Planning is closed-loop over the deposition model of beads.py: the layers are planned bottom
 first against the surface predicted after the layers below them (the scanned surface for the
 first), so what one layer leaves over or short is made up by the next, and the last layer is
 matched to what really remains. For a layer, the metal missing up to its top is split into
-islands (connected parts, planned one after the other); in each island the passes run along the
-raster direction, and
+islands (connected parts, planned one after the other). The pass pattern (``PATTERNS``):
 
-* their count is the island's missing cross-section (mm² per mm of pass) over the bead area A,
-* their lateral places split that cross-section into equal shares, so a pass against a wall sits
-  where its share of the corner lies (the outer passes may be pulled towards the walls: see
-  ``edge_share``), and the spacing follows the missing cross-section (narrower where deeper),
-* each pass runs where its strip still misses at least half a bead's cross-section, so it ends at
-  an end wall or where a rounded end tapers off, and is never shorter than the minimum length.
+* ``zigzag`` / ``one_way``: raster passes along the raster direction, and
+  - their count is the island's missing cross-section (mm² per mm of pass) over the bead area A,
+  - their lateral places split that cross-section into equal shares, so a pass against a wall
+    sits where its share of the corner lies (the outer passes may be pulled towards the walls:
+    see ``edge_share``), and the spacing follows the missing cross-section (narrower where
+    deeper),
+  - each pass runs where its strip still misses at least half a bead's cross-section, so it ends
+    at an end wall or where a rounded end tapers off, and is never shorter than the minimum
+    length;
+* ``contour``: closed rings along the island's outline, offset inward by the spacing
+  L = A / (mean depth missing) from a first one ``edge_share``·L inside the outline, until
+  nothing is left (:func:`contour_rings`);
+* ``contour_raster``: one such ring against the walls, then raster passes over what lies more
+  than half a spacing inside it.
+
+An island too narrow for a ring gets raster passes.
 
 Variants of each layer (:class:`RasterChoice`: a pass fewer or more, outer passes pulled to the
 walls, the passes shifted across by part of a spacing) are laid on the predicted surface; an
 intermediate layer keeps the one whose top is closest to its target. The last layer covers the
 whole footprint (its passes run wherever anything is missing) and is chosen for no underfill
 first, then the least unevenness (flatness and spread from the nominal together, so that a
-surface tilted against the nominal is not preferred), then the least metal; the best few variants of the layer below it
-are each followed through it (``lookahead``), and its passes are finally moved across one at a
-time while that helps (:meth:`_LayerPlanner.refine`). :func:`tune` searches the layer count
-(hence the spacing) and travel speed within a process window for a flatness target.
+surface tilted against the nominal is not preferred), then the least metal; the best few
+variants of the layer below it are each followed through it (``lookahead``), and its straight
+passes are finally moved across one at a time while that helps (:meth:`_LayerPlanner.refine`).
+:func:`tune` searches the layer count (hence the spacing) and travel speed within a process window
+for a flatness target.
 
-Layers run along the defect's long axis (or ``angle_deg``), zigzag or one way, each layer started
-from the other side (or turned 90°); islands are welded nearest first to keep air moves short.
+What makes this affordable (every variant is laid with the pool model): a bead's track on the
+grid is traced once and reused whenever the same pass is laid again; a refinement move re-lays
+only the passes from the first one it moves (the surface is taken back to before it); and a
+variant of the last layer is given up as soon as more of the footprint is left below the nominal,
+with no pass still to come over it, than the best variant so far leaves.
+
+Layers run along the defect's long axis (or ``angle_deg``), zigzag or one way; between layers
+(``ALTERNATIONS``) each layer is started from the other side (``reverse``), also turned 90°
+(``cross``), or started from the other side with its passes (or rings) shifted by half a spacing,
+its crests over the valleys of the layer below (``offset``). Islands are welded nearest first to
+keep air moves short.
 """
 from __future__ import annotations
 
@@ -40,22 +59,27 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from scipy import ndimage
 from shapely import contains_xy
+from shapely.geometry import Polygon
+from shapely.geometry.polygon import orient
 from shapely.ops import unary_union
 
 from . import beads as bead_model
 from .errors import RemanuError
 from .frames import Frame
+from .layers import cells_to_region
 from .program import WeldPass
 
-PATTERNS = ("zigzag", "one_way")
-ALTERNATIONS = ("reverse", "cross", "none")
+RASTER_PATTERNS = ("zigzag", "one_way")
+PATTERNS = RASTER_PATTERNS + ("contour", "contour_raster")
+ALTERNATIONS = ("reverse", "cross", "none", "offset")
 
 
 @dataclass(frozen=True, eq=False)
 class Bead:
-    """A straight bead centre line in the part frame: ``start``/``end`` (u, v, w) mm.
-    ``area_mm2``: metal per mm of travel when it differs from the process's bead (the travel
-    speed is scaled to lay it), else None."""
+    """A bead centre line in the part frame: from ``start`` to ``end`` (u, v, w) mm, straight, or
+    along ``path`` ((k, 3) u, v, w mm, a polyline from ``start`` to ``end``; a closed ring ends
+    where it starts). ``area_mm2``: metal per mm of travel when it differs from the process's
+    bead (the travel speed is scaled to lay it), else None."""
 
     layer: int
     defect: int
@@ -63,15 +87,29 @@ class Bead:
     start: np.ndarray
     end: np.ndarray
     area_mm2: float | None = None
+    path: np.ndarray | None = None
+
+    @property
+    def points(self) -> np.ndarray:
+        """(k, 3) u, v, w mm: the centre line as a polyline (two points for a straight bead)."""
+        return bead_model.centre_line(self)
 
     @property
     def length_mm(self) -> float:
-        return float(np.linalg.norm(self.end - self.start))
+        return bead_model.path_length(self.points)
 
     @property
     def direction(self) -> np.ndarray:
-        d = self.end - self.start
-        return d / np.linalg.norm(d)
+        """The unit travel direction at the start (part frame)."""
+        steps = np.diff(self.points, axis=0)
+        lengths = np.linalg.norm(steps, axis=1)
+        first = int(np.argmax(lengths > 0))
+        return steps[first] / lengths[first]
+
+    @property
+    def closed(self) -> bool:
+        """A ring: a polyline that ends where it starts."""
+        return self.path is not None and len(self.path) > 2 and bool(np.allclose(self.path[0], self.path[-1]))
 
 
 def principal_angle(grid) -> float:
@@ -130,12 +168,17 @@ class _PassFrame:
     def to_uv(self, s, x) -> np.ndarray:
         return self.origin + np.outer(s, self.along) + np.outer(x, self.across)
 
+    def to_sx(self, uv) -> np.ndarray:
+        """(..., 2) raster-frame s, x (mm) of part-frame points ``uv`` (..., 2)."""
+        rel = np.asarray(uv, float) - self.origin
+        return np.stack([rel @ self.along, rel @ self.across], axis=-1)
+
 
 # ------------------------------------------------------------------------ one layer's passes
 
 @dataclass(frozen=True)
 class RasterChoice:
-    """A variant of a layer's raster: ``extra_passes`` added to the matched count (−1, 0, +1),
+    """A variant of a layer's passes: ``extra_passes`` added to the matched count (−1, 0, +1),
     ``edge_share`` the share of a pass's cross-section left outside the outer passes (0.5 puts
     each pass in the middle of its share; less pulls the outer passes towards the walls);
     ``end_share`` the share of a bead's cross-section its strip must still miss for the pass to
@@ -145,7 +188,10 @@ class RasterChoice:
     of the one below); ``widen`` scales the passes' spread about the island's middle (above 1
     the outer passes reach past the last missing metal, so their flanks, not their toes, meet the
     defect's rim); ``target_offset_mm`` moves the layer's top (below the slice's top when
-    negative: leaves room for a denser last layer)."""
+    negative: leaves room for a denser last layer).
+
+    Contour rings read the same knobs: the first ring lies (edge_share + phase)·L / widen inside
+    the outline and the spacing L is scaled by K / (K + extra_passes), K the rings that fit."""
 
     extra_passes: int = 0
     edge_share: float = 0.5
@@ -181,7 +227,7 @@ class IslandSection:
     """An island's missing metal binned in the raster frame, what every variant of its raster
     reads: the cells sorted across (``x`` (k,) mm, ``s_bin`` their bin along, ``missing`` mm),
     the cross-section ``section`` (mm², per mm of pass) of each lateral bin, bins ``cell_mm``
-    wide from ``x_lo`` and from ``s_lo`` along."""
+    wide from ``x_lo`` across and from ``s_lo`` along (``n_s`` of them)."""
 
     x: np.ndarray
     s_bin: np.ndarray
@@ -231,8 +277,7 @@ class IslandSection:
                 continue
             strip = slice(first_cell, end_cell)
             per_mm = np.bincount(self.s_bin[strip], weights=self.missing[strip], minlength=self.n_s) * cell
-            positive = per_mm[per_mm > 0]
-            threshold = choice.end_share * min(area, float(np.percentile(positive, 75)))
+            threshold = choice.end_share and choice.end_share * min(area, _upper_quartile(per_mm[per_mm > 0]))
             for first, last in _runs(per_mm > threshold, max_gap):
                 a0, a1 = s_edges[first], s_edges[last]
                 if a1 - a0 < min_length_mm:
@@ -240,6 +285,16 @@ class IslandSection:
                     a0, a1 = mid - min_length_mm / 2, mid + min_length_mm / 2
                 passes.append((float(centre), float(a0), float(a1)))
         return passes
+
+
+def _upper_quartile(values: np.ndarray) -> float:
+    """np.percentile(values, 75) (linear), from a partition rather than a sort."""
+    position = 0.75 * (len(values) - 1)
+    lo = int(position)
+    hi = min(lo + 1, len(values) - 1)
+    part = np.partition(values, (lo, hi))
+    a, b, t = float(part[lo]), float(part[hi]), position - lo
+    return a + (b - a) * t if t < 0.5 else b - (b - a) * (1 - t)
 
 
 def order_passes(passes, reverse: bool, pattern: str) -> list[tuple[float, float, float]]:
@@ -254,6 +309,44 @@ def order_passes(passes, reverse: bool, pattern: str) -> list[tuple[float, float
         last_x = x
         ordered.append((x, a, b) if forward else (x, b, a))
     return ordered
+
+
+# ------------------------------------------------------------------------------ contour rings
+
+def contour_rings(region, first_offset_mm: float, spacing_mm: float, count: int | None = None,
+                  min_length_mm: float = 0.0) -> list[list[np.ndarray]]:
+    """The centre lines of contour passes in ``region`` (a shapely (Multi)Polygon, part-frame
+    u, v mm): its inward offsets at first_offset + k·spacing (mm), k = 0, 1, ... (``count`` of
+    them, or until nothing is left). Per offset, the boundary rings of what is left, as closed
+    (k, 2) polylines (first point repeated at the end): each part's outline counter-clockwise,
+    then its holes clockwise; rings shorter than ``min_length_mm`` are left out."""
+    rings = []
+    k = 0
+    while count is None or k < count:
+        inner = region.buffer(-(first_offset_mm + k * spacing_mm), quad_segs=4)
+        if inner.is_empty:
+            break
+        found = []
+        for part in getattr(inner, "geoms", [inner]):
+            if not isinstance(part, Polygon) or part.is_empty:
+                continue
+            part = orient(part, sign=1.0)
+            for line in [part.exterior, *part.interiors]:
+                points = np.asarray(line.coords)[:, :2]
+                if bead_model.path_length(points) >= min_length_mm:
+                    found.append(points)
+        rings.append(found)
+        k += 1
+    return rings
+
+
+def _ring_from(ring: np.ndarray, near: np.ndarray, backwards: bool) -> np.ndarray:
+    """The closed polyline ``ring`` (k, 2) started at its vertex nearest ``near`` (u, v) and run
+    the other way round when ``backwards``."""
+    open_ring = ring[:-1][::-1] if backwards else ring[:-1]
+    first = int(np.argmin(np.linalg.norm(open_ring - near, axis=1)))
+    open_ring = np.roll(open_ring, -first, axis=0)
+    return np.vstack([open_ring, open_ring[:1]])
 
 
 def _islands(missing: np.ndarray, cell_mm: float, min_volume_mm3: float) -> list[np.ndarray]:
@@ -274,18 +367,29 @@ def _islands(missing: np.ndarray, cell_mm: float, min_volume_mm3: float) -> list
 class LayerNeed:
     """What a layer must add to reach its top: ``missing`` (ny*nx,) the metal (mm) short at each
     cell of the footprint (0 where less than the noise), and its ``islands``, the flat cell
-    indices of each connected part, largest first (parts too small for a bead left out)."""
+    indices of each connected part, largest first (parts too small for a bead left out). What
+    the variants of a layer read of an island (its section in a raster frame, its outline) is
+    kept here once found."""
 
     missing: np.ndarray
     islands: list
-    sections: dict = field(default_factory=dict, repr=False)
+    found: dict = field(default_factory=dict, repr=False)
 
-    def section(self, cells: np.ndarray, frame: "_PassFrame", cell_mm: float) -> IslandSection:
+    def section(self, cells: np.ndarray, frame: _PassFrame, cell_mm: float) -> IslandSection:
         """The :class:`IslandSection` of the island ``cells`` (one of ``islands``) in ``frame``."""
-        key = (id(cells), id(frame))
-        if key not in self.sections:
-            self.sections[key] = IslandSection.of(frame.s[cells], frame.x[cells], self.missing[cells], cell_mm)
-        return self.sections[key]
+        key = ("section", id(cells), id(frame))
+        if key not in self.found:
+            self.found[key] = IslandSection.of(frame.s[cells], frame.x[cells], self.missing[cells], cell_mm)
+        return self.found[key]
+
+    def outline(self, cells: np.ndarray, grid, tolerance_mm: float) -> object:
+        """The island ``cells`` as a polygon (part-frame u, v mm), to within ``tolerance_mm``
+        (the steps of the grids it comes from smoothed out)."""
+        key = ("outline", id(cells), tolerance_mm)
+        if key not in self.found:
+            rows, cols = np.divmod(cells, len(grid.u))
+            self.found[key] = cells_to_region(grid, rows, cols).simplify(tolerance_mm)
+        return self.found[key]
 
 
 def layer_need(surface, grid, target_mm: float, bead, min_length_mm: float, noise_mm: float = 0.05) -> LayerNeed:
@@ -300,24 +404,64 @@ def layer_need(surface, grid, target_mm: float, bead, min_length_mm: float, nois
 def plan_layer(surface, grid, frame: _PassFrame, target_mm: float, bead, choice: RasterChoice,
                min_length_mm: float, pool_length_mm: float, reverse: bool = False,
                pattern: str = "zigzag", noise_mm: float = 0.05, need: LayerNeed | None = None
-               ) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Passes that raise ``surface`` to ``target_mm`` over the defect's footprint, as (start,
-    end) (u, v) mm in welding order. Cells short by less than ``noise_mm`` are not counted;
-    ``need``: :func:`layer_need` of the same surface and target, when already known."""
+               ) -> list[np.ndarray]:
+    """Passes that raise ``surface`` to ``target_mm`` over the defect's footprint, as polylines
+    ((k, 2) u, v mm; a straight pass is its start and end) in welding order. Cells short by less
+    than ``noise_mm`` are not counted; ``need``: :func:`layer_need` of the same surface and
+    target, when already known."""
     need = need or layer_need(surface, grid, target_mm, bead, min_length_mm, noise_mm)
     islands = list(need.islands)
-    segments: list[tuple[np.ndarray, np.ndarray]] = []
-    here = None                                  # where the torch is (raster frame s, x)
+    passes: list[np.ndarray] = []
     while islands:
         # the largest island first, then the one nearest to where the last pass ended
+        here = frame.to_sx(passes[-1][-1]) if passes else None
         k = 0 if here is None else int(np.argmin([np.hypot(frame.s[c] - here[0], frame.x[c] - here[1]).min()
                                                    for c in islands]))
         cells = islands.pop(k)
-        passes = need.section(cells, frame, grid.cell_mm).passes(bead, choice, min_length_mm, pool_length_mm)
-        for x, a, b in order_passes(passes, reverse, pattern):
-            segments.append(tuple(frame.to_uv([a, b], [x, x])))
-            here = (b, x)
-    return segments
+        rings, raster_cells = [], cells
+        if pattern in ("contour", "contour_raster"):
+            rings, raster_cells = _island_rings(need, cells, grid, frame, bead, choice, min_length_mm, reverse,
+                                                passes[-1][-1] if passes else None, pattern == "contour_raster")
+        passes += rings
+        if raster_cells is None or not len(raster_cells):
+            continue
+        section = need.section(cells, frame, grid.cell_mm) if raster_cells is cells else \
+            IslandSection.of(frame.s[raster_cells], frame.x[raster_cells], need.missing[raster_cells], grid.cell_mm)
+        raster = section.passes(bead, choice, min_length_mm, pool_length_mm)
+        for x, a, b in order_passes(raster, reverse, pattern if pattern in RASTER_PATTERNS else "zigzag"):
+            passes.append(frame.to_uv([a, b], [x, x]))
+    return passes
+
+
+def _island_rings(need: LayerNeed, cells, grid, frame: _PassFrame, bead, choice: RasterChoice,
+                  min_length_mm: float, reverse: bool, torch, then_raster: bool):
+    """The contour rings of one island (outside in, each started nearest the torch, counter-
+    clockwise or, when ``reverse``, clockwise) and the island's cells left for raster passes:
+    with ``then_raster`` one ring and the cells more than half a spacing inside it; else all the
+    rings that fit and no cells (all of them when not even one ring fits)."""
+    outline = need.outline(cells, grid, bead.width_mm / 10)      # the rings need no finer outline
+    volume = float(need.missing[cells].sum()) * grid.cell_mm ** 2
+    spacing = bead.area_mm2 * outline.area / volume             # rings that carry what is missing
+    fitting = max(1, round(2 * outline.area / (outline.length * spacing)))
+    if fitting + choice.extra_passes >= 1:
+        spacing *= fitting / (fitting + choice.extra_passes)
+    first = max((choice.edge_share + choice.phase) * spacing / choice.widen, grid.cell_mm)
+    rings = []
+    if torch is None:                            # start at the island's first corner in the raster
+        torch = frame.to_uv([frame.s[cells].min()], [frame.x[cells].min()])[0]
+    for found in contour_rings(outline, first, spacing, 1 if then_raster else None, min_length_mm):
+        for ring in found:
+            rings.append(_ring_from(ring, torch, reverse))
+            torch = rings[-1][-1]
+    if not rings:
+        return [], cells
+    if not then_raster:
+        return rings, None
+    inner = outline.buffer(-(first + spacing / 2))
+    if inner.is_empty:
+        return rings, None
+    rows, cols = np.divmod(cells, len(grid.u))
+    return rings, cells[contains_xy(inner, grid.u[cols], grid.v[rows])]
 
 
 def _layer_score(before, after, grid, target_mm: float, last: bool, gauge: bead_model.FlatnessGauge):
@@ -344,15 +488,17 @@ def plan_beads(layers, process, pattern: str = "zigzag", angle_deg: float | None
                lookahead: int = 3) -> list[Bead]:
     """Beads for one defect's layers, bottom layer first, planned closed-loop (module docstring).
 
-    ``pattern``: ``zigzag`` or ``one_way`` passes; ``angle_deg``: raster direction (deg from part
-    u), default the long axis of the defect's footprint; ``alternate`` between layers:
-    ``reverse`` (start each layer from the other side), ``cross`` (also turn the raster 90°) or
-    ``none``; ``choices``: the :class:`RasterChoice` variants tried per layer (default: the
-    search of :meth:`_LayerPlanner.search`); ``lookahead``: how many of the best variants of the
+    ``pattern``: one of :data:`PATTERNS` (raster ``zigzag`` or ``one_way``, ``contour`` rings,
+    or ``contour_raster``); ``angle_deg``: raster direction (deg from part u), default the long
+    axis of the defect's footprint; ``alternate`` between layers (:data:`ALTERNATIONS`):
+    ``reverse`` (start each layer from the other side), ``cross`` (also turn the raster 90°),
+    ``offset`` (start from the other side, passes shifted by half a spacing) or ``none``;
+    ``choices``: the :class:`RasterChoice` variants tried per layer (default: the search of
+    :meth:`_LayerPlanner.search`); ``lookahead``: how many of the best variants of the
     last-but-one layer are followed through the last layer, whose result decides between them
     (1: none); ``cell_mm``: the deposition model's grid (the prediction's default is 0.2 mm, so
-    that plan and prediction agree exactly). The last layer's passes are fine-tuned across
-    (:meth:`_LayerPlanner.refine`)."""
+    that plan and prediction agree exactly). The last layer's straight passes are fine-tuned
+    across (:meth:`_LayerPlanner.refine`)."""
     if not layers:
         return []
     if pattern not in PATTERNS:
@@ -368,43 +514,47 @@ def plan_beads(layers, process, pattern: str = "zigzag", angle_deg: float | None
     for k, layer in enumerate(layers):
         if k == count - 2 and lookahead > 1:
             finals, bar = [], None
-            for option in planner.search(surface, k, room=True)[:lookahead]:
+            for option in planner.search(surface, k, room=True, keep=lookahead)[:lookahead]:
                 final = planner.search(option.surface, k + 1, bar=bar)[0]
-                bar = final.score[0] if bar is None else min(bar, final.score[0])
+                bar = final.score if bar is None else min(bar, final.score)
                 finals.append((final, option))
             final, option = min(finals, key=lambda f: f[0].score)
             final = planner.refine(option.surface, k + 1, final)
-            plans += [(layers[k], option.segments), (layers[k + 1], final.segments)]
+            plans += [(layers[k], option.passes), (layers[k + 1], final.passes)]
             break
         best = planner.search(surface, k)[0]
         if k == count - 1:
             best = planner.refine(surface, k, best)
         surface = best.surface
-        plans.append((layer, best.segments))
-    beads: list[Bead] = []
-    for layer, segments in plans:
-        beads += [Bead(layer=layer.index, defect=layer.defect, index=i + 1,
-                       start=np.array([a[0], a[1], layer.base_mm]), end=np.array([b[0], b[1], layer.base_mm]))
-                  for i, (a, b) in enumerate(segments)]
-    return beads
+        plans.append((layer, best.passes))
+    return [_bead(layer, i + 1, path) for layer, passes in plans for i, path in enumerate(passes)]
+
+
+def _bead(layer, index: int, path: np.ndarray) -> Bead:
+    """The :class:`Bead` of a planned pass ``path`` ((k, 2) u, v mm) in ``layer``: on its base."""
+    points = np.column_stack([path, np.full(len(path), layer.base_mm)])
+    return Bead(layer=layer.index, defect=layer.defect, index=index, start=points[0], end=points[-1],
+                path=points if len(points) > 2 else None)
 
 
 @dataclass(frozen=True, eq=False)
 class _Trial:
-    """One variant of a layer laid on the predicted surface; ``journal``: what each of its beads
-    covered before it was laid (:func:`beads.lay_track`), to take the surface back to any pass."""
+    """One variant of a layer laid on the predicted surface: its ``passes`` ((k, 2) polylines),
+    the ``surface`` after them (None if the variant was given up) and the ``journal`` of what
+    each pass covered before it was laid (:func:`beads.lay_track`), to take the surface back to
+    before any of them."""
 
     score: tuple
     choice: RasterChoice
-    segments: list
-    surface: np.ndarray
-    journal: list
+    passes: list
+    surface: np.ndarray | None
+    journal: list | None
 
 
 @dataclass(frozen=True, eq=False)
 class _LayerPlanner:
     """What the layers of one defect share while they are planned: the grid and its flatness
-    gauge, the raster frames, and the tracks of the beads laid so far (a bead tried again in
+    gauge, the raster frames, and the tracks of the beads laid so far (a pass tried again in
     another variant is not traced again)."""
 
     layers: list
@@ -434,29 +584,30 @@ class _LayerPlanner:
                    base_angle, pattern, alternate, list(choices) if choices else None,
                    bead_model.TrackCache(grid), bead_model.FlatnessGauge(grid.u, grid.v, grid.inside))
 
-    def search(self, surface: np.ndarray, k: int, room: bool = False, bar: int | None = None) -> list[_Trial]:
+    def search(self, surface: np.ndarray, k: int, room: bool = False, bar: tuple | None = None,
+               keep: int = 1) -> list[_Trial]:
         """The variants of layer ``k`` laid on ``surface``, best first. The default search, for an
         intermediate layer: edge share, then pass count, then phase, each around the best so far;
         for the last layer: pass count, edge share and reach jointly, then phase. With ``room``
         also the layer with its top lowered by a third and by two thirds of its height (each
         variant scored against its own top), to leave room for a denser last layer.
 
-        For the last layer only the best counts: a variant is given up as soon as it leaves more
-        cells short for good than the best so far (or than ``bar``), and sorts after it."""
-        last = k == len(self.layers) - 1
+        Only the best ``keep`` count: a variant is given up as soon as its score is sure to be
+        worse than the ``keep``-th best so far (or than ``bar``, a score to beat); it then sorts
+        after those, with a lower bound of its score (see :meth:`lay`)."""
         needs: dict = {}                    # the variants of one top share what they must fill
         tried: list[_Trial] = []
 
         def best_of(variants):
             for choice in variants:
-                within = [t.score[0] for t in tried if t.surface is not None] + ([bar] if bar is not None else [])
-                tried.append(self.attempt(surface, k, choice, needs, min(within) if last and within else None))
+                scores = sorted([t.score for t in tried if t.surface is not None] + ([bar] if bar else []))
+                tried.append(self.attempt(surface, k, choice, needs, scores[keep - 1] if len(scores) >= keep else None))
             return min(tried, key=lambda t: t.score).choice
 
         if self.choices is not None:
             best_of(self.choices)
         else:
-            if last:
+            if k == len(self.layers) - 1:
                 # pass count and edge share jointly (they trade against each other at the rim), then
                 # the cover's reach and the phase around the best
                 best = best_of([RasterChoice(e, a, 0.0, widen=f) for e in (0, 1, 2, -1) for a in (0.5, 0.3, 0.1)
@@ -474,104 +625,147 @@ class _LayerPlanner:
         cross = self.alternate == "cross" and k % 2 == 1
         return self.frames[(self.base_angle + 90.0) % 180.0 if cross else self.base_angle]
 
-    def attempt(self, surface: np.ndarray, k: int, choice: RasterChoice, needs: dict, bar: int | None = None) -> _Trial:
+    def attempt(self, surface: np.ndarray, k: int, choice: RasterChoice, needs: dict,
+                bar: tuple | None = None) -> _Trial:
         """Plan variant ``choice`` of layer ``k`` on ``surface`` and lay it; ``needs``: the
         :class:`LayerNeed` of each top already met on this surface; ``bar``: see :meth:`lay`."""
         layer = self.layers[k]
-        reverse = self.alternate != "none" and k % 2 == 1
+        odd = k % 2 == 1
+        reverse = self.alternate != "none" and odd
         top = layer.top_mm + choice.target_offset_mm
         if top not in needs:
             needs[top] = layer_need(surface, self.grid, top, self.bead, self.process.min_bead_length_mm)
-        segments = plan_layer(surface, self.grid, self.frame(k), top, self.bead, choice,
-                              self.process.min_bead_length_mm, self.pool_mm, reverse, self.pattern,
-                              need=needs[top])
-        return self.lay(surface, k, choice, segments, bar=bar)
+        planned = replace(choice, phase=choice.phase + 0.5) if self.alternate == "offset" and odd else choice
+        passes = plan_layer(surface, self.grid, self.frame(k), top, self.bead, planned,
+                            self.process.min_bead_length_mm, self.pool_mm, reverse, self.pattern,
+                            need=needs[top])
+        return self.lay(surface, k, choice, passes, bar=bar)
 
-    def lay(self, surface: np.ndarray, k: int, choice: RasterChoice, segments, after: _Trial | None = None,
-            kept: int = 0, bar: int | None = None) -> _Trial:
-        """Lay ``segments`` as layer ``k`` on ``surface``. With ``after``, a trial on the same
-        surface whose first ``kept`` passes are these segments' first: only the rest are laid, on
-        its surface taken back to before its pass ``kept``. ``bar`` (the last layer): the trial
-        is given up (no surface, a score after every trial within the bar) once more than ``bar``
-        cells of the footprint are below the nominal with no later pass to reach them."""
+    def lay(self, surface: np.ndarray, k: int, choice: RasterChoice, passes, after: _Trial | None = None,
+            kept: int = 0, bar: tuple | None = None) -> _Trial:
+        """Lay ``passes`` as layer ``k`` on ``surface``. With ``after``, a trial on the same
+        surface whose first ``kept`` passes are these passes' first: only the rest are laid, on
+        its surface taken back to before its pass ``kept``. With ``bar`` (a score), the trial is
+        given up (no surface; its score a lower bound, above ``bar``) as soon as the cells no
+        later pass reaches show it cannot do better: more of them below the nominal than
+        ``bar`` has (the last layer), or their distance from the top alone making its RMS
+        greater (the others)."""
         if after is None or kept == 0:
             trial, journal = surface.copy(), []
         else:
             trial, journal = after.surface.copy(), after.journal[:kept]
             bead_model.unlay(trial, after.journal[kept:])
-        tracks = bead_model.bead_tracks(self.grid, [_Segment(a, b) for a, b in segments], self.bead, self.pool_mm,
-                                        self.process.run_on_mm, self.process.run_off_mm, self.tracks)
+        arcs = bead_model.bead_paths([_Pass(path) for path in passes], self.bead, self.process.run_on_mm,
+                                     self.process.run_off_mm)
         last = k == len(self.layers) - 1
-        watch = _ShortForGood(self.grid, tracks, kept, trial) if last and bar is not None else None
-        for j in range(kept, len(tracks)):
-            bead_model.lay_track(trial, tracks[j], journal)
-            if watch is not None and watch.after(j, trial) > bar:
-                return _Trial((watch.count, math.inf), choice, segments, None, None)
         top = self.layers[k].top_mm + choice.target_offset_mm
+        bound = None if bar is None else _ScoreBound(self.grid, arcs, kept, surface, trial, top, last)
+        for j in range(kept, len(arcs)):
+            track = self.tracks.track(arcs[j][0], arcs[j][1], self.pool_mm)
+            bead_model.lay_track(trial, track, journal)
+            if bound is not None and bound.after(j, trial).beyond(bar):
+                return _Trial(bound.score, choice, passes, None, None)
         score = _layer_score(surface, trial, self.grid, top, last, self.gauge)
-        return _Trial(score, choice, segments, trial, journal)
+        return _Trial(score, choice, passes, trial, journal)
 
     def refine(self, surface: np.ndarray, k: int, best: _Trial, steps_mm=(0.8, 0.4, 0.2)) -> _Trial:
-        """Fine-tune the passes of layer ``k`` across: for each of ``steps_mm`` in turn, move each
-        pass, then spread or gather them all about their middle, to the better of a step either
-        way when that improves the layer's score. A move re-lays the passes from the first one
-        it moves on."""
+        """Fine-tune the straight passes of layer ``k`` across: for each of ``steps_mm`` in turn,
+        move each pass, then spread or gather them all about their middle, to the better of a
+        step either way when that improves the layer's score. A move re-lays the passes from
+        the first one it moves on (contour rings are not moved)."""
         across = self.frame(k).across
         for step in steps_mm:
-            for i in range(len(best.segments) + 1):
+            for i in range(len(best.passes) + 1):
                 moves = []
                 for sign in (1.0, -1.0):
-                    offsets = _refine_offsets(best.segments, across, i, sign * step)
+                    offsets = _refine_offsets(best.passes, across, i, sign * step)
                     if not offsets.any():
                         continue
-                    segments = [(a + d * across, b + d * across) for (a, b), d in zip(best.segments, offsets)]
-                    moves.append(self.lay(surface, k, best.choice, segments, best, int(np.argmax(offsets != 0)),
-                                          bar=best.score[0]))
+                    passes = [path + d * across for path, d in zip(best.passes, offsets)]
+                    moves.append(self.lay(surface, k, best.choice, passes, best, int(np.argmax(offsets != 0)),
+                                          bar=best.score))
                 best = min([best] + moves, key=lambda t: t.score)
         return best
 
 
-class _ShortForGood:
-    """Counts the footprint's cells below the nominal that no pass still to come reaches, while
-    the passes of ``tracks`` (:class:`beads.BeadTrack`) are laid from pass ``kept`` on: their
-    heights are final, so the layer's underfill is at least ``count``."""
+class _ScoreBound:
+    """A lower bound of a layer's score (:func:`_layer_score`) while its passes (``arcs``:
+    (path, shape) as :func:`beads.bead_paths` gives them) are laid from pass ``kept`` on. A cell
+    outside the reach of every pass still to come (:func:`beads.reach_box`) keeps its height, so
+    the last layer leaves at least ``short`` cells of the footprint below the nominal, and an
+    intermediate one's RMS distance from its top ``top_mm`` is at least that of those cells."""
 
-    def __init__(self, grid, tracks, kept: int, surface: np.ndarray):
-        self.last_pass = np.full(surface.size, -1, np.int32)     # the last pass over each cell
-        for j, track in enumerate(tracks):
-            self.last_pass[track.cells] = j
-        self.inside = grid.inside.reshape(-1)
-        self.tracks = tracks
-        done = np.flatnonzero(self.inside & (self.last_pass < kept))
-        self.count = int(np.count_nonzero(surface.reshape(-1)[done] < 0.0))
+    def __init__(self, grid, arcs, kept: int, before: np.ndarray, surface: np.ndarray, top_mm: float,
+                 last: bool):
+        self.boxes = [bead_model.reach_box(grid, path, shape) for path, shape in arcs]
+        self.ahead = np.zeros(grid.scanned.shape, np.int16)      # passes still to come over each cell
+        for rows, cols in self.boxes[kept:]:
+            self.ahead[rows, cols] += 1
+        self.scored = grid.inside if last else grid.inside & (before < top_mm)   # the cells the score reads
+        self.count = int(np.count_nonzero(self.scored))
+        self.top, self.last = top_mm, last
+        self.short, self.squares = 0, 0.0
+        self._add(surface[self.scored & (self.ahead == 0)])
 
-    def after(self, j: int, surface: np.ndarray) -> int:
-        """The count once pass ``j`` is laid on ``surface``."""
-        cells = self.tracks[j].cells
-        done = cells[(self.last_pass[cells] == j) & self.inside[cells]]
-        self.count += int(np.count_nonzero(surface.reshape(-1)[done] < 0.0))
-        return self.count
+    def _add(self, heights: np.ndarray) -> None:
+        """Count the final ``heights`` of scored cells."""
+        if self.last:
+            self.short += int(np.count_nonzero(heights < 0.0))
+        else:
+            self.squares += float(np.sum((heights - self.top) ** 2))
+
+    @property
+    def score(self) -> tuple:
+        if self.last:
+            return (self.short, math.inf)
+        return (0, round(math.sqrt(self.squares / self.count), 9) if self.count else 0.0, math.inf)
+
+    def after(self, j: int, surface: np.ndarray) -> "_ScoreBound":
+        """The bound once pass ``j`` is laid on ``surface``: the scored cells of its reach that no
+        pass still to come reaches are final now."""
+        box = self.boxes[j]
+        self.ahead[box] -= 1
+        self._add(surface[box][(self.ahead[box] == 0) & self.scored[box]])
+        return self
+
+    def beyond(self, bar: tuple) -> bool:
+        """Whether the layer's score is sure to be worse than the score ``bar``: on the key that
+        the bound bears on (underfill for the last layer, the RMS for the others)."""
+        return self.score[0] > bar[0] if self.last else self.score[1] > bar[1]
 
 
-def _refine_offsets(segments, across: np.ndarray, move: int, step_mm: float) -> np.ndarray:
-    """Offsets (mm, along ``across``) of one refinement move: pass ``move`` by ``step_mm``, or for
-    ``move`` = len(segments) all passes spread about their middle so the outermost move by it."""
-    if move < len(segments):
-        offsets = np.zeros(len(segments))
-        offsets[move] = step_mm
+def _refine_offsets(passes, across: np.ndarray, move: int, step_mm: float) -> np.ndarray:
+    """Offsets (mm, along ``across``) of one refinement move of the straight ones of ``passes``:
+    pass ``move`` by ``step_mm``, or for ``move`` = len(passes) all of them spread about their
+    middle so the outermost move by it. Rings (more than two points) do not move."""
+    straight = np.array([len(path) == 2 for path in passes])
+    offsets = np.zeros(len(passes))
+    if move < len(passes):
+        offsets[move] = step_mm if straight[move] else 0.0
         return offsets
-    x = np.array([np.dot(a, across) for a, _ in segments])
+    if not straight.any():
+        return offsets
+    x = np.array([np.dot(path[0], across) for path in passes])[straight]
     middle = (x.max() + x.min()) / 2
     half = (x.max() - x.min()) / 2
-    return (x - middle) / half * step_mm if half > 0 else np.zeros(len(segments))
+    if half > 0:
+        offsets[straight] = (x - middle) / half * step_mm
+    return offsets
 
 
-@dataclass(frozen=True)
-class _Segment:
-    """A pass being planned, in the form :func:`beads.lay_beads` reads: part-frame (u, v) mm."""
+@dataclass(frozen=True, eq=False)
+class _Pass:
+    """A pass being planned, in the form :func:`beads.bead_tracks` reads: a (k, 2) polyline."""
 
-    start: np.ndarray
-    end: np.ndarray
+    path: np.ndarray
+
+    @property
+    def start(self) -> np.ndarray:
+        return self.path[0]
+
+    @property
+    def end(self) -> np.ndarray:
+        return self.path[-1]
 
 
 # ------------------------------------------------------------------------------ robot passes
@@ -591,6 +785,22 @@ def torch_pose(point: np.ndarray, travel: np.ndarray, normal: np.ndarray,
     return Frame.from_rt(base @ tilt, point)
 
 
+def sample_path(points: np.ndarray, max_step_mm: float) -> np.ndarray:
+    """The polyline ``points`` (k, d) with points added along each segment so that none are more
+    than ``max_step_mm`` apart; its vertices are kept (repeated ones dropped)."""
+    points = np.asarray(points, float)
+    steps = np.diff(points, axis=0)
+    lengths = np.linalg.norm(steps, axis=1)
+    moving = lengths > 0
+    if not moving.any():
+        return points[:1]
+    starts, steps, lengths = points[:-1][moving], steps[moving], lengths[moving]
+    pieces = np.maximum(1, np.ceil(lengths / max_step_mm)).astype(int)
+    segment = np.repeat(np.arange(len(pieces)), pieces)
+    fraction = (np.arange(pieces.sum()) - np.repeat(np.cumsum(pieces) - pieces, pieces)) / pieces[segment]
+    return np.vstack([starts[segment] + fraction[:, None] * steps[segment], points[-1:]])
+
+
 def weld_passes(beads: list[Bead], surface, scan_to_program: Frame, process,
                 max_step_mm: float = 10.0) -> list[WeldPass]:
     """Robot weld passes for the beads: TCP poses in the program's base frame.
@@ -598,19 +808,17 @@ def weld_passes(beads: list[Bead], surface, scan_to_program: Frame, process,
     ``surface`` is the nominal the beads' (u, v, w) coordinates belong to (its ``from_surface``
     and ``normal_at`` map them to scanner coordinates and outward normals: a plane, or coaxial
     layers on a shaft); ``scan_to_program`` maps scanner coordinates to the program's base frame.
-    Each bead's line in (u, v) is sampled at most ``max_step_mm`` apart, the torch along the local
-    normal and travelling along the path; the arc runs ``run_on_mm`` before each bead and
-    ``run_off_mm`` past it; a bead with its own ``area_mm2`` is welded at the travel speed that
-    lays it (same wire feed). Approach and retract lie ``approach_height_mm`` out along the normal.
+    Each bead's centre line (its polyline, or its straight line) in (u, v) is sampled at most
+    ``max_step_mm`` apart through its vertices, the torch along the local normal and travelling
+    along the path; the arc runs ``run_on_mm`` before each bead and ``run_off_mm`` past it (on
+    along a ring); a bead with its own ``area_mm2`` is welded at the travel speed that lays it
+    (same wire feed). Approach and retract lie ``approach_height_mm`` out along the normal.
     """
     nominal_area = bead_model.process_bead(process).area_mm2
     passes = []
     for bead in beads:
-        start, end = np.asarray(bead.start, float), np.asarray(bead.end, float)
-        along = (end - start) / np.linalg.norm(end - start)
-        start, end = start - along * process.run_on_mm, end + along * process.run_off_mm
-        n = max(1, math.ceil(np.linalg.norm(end - start) / max_step_mm))
-        uvw = start + np.outer(np.linspace(0.0, 1.0, n + 1), end - start)
+        line = bead_model.extend_ends(bead_model.centre_line(bead), process.run_on_mm, process.run_off_mm)
+        uvw = sample_path(line, max_step_mm)
         points = scan_to_program.apply(surface.from_surface(uvw))
         normals = scan_to_program.apply_vector(surface.normal_at(uvw[:, :2]))
         travel = np.gradient(points, axis=0)
