@@ -276,7 +276,6 @@ def surface_grid(dmap, defect, margin_mm: float, cell_mm: float = 0.2) -> Surfac
     v = np.arange(lo[1], hi[1], cell_mm) + cell_mm / 2
     grid_u = dmap.u0 + (np.arange(dmap.shape[1]) + 0.5) * dmap.cell_mm
     grid_v = dmap.v0 + (np.arange(dmap.shape[0]) + 0.5) * dmap.cell_mm
-    field = np.nan_to_num(dmap.deviation, nan=0.0)
     # Bilinear over the known cells only: unknown neighbours neither pull the edge down to 0
     # nor spread NaN; a cell is part of the part if its own map cell was scanned.
     known = np.isfinite(dmap.deviation)
@@ -482,36 +481,46 @@ class PoolSchedule:
         half = track.cell_mm / 2.0
         length = track.length_mm
         count = max(1, int(math.ceil(length / track.step_mm)))
-        stops = np.linspace(0.0, length, count + 1)[1:] if length > 0 else np.zeros(1)
-        lower = stops - track.pool_length_mm                      # pool i: s in (lower_i, upper_i]
-        upper = np.maximum(np.concatenate((stops[:-1] + half, [np.inf])), lower)
-        freeze = np.maximum(np.minimum(np.concatenate((lower[1:], [np.inf])), upper), lower)
-        bounds = np.unique(np.concatenate((lower, upper, freeze)))
+        stops = np.arange(1, count + 1) * (length / count)         # as np.linspace(0, length, ...)[1:]
+        stops[-1] = length
+        edges = np.empty(3 * count)                  # pool i: s in (lower_i, upper_i]; freezing up to freeze_i
+        lower, upper, freeze = edges[:count], edges[count:2 * count], edges[2 * count:]
+        np.subtract(stops, track.pool_length_mm, out=lower)
+        np.add(stops, half, out=upper)
+        upper[-1] = np.inf
+        np.maximum(upper, lower, out=upper)
+        freeze[:-1] = lower[1:]
+        freeze[-1] = np.inf
+        np.maximum(np.minimum(freeze, upper, out=freeze), lower, out=freeze)
+        bounds = np.unique(edges)
         chunk = np.searchsorted(bounds, track.s, side="left")      # s in (bounds[k-1], bounds[k]]
         n_chunks = len(bounds) + 1
-        pool_first, pool_end, freeze_end = (np.searchsorted(bounds, b) + 1 for b in (lower, upper, freeze))
         starts = np.zeros(n_chunks + 1, np.int64)                 # cells before each chunk
         np.cumsum(np.bincount(chunk, minlength=n_chunks), out=starts[1:])
+        pool_first, pool_end, freeze_end = (np.searchsorted(bounds, edges) + 1).reshape(3, count)
         active = starts[pool_end] > starts[pool_first]
         pool_first, pool_end, freeze_end = pool_first[active], pool_end[active], freeze_end[active]
         m = len(pool_first)
-        sizes = pool_end - pool_first
-        first = np.concatenate(([0], np.cumsum(sizes)[:-1]))
-        pair_chunk = _ranges(pool_first, sizes)
-        freezing = freeze_end - pool_first
+        sizes, freezing = pool_end - pool_first, freeze_end - pool_first
+        first = np.zeros(m, np.int64)
+        np.cumsum(sizes[:-1], out=first[1:])
+        pair_chunk = _ranges(pool_first, sizes, first)
         chunk_stop = np.full(n_chunks, -1)
         chunk_stop[_ranges(pool_first, freezing)] = np.repeat(np.arange(m), freezing)
-        return cls(chunk=chunk, metal=(track.bead.area_mm2 / track.cell_mm ** 2 * np.maximum(stops, half))[active],
+        chunk_start, chunk_end = starts[pair_chunk], starts[pair_chunk + 1]
+        return cls(chunk=chunk, metal=(track.bead.area_mm2 / track.cell_mm ** 2) * np.maximum(stops[active], half),
                    pair_stop=np.repeat(np.arange(m), sizes), pair_chunk=pair_chunk.astype(float),
-                   chunk_start=starts[pair_chunk], chunk_end=starts[pair_chunk + 1],
-                   filled=starts[pair_chunk + 1] > starts[pair_chunk], first=first,
+                   chunk_start=chunk_start, chunk_end=chunk_end, filled=chunk_end > chunk_start, first=first,
                    ends=np.concatenate((first + sizes, first + freezing, first)), below=np.tri(m, k=-1),
                    chunk_stop=chunk_stop)
 
 
-def _ranges(firsts: np.ndarray, sizes: np.ndarray) -> np.ndarray:
-    """firsts[0], firsts[0] + 1, ... (sizes[0] of them), then the next range's, ..."""
-    offsets = np.concatenate(([0], np.cumsum(sizes)[:-1]))
+def _ranges(firsts: np.ndarray, sizes: np.ndarray, offsets: np.ndarray | None = None) -> np.ndarray:
+    """firsts[0], firsts[0] + 1, ... (sizes[0] of them), then the next range's, ...; ``offsets``:
+    where each range starts in the result, when known."""
+    if offsets is None:
+        offsets = np.zeros(len(sizes), np.int64)
+        np.cumsum(sizes[:-1], out=offsets[1:])
     return np.arange(int(sizes.sum())) - np.repeat(offsets - firsts, sizes)
 
 

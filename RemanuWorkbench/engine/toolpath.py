@@ -57,6 +57,7 @@ import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+import shapely
 from scipy import ndimage
 from shapely import contains_xy
 from shapely.geometry import Polygon
@@ -460,6 +461,7 @@ def _island_rings(need: LayerNeed, cells, grid, frame: _PassFrame, bead, choice:
     inner = outline.buffer(-(first + spacing / 2))
     if inner.is_empty:
         return rings, None
+    shapely.prepare(inner)
     rows, cols = np.divmod(cells, len(grid.u))
     return rings, cells[contains_xy(inner, grid.u[cols], grid.v[rows])]
 
