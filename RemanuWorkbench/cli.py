@@ -55,7 +55,7 @@ def _cmd_plan(args) -> int:
         scan=Path(args.scan), nominal=args.nominal, threshold_mm=args.threshold, units=args.units,
         process=args.process, robot=args.robot, tool=args.tool, base=args.base,
         calibration=args.calibration, out=Path(args.out), name=args.name,
-        part_thickness_mm=args.part_thickness)
+        part_thickness_mm=args.part_thickness, marker_diameter_mm=args.marker_diameter)
     return job.run_job(spec, report=print).exit_status
 
 
@@ -169,6 +169,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--calibration", default=None, metavar="FILE",
                     help="calibration record (JSON) with tool and/or base")
     sp.add_argument("--name", default="REPAIR", help="program name (KRL DEF name)")
+    sp.add_argument("--marker-diameter", type=float, default=None, metavar="MM",
+                    help="tooling balls of this diameter in the scan are found and left out of the part")
     sp.add_argument("--part-thickness", type=float, default=20.0, metavar="MM",
                     help="thickness of a flat part under its scanned face, for the collision check (default 20)")
     sp.add_argument("--out", default="remanu-out", metavar="DIR")

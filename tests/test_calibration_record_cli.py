@@ -39,8 +39,9 @@ def test_record_from_both_calibrations_drives_plan(tmp_path, capsys):
     assert base.is_close(case.scanner_to_base, tol_mm=0.3, tol_deg=0.05)
 
     out = tmp_path / "job"
-    status = main(["plan", str(scan), "--calibration", str(record), "--out", str(out)])
+    status = main(["plan", str(scan), "--calibration", str(record), "--marker-diameter",
+                   str(cell.ball_diameter_mm), "--out", str(out)])
     s = json.loads((out / "summary.json").read_text())
     assert s["robot"]["placement"].startswith("calibrated")
     assert Frame.from_dict(s["robot"]["base"]).is_close(base, 1e-3, 1e-3)
-    assert status in (0, 3)
+    assert status == 0 and len(s["defects"]) == 2

@@ -413,29 +413,38 @@ class BeadTrack:
         base = p.pair_chunk * width               # + a level (at most floor_max + 0.5): its key in the chunk
         cap = floor_max + 0.5
         cum_start = cum[p.chunk_start]
-        lowest = np.minimum.reduceat(np.where(p.filled, ordered[np.minimum(p.chunk_start, n - 1)], np.inf), p.first)
-        sums = np.zeros((2, len(p.pair_stop) + 1))     # running (volume held, wet cells) over the pairs
+        lowest = None                 # each stop's lowest floor, found if a step goes below one
+        pairs = len(p.pair_stop)
+        terms = np.empty((2, pairs))                  # per pair: volume its wet cells hold, wet cells
+        sums = np.zeros((2, pairs + 1))               # their running sums over the pairs
         if last:
-            level = np.maximum(last["level"], lowest)
+            level = last["level"]
             at = level[p.pair_stop]
             wet_end = np.searchsorted(key, base + np.minimum(at, cap), "right")
         else:                                         # every cell wet, from level 0
-            level, at, wet_end = np.zeros(m), np.zeros(len(p.pair_stop)), p.chunk_end
+            level, at, wet_end = np.zeros(m), np.zeros(pairs), p.chunk_end
         for _ in range(_NEWTON_STEPS):
-            wet = wet_end - p.chunk_start                     # wet cells per (stop, chunk)
-            np.cumsum((wet * at - (cum[wet_end] - cum_start), wet), axis=1, out=sums[:, 1:])
+            np.subtract(wet_end, p.chunk_start, out=terms[1])
+            np.subtract(np.multiply(terms[1], at, out=terms[0]), cum[wet_end], out=terms[0])
+            np.add(terms[0], cum_start, out=terms[0])
+            np.cumsum(terms, axis=1, out=sums[:, 1:])
             ends = sums[:, p.ends]                 # at each stop's pairs' end, frozen end, first
             (held, wet_cells), (froze, freezing) = ends[:, :m] - ends[:, 2 * m:], ends[:, m:2 * m] - ends[:, 2 * m:]
+            if not wet_cells.all():              # a level below all its pool's floors: raise it to the lowest
+                if lowest is None:
+                    lowest = np.minimum.reduceat(np.where(p.filled, ordered[np.minimum(p.chunk_start, n - 1)],
+                                                          np.inf), p.first)
+                level = np.maximum(level, lowest)
+                at = level[p.pair_stop]
+                wet_end = np.searchsorted(key, base + np.minimum(at, cap), "right")
+                continue
             jacobian = p.below * freezing          # dG_j/db_j, j < i
             jacobian.flat[::m + 1] = wet_cells     # dΦ_i/db_i
             short = p.metal - held - np.cumsum(froze) + froze
             level = level + dtrtrs(jacobian.T, short, lower=0, trans=1)[0]
-            clamped = (level < lowest).any()
-            if clamped:
-                level = np.maximum(level, lowest)
             at = level[p.pair_stop]
             taken_on, wet_end = wet_end, np.searchsorted(key, base + np.minimum(at, cap), "right")
-            if not clamped and np.array_equal(wet_end, taken_on):
+            if np.array_equal(wet_end, taken_on):
                 break                # no cell turned wet or dry: the linear model held all the way
         self.last_laid.update(order=order, level=level)
         return level

@@ -270,16 +270,19 @@ class IslandSection:
             centres = middle + (centres - middle) * choice.widen
         bounds = np.r_[x_edges[0], (centres[1:] + centres[:-1]) / 2, x_edges[-1] + cell]
         cuts = np.searchsorted(self.x, bounds)               # each strip's cells: a run across
+        lo, hi = cuts[0], cuts[-1]
+        strip = np.repeat(np.arange(count), np.diff(cuts))   # the strip of each cell in [lo, hi)
+        per_mm = (np.bincount(strip * self.n_s + self.s_bin[lo:hi], weights=self.missing[lo:hi],
+                              minlength=count * self.n_s) * cell).reshape(count, self.n_s)
         s_edges = self.s_lo + np.arange(self.n_s + 1) * cell
         max_gap = max(1, int(round(pool_length_mm / 2 / cell)))
         passes = []
-        for centre, first_cell, end_cell in zip(centres, cuts[:-1], cuts[1:]):
+        for centre, strip_per_mm, first_cell, end_cell in zip(centres, per_mm, cuts[:-1], cuts[1:]):
             if end_cell <= first_cell:
                 continue
-            strip = slice(first_cell, end_cell)
-            per_mm = np.bincount(self.s_bin[strip], weights=self.missing[strip], minlength=self.n_s) * cell
-            threshold = choice.end_share and choice.end_share * min(area, _upper_quartile(per_mm[per_mm > 0]))
-            for first, last in _runs(per_mm > threshold, max_gap):
+            threshold = choice.end_share and choice.end_share * min(
+                area, _upper_quartile(strip_per_mm[strip_per_mm > 0]))
+            for first, last in _runs(strip_per_mm > threshold, max_gap):
                 a0, a1 = s_edges[first], s_edges[last]
                 if a1 - a0 < min_length_mm:
                     mid = (a0 + a1) / 2
@@ -475,7 +478,8 @@ def _layer_score(before, after, grid, target_mm: float, last: bool, gauge: bead_
     (0, RMS distance of the layer's new top from its target over where it added, metal). Steps
     and rounding keep equal plans equal: ties are not left to the last bits of a sum."""
     inside = grid.inside
-    metal = round(float(np.nansum(after - before)) * grid.cell_mm ** 2)
+    added = after - before
+    metal = round(float(np.sum(added) if grid.all_on_part else np.nansum(added)) * grid.cell_mm ** 2)
     if last:
         top = after[inside]
         uneven = (gauge(after) + float(np.ptp(top))) / 2
