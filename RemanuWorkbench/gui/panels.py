@@ -156,6 +156,14 @@ class TaskPanel:
     def setup(self) -> None:
         """Connect signals (after the widgets were loaded)."""
 
+    def debounced(self, slot, interval_ms: int = 300):
+        """A single-shot timer that calls ``slot`` once edits pause for ``interval_ms``."""
+        timer = QtCore.QTimer(self.form)
+        timer.setSingleShot(True)
+        timer.setInterval(interval_ms)
+        timer.timeout.connect(slot)
+        return timer
+
     def load(self) -> None:
         for b in self.BINDINGS:
             if self.objects.get(b.role) is not None:
@@ -310,10 +318,7 @@ class DefectsPanel(TaskPanel):
     MESSAGE = "summary"
 
     def setup(self):
-        self.timer = QtCore.QTimer(self.form)
-        self.timer.setSingleShot(True)
-        self.timer.setInterval(300)
-        self.timer.timeout.connect(self.preview)
+        self.timer = self.debounced(self.preview)
         for b in self.BINDINGS:
             self.w(b.widget).valueChanged.connect(self.changed)
         table = self.w("defects")
@@ -721,10 +726,7 @@ class PostPanel(TaskPanel):
     MESSAGE = "status"
 
     def setup(self):
-        self.timer = QtCore.QTimer(self.form)
-        self.timer.setSingleShot(True)
-        self.timer.setInterval(300)
-        self.timer.timeout.connect(self.preview)
+        self.timer = self.debounced(self.preview)
         for b in self.BINDINGS:
             widget = self.w(b.widget)
             signal = widget.textChanged if isinstance(widget, QtGui.QLineEdit) else (

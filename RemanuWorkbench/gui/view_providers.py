@@ -123,7 +123,22 @@ class ViewProvider:
         return None
 
 
-class TorchPathView(ViewProvider):
+class OwnDisplayView(ViewProvider):
+    """A view provider that draws its object in one display mode of its own, ``MODE``."""
+
+    MODE = ""
+
+    def getDisplayModes(self, vobj):
+        return [self.MODE]
+
+    def getDefaultDisplayMode(self):
+        return self.MODE
+
+    def setDisplayMode(self, mode):
+        return mode
+
+
+class TorchPathView(OwnDisplayView):
     """The weld path as the torch moves: welds thick, air moves thin, and the torch (its axis
     from A, B, C) at the start of every weld."""
 
@@ -149,15 +164,6 @@ class TorchPathView(ViewProvider):
         if vobj.Object.Path.Commands:
             self.updateData(vobj.Object, "Path")
 
-    def getDisplayModes(self, vobj):
-        return [self.MODE]
-
-    def getDefaultDisplayMode(self):
-        return self.MODE
-
-    def setDisplayMode(self, mode):
-        return mode
-
     def updateData(self, obj, prop):
         if prop != "Path" or not hasattr(self, "parts"):
             return
@@ -182,7 +188,7 @@ class TorchPathView(ViewProvider):
             lines.numVertices.setNum(len(segments[key]))
 
 
-class RobotView(ViewProvider):
+class RobotView(OwnDisplayView):
     """The robot of a Simulation: every collision solid of the robot model and the torch, each
     under the transform of its link (``LinkPlacements``: forward kinematics at the object's Step),
     the whole under the robot base's placement in the document (``RobotPlacement``). Setting the
@@ -205,15 +211,6 @@ class RobotView(ViewProvider):
         self.built = None                    # (robot, tool) the meshes were made for
         vobj.addDisplayMode(self.root, self.MODE)
         self.place(vobj.Object)
-
-    def getDisplayModes(self, vobj):
-        return [self.MODE]
-
-    def getDefaultDisplayMode(self):
-        return self.MODE
-
-    def setDisplayMode(self, mode):
-        return mode
 
     def updateData(self, obj, prop):
         if prop in ("RobotPlacement", "LinkPlacements", "ToolFrame", "LinkNames") and hasattr(self, "root"):
