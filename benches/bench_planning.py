@@ -5,8 +5,8 @@ Generates the bundled sample (the paper's plate, 1 M points), inspects it once a
 then plans it as job.plan does (job.plan_defects: slicing, closed-loop bead planning, deposition
 prediction) ``--repeat`` times, and prints each stage's time, the planning time (best and median
 of the repeats: the machine is shared), the ratio planning / inspect, and per groove the beads and
-the predicted flatness and underfill. Exit status 1 if planning takes 2 s or more (best of the
-repeats) or a groove is predicted with underfill or flatness >= 0.5 mm.
+the predicted flatness and underfill. Exit status 1 if planning takes 2 s or more (the median
+of the repeats) or a groove is predicted with underfill or flatness >= 0.5 mm.
 
     .venv/bin/python benches/bench_planning.py [--points N] [--repeat R] [--pattern P]
 """
@@ -59,11 +59,11 @@ def main() -> int:
     for stage in ("read", "clean", "nominal", "defects"):
         print(f"{stage:<34}{timings[stage]:>9.3f}")
     print(f"{'inspect (read+clean+nominal+defects)':<34}{inspect_s:>9.3f}")
-    best = min(planning)
-    print(f"{'planning (layers+beads+prediction)':<34}{best:>9.3f}   best of {args.repeat}; "
-          f"median {statistics.median(planning):.3f} s, CPU {min(cpu):.3f} s")
-    print(f"ratio planning / inspect: {best / inspect_s:.3f}")
-    ok = best < PLANNING_BUDGET_S
+    median = statistics.median(planning)
+    print(f"{'planning (layers+beads+prediction)':<34}{median:>9.3f}   median of {args.repeat}; "
+          f"best {min(planning):.3f} s, CPU {min(cpu):.3f} s")
+    print(f"ratio planning / inspect: {median / inspect_s:.3f}")
+    ok = median < PLANNING_BUDGET_S
     for dp in plans:
         p = dp.prediction
         ok &= p.underfill_area_mm2 == 0.0 and p.flatness_mm < FLATNESS_TARGET_MM

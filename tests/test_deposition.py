@@ -96,7 +96,8 @@ def groove_map(groove, centre, size):
 @pytest.mark.parametrize("which", ["pocket", "ball"])
 def test_paper_grooves_refill_flat_with_no_underfill(which):
     """Table 1's parameters on the paper's two grooves: no underfill and flatness below 0.5 mm
-    (the paper's result), with the metal laid close to the metal missing plus the overbuild."""
+    (the paper's result), with no more metal than the overbuild and one layer's height over the
+    footprint beyond what is missing (no layer too many; the beads' flanks past the rim count)."""
     ball, pocket = paper_grooves()
     if which == "pocket":
         dmap, (defect,) = groove_map(pocket, pocket.centre, (90.0, 50.0))
@@ -110,7 +111,8 @@ def test_paper_grooves_refill_flat_with_no_underfill(which):
     assert prediction.min_overbuild_mm >= 0.0
     assert prediction.flatness_mm < 0.5
     footprint = prediction.inside.sum() * prediction.cell_mm ** 2
-    assert prediction.missing_mm3 < prediction.deposited_mm3 < prediction.missing_mm3 + footprint * 1.0
+    spare = footprint * (process.overbuild_mm + process.layer_height_mm)
+    assert prediction.missing_mm3 < prediction.deposited_mm3 < prediction.missing_mm3 + spare
     # the prediction is the planner's own simulation: the metal is the beads' length times A
     laid = sum(b.length_mm for b in planned) * beads.process_bead(process).area_mm2
     assert prediction.deposited_mm3 == pytest.approx(laid, rel=0.01)

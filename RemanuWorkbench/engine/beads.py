@@ -615,36 +615,43 @@ def _segment_cells(grid: SurfaceGrid, origin: np.ndarray, along: np.ndarray, s0:
 
 @dataclass(frozen=True, eq=False)
 class LineBand:
-    """A grid's on-part cells sorted by their offset across one direction (``along``, a unit
-    vector; part frame): the cells near any straight line in that direction are then one slice
-    of them, found by two searches instead of a scan of the line's box. ``cells`` (k,): flat
-    indices; ``s``, ``x`` (k,) mm: their place along and (sorted) across, from the frame's
-    origin."""
+    """A grid's on-part cells in strips across one direction (``along``, a unit vector; part
+    frame): the cells near any straight line in that direction are then a run of strips, found
+    by two searches instead of a scan of the line's box. Within a strip the cells run along the
+    line, so a bead's cells come out nearly in the order its pool passes them (what the pool's
+    schedule is searched in). ``cells`` (k,): flat indices; ``s``, ``x`` (k,) mm: their place
+    along and across, from the frame's origin; ``strip`` (k,): the strip of each (ascending, a
+    strip being ``strip_mm`` wide across)."""
 
     along: np.ndarray
     cells: np.ndarray
     s: np.ndarray
     x: np.ndarray
+    strip: np.ndarray
+    strip_mm: float
 
     @classmethod
     def of(cls, grid: SurfaceGrid, along: np.ndarray) -> "LineBand":
         cells = np.flatnonzero(grid.on_part)
         points = grid.points[cells]
-        x = points @ np.array([-along[1], along[0]])
-        order = np.argsort(x, kind="stable")
-        return cls(along, cells[order], points[order] @ along, x[order])
+        x, s = points @ np.array([-along[1], along[0]]), points @ along
+        strip_mm = grid.cell_mm
+        strip = np.floor(x / strip_mm).astype(np.int64)
+        order = np.lexsort((s, strip))
+        return cls(along, cells[order], s[order], x[order], strip[order], strip_mm)
 
     def corridor(self, start: np.ndarray, end: np.ndarray, half_width_mm: float, half_cell_mm: float):
         """(cells, s, distance) of the straight bead ``start`` -> ``end`` (u, v mm, parallel to
-        ``along``) as :func:`_corridor` gives them."""
+        ``along``) as :func:`_corridor` gives them (in another order)."""
         length = float(np.hypot(*(end - start)))
         forward = float(np.dot(end - start, self.along)) >= 0.0
         s_start, x_start = float(start @ self.along), float(start[1] * self.along[0] - start[0] * self.along[1])
-        i0 = np.searchsorted(self.x, x_start - half_width_mm, "right")
-        i1 = np.searchsorted(self.x, x_start + half_width_mm, "left")
+        i0 = np.searchsorted(self.strip, math.floor((x_start - half_width_mm) / self.strip_mm), "left")
+        i1 = np.searchsorted(self.strip, math.floor((x_start + half_width_mm) / self.strip_mm), "right")
         s = self.s[i0:i1] - s_start if forward else s_start - self.s[i0:i1]
-        keep = (s >= -half_cell_mm) & (s <= length + half_cell_mm)
-        return self.cells[i0:i1][keep], s[keep], np.abs(self.x[i0:i1][keep] - x_start)
+        x = np.abs(self.x[i0:i1] - x_start)
+        keep = (s >= -half_cell_mm) & (s <= length + half_cell_mm) & (x < half_width_mm)
+        return self.cells[i0:i1][keep], s[keep], x[keep]
 
 
 class TrackCache:

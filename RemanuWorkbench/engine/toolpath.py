@@ -489,6 +489,13 @@ def _layer_score(before, after, grid, target_mm: float, last: bool, gauge: bead_
     return (0, round(float(np.sqrt(np.mean(dev * dev))), 9) if dev.size else 0.0, metal)
 
 
+#: How many of the last layer's variants, found best over the first variant of the layer below,
+#: are tried again over each other one followed through it (``lookahead``): their surfaces are
+#: alike, so the same few variants win (a dozen keeps every result of the full search on the
+#: paper's grooves, exact and scanned, at a third of its cost).
+LOOKAHEAD_SHORTLIST = 12
+
+
 def plan_beads(layers, process, pattern: str = "zigzag", angle_deg: float | None = None,
                alternate: str = "reverse", choices=None, cell_mm: float = 0.2,
                lookahead: int = 3) -> list[Bead]:
@@ -520,8 +527,12 @@ def plan_beads(layers, process, pattern: str = "zigzag", angle_deg: float | None
     for k, layer in enumerate(layers):
         if k == count - 2 and lookahead > 1:
             finals, bar = [], None
+            shortlist = None
             for option in planner.search(surface, k, room=True, keep=lookahead)[:lookahead]:
-                final = planner.search(option.surface, k + 1, bar=bar)[0]
+                found = planner.search(option.surface, k + 1, bar=bar, shortlist=shortlist)
+                final = found[0]
+                if shortlist is None:
+                    shortlist = list(dict.fromkeys(replace(t.choice, phase=0.0) for t in found))[:LOOKAHEAD_SHORTLIST]
                 bar = final.score if bar is None else min(bar, final.score)
                 finals.append((final, option))
             final, option = min(finals, key=lambda f: f[0].score)
@@ -591,10 +602,11 @@ class _LayerPlanner:
                    bead_model.TrackCache(grid), bead_model.FlatnessGauge(grid.u, grid.v, grid.inside))
 
     def search(self, surface: np.ndarray, k: int, room: bool = False, bar: tuple | None = None,
-               keep: int = 1) -> list[_Trial]:
+               keep: int = 1, shortlist: list | None = None) -> list[_Trial]:
         """The variants of layer ``k`` laid on ``surface``, best first. The default search, for an
         intermediate layer: edge share, then pass count, then phase, each around the best so far;
-        for the last layer: pass count, edge share and reach jointly, then phase. With ``room``
+        for the last layer: pass count, edge share and reach jointly (or only the variants of
+        ``shortlist``), then phase. With ``room``
         also the layer with its top lowered by a third and by two thirds of its height (each
         variant scored against its own top), to leave room for a denser last layer.
 
@@ -616,8 +628,8 @@ class _LayerPlanner:
             if k == len(self.layers) - 1:
                 # pass count and edge share jointly (they trade against each other at the rim), then
                 # the cover's reach and the phase around the best
-                best = best_of([RasterChoice(e, a, 0.0, widen=f) for e in (0, 1, 2, -1) for a in (0.5, 0.3, 0.1)
-                                for f in (1.0, 1.12, 1.25)])
+                best = best_of(shortlist or [RasterChoice(e, a, 0.0, widen=f) for e in (0, 1, 2, -1)
+                                             for a in (0.5, 0.3, 0.1) for f in (1.0, 1.12, 1.25)])
             else:
                 best = best_of([RasterChoice(0, a) for a in (0.5, 0.3)])
                 best = best_of([replace(best, extra_passes=e) for e in (-1, 1)])
