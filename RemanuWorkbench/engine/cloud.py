@@ -303,14 +303,22 @@ def _read_ply(path: Path, header: _PlyHeader):
 
 
 def _ply_ascii_columns(path: Path, header: _PlyHeader, count: int, names: list[str]) -> dict:
+    return _ascii_columns(path, header.length_lines, count, names, "PLY", "vertex", "vertices")
+
+
+def _ascii_columns(path: Path, skip_lines: int, count: int, names: list[str], kind: str, row: str,
+                   rows: str) -> dict:
+    """The ``count`` text rows after ``skip_lines`` header lines of a ``kind`` file (PLY, PCD), one
+    column per name of the header's ``names``: a missing row or a row of another length is an
+    error naming the file (``row``/``rows``: what a row is, for the message)."""
     try:
-        data = np.loadtxt(path, skiprows=header.length_lines, max_rows=count, ndmin=2, dtype=np.float64)
+        data = np.loadtxt(path, skiprows=skip_lines, max_rows=count, ndmin=2, dtype=np.float64)
     except ValueError as exc:
-        raise InputFileError(path, f"PLY data is malformed: {_one_line(exc)}") from None
+        raise InputFileError(path, f"{kind} data is malformed: {_one_line(exc)}") from None
     if len(data) < count:
-        raise InputFileError(path, f"PLY data is truncated: {len(data)} of {count} vertices")
+        raise InputFileError(path, f"{kind} data is truncated: {len(data)} of {count} {rows}")
     if data.shape[1] != len(names):
-        raise InputFileError(path, f"PLY data is malformed: {data.shape[1]} values per vertex, "
+        raise InputFileError(path, f"{kind} data is malformed: {data.shape[1]} values per {row}, "
                                    f"the header names {len(names)}")
     return dict(zip(names, data.T))
 
@@ -326,16 +334,7 @@ def _read_pcd(path: Path):
     names = [f if c == 1 else f"{f}_{i}" for f, c in zip(fields, counts) for i in range(c)]
     kinds = [f"<{t.lower()}{n}" for t, n, c in zip(types, sizes, counts) for _ in range(c)]
     if data_kind == "ascii":
-        try:
-            data = np.loadtxt(path, skiprows=header_lines, max_rows=n_points, ndmin=2, dtype=np.float64)
-        except ValueError as exc:
-            raise InputFileError(path, f"PCD data is malformed: {_one_line(exc)}") from None
-        if len(data) < n_points:
-            raise InputFileError(path, f"PCD data is truncated: {len(data)} of {n_points} points")
-        if data.shape[1] != len(names):
-            raise InputFileError(path, f"PCD data is malformed: {data.shape[1]} values per point, "
-                                       f"the header names {len(names)}")
-        columns = dict(zip(names, data.T))
+        columns = _ascii_columns(path, header_lines, n_points, names, "PCD", "point", "points")
     elif data_kind == "binary":
         dtype = np.dtype(list(zip(names, kinds)))
         need = header_len + n_points * dtype.itemsize
