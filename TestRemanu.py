@@ -298,6 +298,35 @@ class RepairJobCase(unittest.TestCase):
         self.assertEqual((sim.Step, len(sim.LinkPlacements)), (3, len(sim.LinkNames)))
         self.assertGreater(len(sim.LinkNames), 6)
 
+    def test_bead_patterns_are_the_planners(self):
+        from dataclasses import replace
+
+        from RemanuWorkbench.engine import toolpath
+        from RemanuWorkbench.gui.objects import build_job
+
+        doc = self.new_job(plan=self.plan)
+        beads = doc.getObject("Beads")
+        self.assertEqual(beads.getEnumerationsOfProperty("Pattern"), list(toolpath.PATTERNS))
+        self.assertEqual(beads.getEnumerationsOfProperty("Alternate"), list(toolpath.ALTERNATIONS))
+        # a file saved when there were fewer choices opens with all of them, its value kept
+        beads.Pattern = ["zigzag", "one_way"]
+        beads.Pattern = "one_way"
+        path = os.path.join(self.tmp, "fewer-patterns.FCStd")
+        doc.saveAs(path)
+        FreeCAD.closeDocument(doc.Name)
+        doc = FreeCAD.openDocument(path)
+        self.addCleanup(lambda: FreeCAD.closeDocument(doc.Name))
+        beads = doc.getObject("Beads")
+        self.assertEqual(beads.getEnumerationsOfProperty("Pattern"), list(toolpath.PATTERNS))
+        self.assertEqual(beads.Pattern, "one_way")
+        # a job's bead options become the Beads object's
+        other = FreeCAD.newDocument("RemanuPatterns")
+        self.addCleanup(lambda: FreeCAD.closeDocument(other.Name))
+        build_job(other, replace(self.spec, pattern="contour", alternate="offset", raster_angle_deg=30.0))
+        beads = other.getObject("Beads")
+        self.assertEqual((beads.Pattern, beads.Alternate, beads.AutoAngle), ("contour", "offset", False))
+        self.assertAlmostEqual(beads.RasterAngle.Value, 30.0)
+
     def test_errors_show_on_the_object(self):
         from RemanuWorkbench.gui import importer
 

@@ -170,6 +170,11 @@ class RemanuGuiCase(unittest.TestCase):
         Gui.runCommand("Remanu_Layers")
         panel = panels.active()
         self.assertIsInstance(panel, panels.LayersPanel)
+        from RemanuWorkbench.engine import toolpath
+
+        for widget, choices in (("pattern", toolpath.PATTERNS), ("alternate", toolpath.ALTERNATIONS)):
+            combo = panel.w(widget)
+            self.assertEqual([combo.itemText(i) for i in range(combo.count())], list(choices))
         panel.w("layerHeight").setValue(1.0)
         panel.predict()
         self.assertIn("predicted flatness", panel.w("prediction").text())

@@ -55,7 +55,8 @@ def _cmd_plan(args) -> int:
         scan=Path(args.scan), nominal=args.nominal, threshold_mm=args.threshold, units=args.units,
         process=args.process, robot=args.robot, tool=args.tool, base=args.base,
         calibration=args.calibration, out=Path(args.out), name=args.name,
-        part_thickness_mm=args.part_thickness, marker_diameter_mm=args.marker_diameter)
+        part_thickness_mm=args.part_thickness, marker_diameter_mm=args.marker_diameter,
+        pattern=args.pattern, alternate=args.alternate, raster_angle_deg=args.raster_angle)
     return job.run_job(spec, report=print).exit_status
 
 
@@ -173,6 +174,16 @@ def build_parser() -> argparse.ArgumentParser:
                     help="tooling balls of this diameter in the scan are found and left out of the part")
     sp.add_argument("--part-thickness", type=float, default=20.0, metavar="MM",
                     help="thickness of a flat part under its scanned face, for the collision check (default 20)")
+    # Checked by JobSpec against toolpath.PATTERNS / ALTERNATIONS (one line, exit 2), not by argparse
+    # (usage and a second line); the help names them without importing the planner (a test keeps them equal).
+    sp.add_argument("--pattern", default="zigzag", metavar="PATTERN",
+                    help="passes in a layer: zigzag (default), one_way, contour (rings along the walls) or "
+                         "contour_raster (one ring, then raster passes inside it)")
+    sp.add_argument("--alternate", default="reverse", metavar="HOW",
+                    help="from one layer to the next: reverse (default: start from the other side), cross "
+                         "(also turn 90 deg), offset (other side, shifted half a spacing) or none")
+    sp.add_argument("--raster-angle", default=None, metavar="DEG",
+                    help="direction of the raster passes from the part's u axis (default: the defect's long axis)")
     sp.add_argument("--out", default="remanu-out", metavar="DIR")
     sp.set_defaults(func=_cmd_plan)
 

@@ -10,6 +10,7 @@ controller files only for a plan that passed simulation and the prediction (no u
 from __future__ import annotations
 
 import json
+import math
 import os
 import tempfile
 import time
@@ -48,12 +49,20 @@ class JobSpec:
     name: str = "REPAIR"
     marker_diameter_mm: float | None = None
     part_thickness_mm: float = 20.0
+    pattern: str = "zigzag"
+    alternate: str = "reverse"
+    raster_angle_deg: float | None = None   # None: along the defect's long axis
+
+    def __post_init__(self):
+        check_bead_options(self.pattern, self.alternate, self.raster_angle_deg)
 
     @classmethod
     def from_options(cls, scan, nominal="plane", threshold_mm=None, units=None, process="paw-a3",
                      robot="kr5_arc", tool=None, base=None, calibration=None, out=Path("remanu-out"),
-                     name="REPAIR", marker_diameter_mm=None, part_thickness_mm=20.0) -> "JobSpec":
-        """From command-line style options: tool/base as "X,Y,Z,A,B,C" text, a calibration record."""
+                     name="REPAIR", marker_diameter_mm=None, part_thickness_mm=20.0, pattern="zigzag",
+                     alternate="reverse", raster_angle_deg=None) -> "JobSpec":
+        """From command-line style options: tool/base as "X,Y,Z,A,B,C" text, a calibration record;
+        ``pattern``, ``alternate`` and ``raster_angle_deg`` as :func:`toolpath.plan_beads` takes them."""
         tool_frame = parse_kuka_frame(tool, "--tool") if isinstance(tool, str) else tool
         base_frame = parse_kuka_frame(base, "--base") if isinstance(base, str) else base
         if calibration:
@@ -65,13 +74,15 @@ class JobSpec:
         return cls(scan=Path(scan), nominal=nominal or "plane", threshold_mm=threshold_mm,
                    units=units, process=process, robot=robot, tool=tool_frame, base=base_frame,
                    out=Path(out), name=name, marker_diameter_mm=marker_diameter_mm,
-                   part_thickness_mm=float(part_thickness_mm))
+                   part_thickness_mm=float(part_thickness_mm), pattern=pattern or "zigzag",
+                   alternate=alternate or "reverse",
+                   raster_angle_deg=None if raster_angle_deg is None else _degrees(raster_angle_deg, "--raster-angle"))
 
     @classmethod
     def from_toml(cls, path: Path) -> "JobSpec":
         """A job file: keys named like the ``plan`` options (scan, nominal, threshold, units,
-        process, robot, tool, base, calibration, out, name); relative paths are taken from the
-        job file's folder."""
+        process, robot, tool, base, calibration, out, name, marker_diameter, part_thickness,
+        pattern, alternate, raster_angle); relative paths are taken from the job file's folder."""
         try:
             data = tomllib.loads(Path(path).read_text())
         except FileNotFoundError:
@@ -79,7 +90,8 @@ class JobSpec:
         except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
             raise InputFileError(path, f"not a TOML job file: {exc}") from None
         known = {"scan", "nominal", "threshold", "units", "process", "robot", "tool", "base",
-                 "calibration", "out", "name", "marker_diameter", "part_thickness"}
+                 "calibration", "out", "name", "marker_diameter", "part_thickness", "pattern", "alternate",
+                 "raster_angle"}
         unknown = sorted(set(data) - known)
         if unknown:
             raise InputFileError(path, f"unknown key(s) {', '.join(unknown)} (known: {', '.join(sorted(known))})")
@@ -93,6 +105,11 @@ class JobSpec:
         process = data.get("process", "paw-a3")
         if str(process).endswith(".json"):
             process = rel(process)
+        try:
+            check_bead_options(data.get("pattern", "zigzag"), data.get("alternate", "reverse"),
+                               data.get("raster_angle"), keys=True)
+        except RemanuError as exc:
+            raise InputFileError(path, str(exc)) from None
         return cls.from_options(scan=rel(data["scan"]), nominal=data.get("nominal", "plane"),
                                 threshold_mm=data.get("threshold"), units=data.get("units"),
                                 process=process, robot=data.get("robot", "kr5_arc"),
@@ -100,10 +117,37 @@ class JobSpec:
                                 calibration=rel(data.get("calibration")),
                                 out=rel(data.get("out", "remanu-out")), name=data.get("name", "REPAIR"),
                                 marker_diameter_mm=data.get("marker_diameter"),
-                                part_thickness_mm=data.get("part_thickness", 20.0))
+                                part_thickness_mm=data.get("part_thickness", 20.0),
+                                pattern=data.get("pattern", "zigzag"), alternate=data.get("alternate", "reverse"),
+                                raster_angle_deg=data.get("raster_angle"))
 
     def with_out(self, out: Path) -> "JobSpec":
         return replace(self, out=Path(out))
+
+
+def check_bead_options(pattern, alternate, raster_angle_deg=None, keys: bool = False) -> None:
+    """Refuse a pass pattern, layer alternation or raster angle that :func:`toolpath.plan_beads`
+    would not take, before anything is read; the message names the option (``keys``: the job
+    file's key)."""
+    names = ("pattern", "alternate", "raster_angle") if keys else ("--pattern", "--alternate", "--raster-angle")
+    if pattern not in toolpath.PATTERNS:
+        raise RemanuError(f"{names[0]}: unknown pass pattern {pattern!r} (known: {', '.join(toolpath.PATTERNS)})")
+    if alternate not in toolpath.ALTERNATIONS:
+        raise RemanuError(f"{names[1]}: unknown layer alternation {alternate!r} "
+                          f"(known: {', '.join(toolpath.ALTERNATIONS)})")
+    if raster_angle_deg is not None:
+        _degrees(raster_angle_deg, names[2])
+
+
+def _degrees(value, what: str) -> float:
+    """``value`` (an angle, deg) as a finite float, else a :class:`RemanuError` naming ``what``."""
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        number = math.nan
+    if isinstance(value, bool) or not math.isfinite(number):
+        raise RemanuError(f"{what}: expected a number of degrees, got {value!r}")
+    return number
 
 
 # --- results ---------------------------------------------------------------------------------------
@@ -189,10 +233,7 @@ class Plan:
         s = self.inspection.to_json()
         s["layers"] = [{"index": L.index, "defect": L.defect, "height_mm": round(L.height_mm, 4),
                         "base_mm": round(L.base_mm, 4),
-                        "beads": [{"length_mm": round(b.length_mm, 3),
-                                   "start": [round(float(x), 4) for x in self._to_scan(b.start)],
-                                   "end": [round(float(x), 4) for x in self._to_scan(b.end)]}
-                                  for b in dp.beads if b.layer == L.index]}
+                        "beads": [self._bead_json(b) for b in dp.beads if b.layer == L.index]}
                        for dp in self.defect_plans for L in dp.layers]
         s["totals"] = self.totals()
         s["prediction"] = self.prediction_json()
@@ -208,8 +249,21 @@ class Plan:
         s["files"] = files
         return s
 
-    def _to_scan(self, surface_point):
-        return self.inspection.nominal.from_surface(np.atleast_2d(surface_point))[0]
+    def _bead_json(self, bead) -> dict:
+        """A bead in summary.json, scan frame mm: its length, start and end, and for a polyline
+        bead (a contour ring) its ``path``, every point of its centre line."""
+        fields = {"length_mm": round(bead.length_mm, 3), "start": self._to_scan(bead.start),
+                  "end": self._to_scan(bead.end)}
+        if bead.path is not None:
+            fields["path"] = self._to_scan(bead.path)
+        return fields
+
+    def _to_scan(self, surface_points) -> list:
+        """Part-frame (u, v, w) point(s) as scan-frame coordinates rounded to 0.1 µm: [x, y, z]
+        for one point, [[x, y, z], ...] for (k, 3)."""
+        points = np.asarray(surface_points, float)
+        scan = np.round(self.inspection.nominal.from_surface(np.atleast_2d(points)), 4).tolist()
+        return scan[0] if points.ndim == 1 else scan
 
 
 # --- stages ----------------------------------------------------------------------------------------
@@ -253,7 +307,8 @@ def plan(spec: JobSpec, report: Callable[[str], None] = lambda s: None) -> Plan:
         report(line)
     check_depth_within_part(inspection, spec.part_thickness_mm, str(spec.scan))
     with _timer(timings, "layers_beads_prediction"):
-        defect_plans = plan_defects(inspection, process)
+        defect_plans = plan_defects(inspection, process, pattern=spec.pattern, alternate=spec.alternate,
+                                    angle_deg=spec.raster_angle_deg)
     with _timer(timings, "robot"):
         program, placement, simulation, problems = robot_program(
             inspection, defect_plans, process, robot, tool=spec.tool, base=spec.base, name=spec.name,
@@ -309,9 +364,12 @@ def plan_defect_beads(inspection: Inspection, sliced: list, process: Process, pa
     return plans
 
 
-def plan_defects(inspection: Inspection, process: Process) -> list[DefectPlan]:
-    """Layers, beads and the deposition prediction of every defect, with the process defaults."""
-    return plan_defect_beads(inspection, slice_defects(inspection, process), process)
+def plan_defects(inspection: Inspection, process: Process, pattern: str = "zigzag", alternate: str = "reverse",
+                 angle_deg: float | None = None) -> list[DefectPlan]:
+    """Layers (the process's heights), beads (``pattern``, ``alternate``, ``angle_deg`` as in
+    :func:`plan_defect_beads`) and the deposition prediction of every defect."""
+    return plan_defect_beads(inspection, slice_defects(inspection, process), process, pattern=pattern,
+                             alternate=alternate, angle_deg=angle_deg)
 
 
 def robot_program(inspection: Inspection, defect_plans: list, process: Process, robot, tool: Frame | None = None,

@@ -57,12 +57,7 @@ def defect_figure(dp, path: Path) -> None:
         for poly in polys:
             x, y = poly.exterior.xy
             ax.plot(x, y, color="0.7", lw=0.6)
-    cmap = plt.get_cmap("viridis")
-    n_layers = max(1, len(dp.layers))
-    for b in dp.beads:
-        level = next(L.level for L in dp.layers if L.index == b.layer)
-        ax.annotate("", b.end[:2], b.start[:2],
-                    arrowprops=dict(arrowstyle="->", color=cmap(level / max(1, n_layers - 1)), lw=1.2))
+    draw_bead_paths(ax, dp.layers, dp.beads, plt.get_cmap("viridis"))
     ax.set_aspect("equal")
     ax.autoscale()
     ax.set_title(f"defect {dp.defect.id}: {len(dp.layers)} layers, {len(dp.beads)} beads")
@@ -93,6 +88,25 @@ def defect_figure(dp, path: Path) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
+
+
+def draw_bead_paths(ax, layers, beads, cmap) -> list:
+    """Draw every bead along its centre line (u, v of its ``points``: the polyline of a contour
+    ring, else start -> end), coloured by its layer's level, with an arrowhead at its end along its
+    last segment (a ring's marks where it starts and closes). Returns the centre lines (Line2D)."""
+    levels = {L.index: L.level for L in layers}
+    top = max(1, len(layers) - 1)
+    lines = []
+    for b in beads:
+        colour = cmap(levels[b.layer] / top)
+        uv = b.points[:, :2]
+        (line,) = ax.plot(uv[:, 0], uv[:, 1], color=colour, lw=1.2)
+        lines.append(line)
+        moved = np.flatnonzero(np.linalg.norm(uv - uv[-1], axis=1) > 1e-9)
+        if len(moved):     # a bead of some length: its head along the last segment
+            ax.annotate("", uv[-1], uv[moved[-1]],
+                        arrowprops=dict(arrowstyle="-|>", color=colour, lw=1.2, shrinkA=0, shrinkB=0))
+    return lines
 
 
 def write_report(the_plan, out: Path) -> list[str]:

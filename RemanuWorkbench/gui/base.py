@@ -165,7 +165,8 @@ class StageObject:
 
     def add_properties(self, obj, defaults: Defaults) -> list[str]:
         """Add the declared properties the object lacks (all of them for a new object, the newer
-        ones for an object from an older file), set to their defaults; returns their names."""
+        ones for an object from an older file), set to their defaults, and give enumerations saved
+        with other choices the declared ones; returns the names of the properties added."""
         added = []
         for link in self.INPUTS:
             if link.name not in obj.PropertiesList:
@@ -180,6 +181,14 @@ class StageObject:
                 if value is not None:
                     self.set(obj, prop.name, value)
                 added.append(prop.name)
+            elif prop.values():
+                # a file keeps the choices it was saved with: offer today's, and keep its value (one of
+                # them, or added to them when it no longer is)
+                value = getattr(obj, prop.name)
+                choices = list(dict.fromkeys(prop.values() + (value,)))
+                if list(obj.getEnumerationsOfProperty(prop.name)) != choices:
+                    setattr(obj, prop.name, choices)
+                    setattr(obj, prop.name, value)
             obj.setEditorMode(prop.name, 2 if prop.hidden else (1 if prop.output else 0))
             if prop.quiet:
                 obj.setPropertyStatus(prop.name, "Output")

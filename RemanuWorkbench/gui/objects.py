@@ -43,6 +43,18 @@ def _nominal_kinds() -> tuple[str, ...]:
     return tuple(FITTERS)
 
 
+def _patterns() -> tuple[str, ...]:
+    from ..engine.toolpath import PATTERNS
+
+    return tuple(PATTERNS)
+
+
+def _alternations() -> tuple[str, ...]:
+    from ..engine.toolpath import ALTERNATIONS
+
+    return tuple(ALTERNATIONS)
+
+
 def frame_values(frame: Frame | None) -> dict:
     """{"X": .., "C": ..} of a frame (for the factories)."""
     return {} if frame is None else dict(zip(FRAME_KEYS, frame.to_kuka()))
@@ -319,12 +331,14 @@ class Beads(StageObject):
     INPUTS = (Input("Layers", QT_TRANSLATE_NOOP("App::Property", "The layers to fill with beads")),)
     PROPERTIES = (
         Prop("App::PropertyEnumeration", "Pattern",
-             QT_TRANSLATE_NOOP("App::Property", "zigzag: every other pass backwards; one_way: all passes the same way"),
-             default="zigzag", arg="pattern", choices=("zigzag", "one_way")),
+             QT_TRANSLATE_NOOP("App::Property", "Passes in a layer: zigzag (every other pass backwards), one_way (all "
+                                                "the same way), contour (rings along the walls) or contour_raster (one "
+                                                "ring, then raster passes inside it)"),
+             default="zigzag", arg="pattern", choices=_patterns),
         Prop("App::PropertyEnumeration", "Alternate",
-             QT_TRANSLATE_NOOP("App::Property", "Between layers: reverse the start side, cross (also turn 90 deg) or "
-                                                "none"),
-             default="reverse", arg="alternate", choices=("reverse", "cross", "none")),
+             QT_TRANSLATE_NOOP("App::Property", "Between layers: reverse the start side, cross (also turn 90 deg), "
+                                                "offset (reverse, passes shifted half a spacing) or none"),
+             default="reverse", arg="alternate", choices=_alternations),
         Prop("App::PropertyBool", "AutoAngle",
              QT_TRANSLATE_NOOP("App::Property", "Raster along the defect's long axis (else RasterAngle)"),
              default=True, arg="auto_angle"),
@@ -830,7 +844,8 @@ def build_job(doc, spec, plan=None, defaults: Defaults | None = None):
     deviation = Deviation.create(job, defaults)
     defects = Defects.create(job, defaults, **threshold)
     layers = Layers.create(job, defaults)
-    beads = Beads.create(job, defaults)
+    beads = Beads.create(job, defaults, Pattern=spec.pattern, Alternate=spec.alternate,
+                         AutoAngle=spec.raster_angle_deg is None, RasterAngle=spec.raster_angle_deg or 0.0)
     tool = Tool.create(job, defaults, **frame_values(spec.tool)) if spec.tool is not None else None
     base = CellFrame.create(job, defaults, **frame_values(spec.base)) if spec.base is not None else None
     simulation = Simulation.create(job, defaults, Robot=spec.robot)

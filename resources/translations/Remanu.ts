@@ -9,553 +9,553 @@
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="59"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="71"/>
         <source>Scan file: PLY, PCD, XYZ/ASC/CSV/TXT/PTS point lists, STL or OBJ meshes</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="59"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="71"/>
         <source>Length unit of the file (auto: mm unless the format or the part&apos;s size says else)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="59"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="71"/>
         <source>Diameter of the cell&apos;s tooling balls, whose points are left out (0: none)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="59"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="71"/>
         <source>Outlier removal: neighbours whose mean distance is compared</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="59"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="71"/>
         <source>Outlier removal: standard deviations above the mean that make an outlier</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="59"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="71"/>
         <source>Points in the file</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="59"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="71"/>
         <source>Points after outlier removal</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="59"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="71"/>
         <source>How the units were decided</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="59"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="71"/>
         <source>Tooling balls found and left out</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="119"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="131"/>
         <source>The scan the nominal is fitted to</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="120"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="132"/>
         <source>Nominal surface: plane, cylinder, sphere, cone, freeform or auto (the simplest that fits)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="120"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="132"/>
         <source>RMS distance of the inliers from the fit</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="120"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="132"/>
         <source>Share of the points used in the fit</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="120"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="132"/>
         <source>Origin of the part frame (scanner frame, mm)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="120"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="132"/>
         <source>Outward normal (out of the material)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="154"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="166"/>
         <source>The fitted nominal</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="155"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="167"/>
         <source>Edge of the deviation map&apos;s cells</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="155"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="167"/>
         <source>Deviation drawn at full colour (0: the deepest defect&apos;s depth)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="155"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="167"/>
         <source>Deviations smaller than this are drawn grey</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="155"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="167"/>
         <source>Lowest cell of the map</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="155"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="167"/>
         <source>Highest cell of the map</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="155"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="167"/>
         <source>Colour of each drawn point</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="191"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="203"/>
         <source>The deviation map</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="192"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="204"/>
         <source>Depth below the nominal that is a defect</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="192"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="204"/>
         <source>Smaller regions are not defects</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="192"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="204"/>
         <source>Rim around each region counted in its volume (the shallow edge)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="192"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="204"/>
         <source>Defects found</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="192"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="204"/>
         <source>Missing material of all defects</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="192"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="204"/>
         <source>One line per defect</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="247"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="259"/>
         <source>The defects this one is taken from</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="248"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="260"/>
         <source>Number of the defect (1: the largest)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="248"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="260"/>
         <source>Missing material (integral of the depth)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="248"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="260"/>
         <source>Depth at the bottom</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="248"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="260"/>
         <source>Area below the nominal</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="248"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="260"/>
         <source>Centroid (scanner frame)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="285"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="297"/>
         <source>The defects to fill</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="286"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="298"/>
         <source>Process preset: a bundled name or a JSON file</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="286"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="298"/>
         <source>Height of one deposition layer</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="286"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="298"/>
         <source>Material left above the nominal to machine off</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="286"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="298"/>
         <source>even: equal layers; remainder: the last takes what is left; full: all full height</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="286"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="298"/>
         <source>Layers of all defects</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="286"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="298"/>
         <source>Height of each layer (mm)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="319"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="331"/>
         <source>The layers to fill with beads</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="320"/>
-        <source>zigzag: every other pass backwards; one_way: all passes the same way</source>
-        <translation type="unfinished"></translation>
-    </message>
-    <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="320"/>
-        <source>Between layers: reverse the start side, cross (also turn 90 deg) or none</source>
-        <translation type="unfinished"></translation>
-    </message>
-    <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="320"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="332"/>
         <source>Raster along the defect&apos;s long axis (else RasterAngle)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="320"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="332"/>
         <source>Pass direction from the part&apos;s u axis</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="320"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="332"/>
         <source>Distance between neighbouring bead centres</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="320"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="332"/>
         <source>Bead overlap (w - L) / w</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="320"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="332"/>
         <source>Welding travel speed</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="320"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="332"/>
         <source>Beads of all layers</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="320"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="332"/>
         <source>Welded length</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="320"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="332"/>
         <source>Metal laid (length x bead area)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="320"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="332"/>
         <source>Predicted peak-to-valley of the repaired surface (worst defect)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="320"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="332"/>
         <source>Predicted lowest point of the repair above the nominal</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="320"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="332"/>
         <source>Predicted area left below the nominal</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="510"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="524"/>
         <source>Arc-on time (s)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="389"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="403"/>
         <source>TCP in the flange frame (KUKA X, Y, Z mm, A, B, C deg); calibrated when Poses are given</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="390"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="404"/>
         <source>Flange poses touching the tip: JSON [[x, y, z, a, b, c], ...] (robot base frame)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="390"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="404"/>
         <source>Flange pose with the torch perpendicular to base XY: [x, y, z, a, b, c] or empty</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="390"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="404"/>
         <source>RMS residual of the poses used</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="390"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="404"/>
         <source>Largest residual of the poses used</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="390"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="404"/>
         <source>Residual of each pose (mm)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="390"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="404"/>
         <source>Pose left out as bad (1-based; 0: none)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="390"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="404"/>
         <source>How well the poses fix the TCP</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="442"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="456"/>
         <source>Defects: the expected error is given at the largest</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="444"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="458"/>
         <source>Scanner frame in robot base coordinates (KUKA X, Y, Z mm, A, B, C deg); calibrated when Markers are given</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="446"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="460"/>
         <source>Marker centres: JSON {&quot;scanner&quot;: {id: [x, y, z]}, &quot;robot&quot;: {id: [x, y, z]}}</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="446"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="460"/>
         <source>Marker localisation error if known (0: estimated from the residuals)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="446"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="460"/>
         <source>RMS marker residual</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="446"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="460"/>
         <source>Expected error at the target (RMS)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="446"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="460"/>
         <source>Markers left out as wrong</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="446"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="460"/>
         <source>Residual of each marker</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="504"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="518"/>
         <source>The beads to weld</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="504"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="518"/>
         <source>Torch TCP (empty: the robot model&apos;s default tool)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="504"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="518"/>
         <source>Scanner-to-robot frame (empty: part at the robot&apos;s work position)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="510"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="524"/>
         <source>Robot model</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="510"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="524"/>
         <source>Every pass reachable within limits and speeds</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="510"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="524"/>
         <source>Safe to run: the post writes a program</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="510"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="524"/>
         <source>Smallest distance of an axis from its limit</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="510"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="524"/>
         <source>Largest axis speed over its maximum</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="510"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="524"/>
         <source>Cycle time (s, a lower bound)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="510"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="524"/>
         <source>Air moves (s)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="510"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="524"/>
         <source>Arc on/off and interpass dwells (s)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="510"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="524"/>
         <source>No contact of torch, links and obstacles</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="510"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="524"/>
         <source>Smallest distance of torch and links from the obstacles (0: not checked)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="510"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="524"/>
         <source>Smallest clearance of each body and where</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="510"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="524"/>
         <source>Weld passes</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="510"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="524"/>
         <source>Which base frame the program uses</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="510"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="524"/>
         <source>Why the plan is not safe to run</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="510"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="524"/>
         <source>Motion sample the robot is shown at: 0 is home, then every move in the order it runs (Remanu: Animate steps through them)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="510"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="524"/>
         <source>Motion samples advanced per frame of the animation (25 frames a second)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="510"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="524"/>
         <source>Motion samples (the simulation checked each)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="510"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="524"/>
         <source>What the robot does at Step</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="510"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="524"/>
         <source>Axis angles A1..A6 at Step (deg)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="510"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="524"/>
         <source>The robot base in the document&apos;s (scanner) frame</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="510"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="524"/>
         <source>The torch TCP in the flange frame (KUKA $TOOL) the program uses</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="510"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="524"/>
         <source>The robot&apos;s links, base first, flange last</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="510"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="524"/>
         <source>Pose of each link at Step in robot base coordinates (forward kinematics)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="651"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="665"/>
         <source>The simulated plan</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="652"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="666"/>
         <source>KRL program name (the .src/.dat file names)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="652"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="666"/>
         <source>TOOL_DATA number the program selects</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="652"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="666"/>
         <source>BASE_DATA number the program selects</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="652"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="666"/>
         <source>Arc switching: digital outputs with waits, or KUKA.ArcTech</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="652"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="666"/>
         <source>$OUT number that starts the arc</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="652"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="666"/>
         <source>$IN number waited for after arc on (0: no wait)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="652"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="666"/>
         <source>Folder the program is written to (empty: the document&apos;s folder)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="652"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="666"/>
         <source>Files of the program</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="652"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="666"/>
         <source>The main .src file</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="652"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="666"/>
         <source>The plan passed simulation and prediction</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="332"/>
+        <source>Passes in a layer: zigzag (every other pass backwards), one_way (all the same way), contour (rings along the walls) or contour_raster (one ring, then raster passes inside it)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="332"/>
+        <source>Between layers: reverse the start side, cross (also turn 90 deg), offset (reverse, passes shifted half a spacing) or none</source>
         <translation type="unfinished"></translation>
     </message>
 </context>
@@ -585,27 +585,27 @@
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/base.py" line="231"/>
+        <location filename="../../RemanuWorkbench/gui/base.py" line="240"/>
         <source>no {link} object is linked (property {link})</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/base.py" line="235"/>
+        <location filename="../../RemanuWorkbench/gui/base.py" line="244"/>
         <source>{link} links {label}, which is not a Remanu object</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/base.py" line="258"/>
+        <location filename="../../RemanuWorkbench/gui/base.py" line="267"/>
         <source>input {label} failed: {error}</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/base.py" line="298"/>
+        <location filename="../../RemanuWorkbench/gui/base.py" line="307"/>
         <source>Remanu: {label}: added {names} (file of an older version)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="233"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="241"/>
         <source>Remanu: close the open task panel first</source>
         <translation type="unfinished"></translation>
     </message>
@@ -615,42 +615,42 @@
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="111"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="123"/>
         <source>no scan file given (property File)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="269"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="281"/>
         <source>defect {id} is not found any more ({count} defects)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="708"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="722"/>
         <source>no weld pass</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="709"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="723"/>
         <source>{label}: the plan is not safe to run, no program: {why}</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="731"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="745"/>
         <source>{what} is not JSON: {error}</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="739"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="753"/>
         <source>{label}: its repair job has no Program (add one with KRL post...)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="261"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="269"/>
         <source>Scan file</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="261"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="269"/>
         <source>Scans ({patterns})</source>
         <translation type="unfinished"></translation>
     </message>
@@ -660,118 +660,118 @@
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="275"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="283"/>
         <source>no scan file {file}: choose one with …</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="352"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="357"/>
         <source>{count} defect(s), {volume:.0f} mm³ missing in all</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="412"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="417"/>
         <source>{layers} layers, {beads} beads, {length:.0f} mm of weld, arc time {arc:.0f} s
 predicted flatness {flatness:.3f} mm; lowest point {lowest:.3f} mm above the nominal; underfill {underfill:.1f} mm²</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="522"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="527"/>
         <source>Flange poses</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="618"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="623"/>
         <source>CSV (*.csv)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="542"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="547"/>
         <source>the plane pose is six numbers x, y, z, a, b, c</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="552"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="557"/>
         <source>{count} complete pose(s): at least 3 are needed</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="567"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="572"/>
         <source> (orientation not calibrated)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="570"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="575"/>
         <source>RMS {rms:.4f} mm, max {max:.4f} mm over {count} poses</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="574"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="579"/>
         <source>pose {number} looks bad: left out</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="580"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="585"/>
         <source>TCP calibration needs at least 3 complete poses</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="615"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="620"/>
         <source>Scanner markers</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="618"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="623"/>
         <source>Robot markers</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="669"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="674"/>
         <source>{count} complete marker(s): at least 3 are needed</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="685"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="690"/>
         <source>RMS {rms:.4f} mm over {count} markers</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="687"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="692"/>
         <source>; left out as wrong: {markers}</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="690"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="695"/>
         <source>expected error at defect {number}: {error:.4f} mm RMS</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="696"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="701"/>
         <source>frame calibration needs at least 3 markers measured in both</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="749"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="751"/>
         <source>not safe to run, no program: {problems}</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="752"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="754"/>
         <source>{files}: {passes} passes, cycle time {cycle:.0f} s, joint margin {margin:.1f} deg</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="765"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="767"/>
         <source>Remanu: wrote {files}</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="768"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="770"/>
         <source>Remanu: the plan is not safe to run: no program written</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/view_providers.py" line="246"/>
+        <location filename="../../RemanuWorkbench/gui/view_providers.py" line="243"/>
         <source>Remanu: {label}: the robot cannot be drawn: {error}</source>
         <translation type="unfinished"></translation>
     </message>
@@ -1163,18 +1163,8 @@ predicted flatness {flatness:.3f} mm; lowest point {lowest:.3f} mm above the nom
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../ui/layers.ui" line="141"/>
-        <source>zigzag: every other pass backwards; one_way: all the same way</source>
-        <translation type="unfinished"></translation>
-    </message>
-    <message>
         <location filename="../ui/layers.ui" line="151"/>
         <source>Between layers</source>
-        <translation type="unfinished"></translation>
-    </message>
-    <message>
-        <location filename="../ui/layers.ui" line="161"/>
-        <source>reverse the start side, cross (turn 90 deg) or none</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
@@ -1220,6 +1210,16 @@ predicted flatness {flatness:.3f} mm; lowest point {lowest:.3f} mm above the nom
     <message>
         <location filename="../ui/layers.ui" line="273"/>
         <source>Plan the beads with these values and predict the repaired surface</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/layers.ui" line="141"/>
+        <source>zigzag: every other pass backwards; one_way: all the same way; contour: rings along the walls; contour_raster: one ring, then raster passes inside it</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/layers.ui" line="161"/>
+        <source>reverse the start side, cross (turn 90 deg), offset (reverse, passes shifted half a spacing) or none</source>
         <translation type="unfinished"></translation>
     </message>
 </context>
