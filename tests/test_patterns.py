@@ -57,7 +57,7 @@ def _summary_beads(summary):
 
 
 def test_plan_options_reach_the_planner(contour_run):
-    assert contour_run.status in (0, 3)          # 3: written with its reasons (summary.json)
+    assert contour_run.status == 0, contour_run.summary["robot"]["problems"]   # rings the wrist can follow
     assert contour_run.asked == [{"pattern": "contour_raster", "alternate": "offset", "angle_deg": 30.0}]
 
 

@@ -236,6 +236,41 @@ def test_weld_passes_follow_a_polyline_and_run_on_along_a_ring(process):
     assert wp.length_mm == pytest.approx(45.0)
 
 
+def _headings_deg(weld_pass):
+    """Tool X of each pose of ``weld_pass`` as an angle in the XY plane (deg, unwrapped)."""
+    x = np.array([pose.rotation[:, 0] for pose in weld_pass.points])
+    return np.degrees(np.unwrap(np.arctan2(x[:, 1], x[:, 0])))
+
+
+def test_an_upright_torch_does_not_spin_round_a_ring_and_a_tilted_one_turns_gradually(process):
+    """A 20 x 12 ring: with no travel or work angle the torch keeps one heading all round (it
+    is the same turned about its axis; following each side would spin the wrist 90 deg at every
+    corner at once); tilted, its X follows the travel, turning each corner over 2 x
+    CORNER_TURN_MM, so no step between poses (at most CORNER_TURN_MM / 2 apart) turns more than a
+    third of it (26.6 deg where the chord ahead and behind meets the corner square on)."""
+    flat = PlaneNominal(part_frame=Frame.identity(), rms_mm=0.0, inlier_fraction=1.0)
+    square = np.array([[0, 0, -1], [20, 0, -1], [20, 12, -1], [0, 12, -1], [0, 0, -1]], float)
+    ring = toolpath.Bead(layer=1, defect=1, index=1, start=square[0], end=square[-1], path=square)
+    (upright,) = toolpath.weld_passes([ring], flat, Frame.identity(), process)
+    assert np.ptp(_headings_deg(upright)) < 1e-6
+    assert np.allclose([pose.rotation[:, 2] for pose in upright.points], [0.0, 0.0, -1.0])   # along the normal
+    tilted = replace(process, travel_angle_deg=10.0)
+    (leaning,) = toolpath.weld_passes([ring], flat, Frame.identity(), tilted)
+    headings = _headings_deg(leaning)
+    # along the first side at the start, the last at the end: three corners turned, with the travel
+    assert (headings[0], headings[-1]) == pytest.approx((0.0, 270.0), abs=1e-6)
+    assert np.abs(np.diff(headings)).max() <= 30.0
+    steps = np.linalg.norm(np.diff([pose.translation for pose in leaning.points], axis=0), axis=1)
+    assert steps.max() <= toolpath.CORNER_TURN_MM / 2 + 1e-9
+    mid_side = np.argmin(np.linalg.norm([pose.translation - [10.0, 0.0, -1.0] for pose in leaning.points], axis=1))
+    assert headings[mid_side] == pytest.approx(0.0, abs=1e-6)             # along its side, away from corners
+    # a straight bead gets its travel direction either way
+    line = toolpath.Bead(layer=1, defect=1, index=2, start=np.array([0.0, 0.0, -1.0]), end=np.array([0.0, 30.0, -1.0]))
+    for p in (process, tilted):
+        (straight,) = toolpath.weld_passes([line], flat, Frame.identity(), p)
+        assert _headings_deg(straight) == pytest.approx(np.full(len(straight.points), 90.0), abs=1e-9)
+
+
 def test_weld_passes_run_on_off_and_speed(process):
     p = replace(process, run_on_mm=3.0, run_off_mm=2.0)
     bead = toolpath.Bead(layer=1, defect=1, index=1, start=np.array([0.0, 0.0, -1.0]), end=np.array([20.0, 0.0, -1.0]))

@@ -803,6 +803,40 @@ def torch_pose(point: np.ndarray, travel: np.ndarray, normal: np.ndarray,
     return Frame.from_rt(base @ tilt, point)
 
 
+#: Along a bent pass (a contour ring's corners), how far before and after each point its travel
+#: direction is taken (mm) when the torch is tilted: a corner's tilt then turns over twice this
+#: distance instead of at once, which the wrist could not follow.
+CORNER_TURN_MM = 5.0
+
+
+def pass_headings(points: np.ndarray, normals: np.ndarray, tilted: bool) -> np.ndarray:
+    """Tool X at each of a pass's ``points`` (n, 3), the torch along ``-normals``: the direction
+    of travel where the torch is ``tilted`` (a travel or work angle: its tilt must lean along the
+    pass), taken over ±:data:`CORNER_TURN_MM` of the path; else -- an upright torch is the same
+    turned about its axis -- the first point's travel direction carried along the pass (each
+    point's the last one's, less its part along the new normal), so that the wrist does not spin
+    at a ring's corners. A straight pass on a plane gets its travel direction either way."""
+    travel = np.gradient(points, axis=0) if len(points) > 1 else np.array([[1.0, 0.0, 0.0]])
+    if tilted and len(points) > 2:
+        along = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))))
+        ahead = np.column_stack([np.interp(np.minimum(along + CORNER_TURN_MM, along[-1]), along, points[:, k])
+                                 for k in range(points.shape[1])])
+        behind = np.column_stack([np.interp(np.maximum(along - CORNER_TURN_MM, 0.0), along, points[:, k])
+                                  for k in range(points.shape[1])])
+        return ahead - behind
+    if tilted:
+        return travel
+    headings = np.empty_like(travel)
+    heading = travel[0]
+    for i, normal in enumerate(normals):
+        n = normal / np.linalg.norm(normal)
+        flat = heading - n * np.dot(heading, n)
+        if np.linalg.norm(flat) < 1e-9 * np.linalg.norm(heading):       # along the normal: take the travel
+            flat = travel[i] - n * np.dot(travel[i], n)
+        heading = headings[i] = flat / np.linalg.norm(flat)
+    return headings
+
+
 def sample_path(points: np.ndarray, max_step_mm: float) -> np.ndarray:
     """The polyline ``points`` (k, d) with points added along each segment so that none are more
     than ``max_step_mm`` apart; its vertices are kept (repeated ones dropped)."""
@@ -827,26 +861,27 @@ def weld_passes(beads: list[Bead], surface, scan_to_program: Frame, process,
     and ``normal_at`` map them to scanner coordinates and outward normals: a plane, or coaxial
     layers on a shaft); ``scan_to_program`` maps scanner coordinates to the program's base frame.
     Each bead's centre line (its polyline, or its straight line) in (u, v) is sampled at most
-    ``max_step_mm`` apart through its vertices, the torch along the local normal and travelling
-    along the path; the arc runs ``run_on_mm`` before each bead and ``run_off_mm`` past it (on
+    ``max_step_mm`` apart through its vertices (a bent one, with a tilted torch, at most half of
+    :data:`CORNER_TURN_MM`), the torch along the local normal, its X as :func:`pass_headings`
+    gives it; the arc runs ``run_on_mm`` before each bead and ``run_off_mm`` past it (on
     along a ring); a bead with its own ``area_mm2`` is welded at the travel speed that lays it
     (same wire feed). Approach and retract lie ``approach_height_mm`` out along the normal.
     """
     nominal_area = bead_model.process_bead(process).area_mm2
+    tilted = bool(process.travel_angle_deg or process.work_angle_deg)
     passes = []
     for bead in beads:
         line = bead_model.extend_ends(bead_model.centre_line(bead), process.run_on_mm, process.run_off_mm)
-        uvw = sample_path(line, max_step_mm)
+        bent = len(line) > 2
+        uvw = sample_path(line, min(max_step_mm, CORNER_TURN_MM / 2) if tilted and bent else max_step_mm)
         points = scan_to_program.apply(surface.from_surface(uvw))
         normals = scan_to_program.apply_vector(surface.normal_at(uvw[:, :2]))
-        travel = np.gradient(points, axis=0)
+        headings = pass_headings(points, normals, tilted)
         poses = [torch_pose(p, t, nrm, process.travel_angle_deg, process.work_angle_deg)
-                 for p, t, nrm in zip(points, travel, normals)]
+                 for p, t, nrm in zip(points, headings, normals)]
         up = process.approach_height_mm
-        approach = torch_pose(points[0] + normals[0] * up, travel[0], normals[0],
-                              process.travel_angle_deg, process.work_angle_deg)
-        retract = torch_pose(points[-1] + normals[-1] * up, travel[-1], normals[-1],
-                             process.travel_angle_deg, process.work_angle_deg)
+        approach = Frame.from_rt(poses[0].rotation, points[0] + normals[0] * up)
+        retract = Frame.from_rt(poses[-1].rotation, points[-1] + normals[-1] * up)
         speed = process.travel_speed_mm_s * (1.0 if bead.area_mm2 is None else nominal_area / bead.area_mm2)
         passes.append(WeldPass(layer=bead.layer, bead=bead.index, defect=bead.defect,
                                approach=approach, points=tuple(poses), retract=retract,
