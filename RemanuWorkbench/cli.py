@@ -56,7 +56,8 @@ def _cmd_plan(args) -> int:
         process=args.process, robot=args.robot, tool=args.tool, base=args.base,
         calibration=args.calibration, out=Path(args.out), name=args.name,
         part_thickness_mm=args.part_thickness, marker_diameter_mm=args.marker_diameter,
-        pattern=args.pattern, alternate=args.alternate, raster_angle_deg=args.raster_angle)
+        pattern=args.pattern, alternate=args.alternate, raster_angle_deg=args.raster_angle,
+        flatness_target_mm=args.flatness_target)
     return job.run_job(spec, report=print).exit_status
 
 
@@ -184,6 +185,9 @@ def build_parser() -> argparse.ArgumentParser:
                          "(also turn 90 deg), offset (other side, shifted half a spacing) or none")
     sp.add_argument("--raster-angle", default=None, metavar="DEG",
                     help="direction of the raster passes from the part's u axis (default: the defect's long axis)")
+    sp.add_argument("--flatness-target", default=None, metavar="MM",
+                    help="tune each defect: the layer count and travel speed (within the process's window) "
+                         "that give no underfill and this predicted flatness with the least metal")
     sp.add_argument("--out", default="remanu-out", metavar="DIR")
     sp.set_defaults(func=_cmd_plan)
 

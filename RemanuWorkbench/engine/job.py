@@ -52,17 +52,20 @@ class JobSpec:
     pattern: str = "zigzag"
     alternate: str = "reverse"
     raster_angle_deg: float | None = None   # None: along the defect's long axis
+    flatness_target_mm: float | None = None  # given: tune each defect's layers and speed to it
 
     def __post_init__(self):
         check_bead_options(self.pattern, self.alternate, self.raster_angle_deg)
+        check_flatness_target(self.flatness_target_mm)
 
     @classmethod
     def from_options(cls, scan, nominal="plane", threshold_mm=None, units=None, process="paw-a3",
                      robot="kr5_arc", tool=None, base=None, calibration=None, out=Path("remanu-out"),
                      name="REPAIR", marker_diameter_mm=None, part_thickness_mm=20.0, pattern="zigzag",
-                     alternate="reverse", raster_angle_deg=None) -> "JobSpec":
+                     alternate="reverse", raster_angle_deg=None, flatness_target_mm=None) -> "JobSpec":
         """From command-line style options: tool/base as "X,Y,Z,A,B,C" text, a calibration record;
-        ``pattern``, ``alternate`` and ``raster_angle_deg`` as :func:`toolpath.plan_beads` takes them."""
+        ``pattern``, ``alternate`` and ``raster_angle_deg`` as :func:`toolpath.plan_beads` takes them;
+        ``flatness_target_mm`` as :func:`toolpath.tune` takes it (None: no tuning)."""
         tool_frame = parse_kuka_frame(tool, "--tool") if isinstance(tool, str) else tool
         base_frame = parse_kuka_frame(base, "--base") if isinstance(base, str) else base
         if calibration:
@@ -76,13 +79,16 @@ class JobSpec:
                    out=Path(out), name=name, marker_diameter_mm=marker_diameter_mm,
                    part_thickness_mm=float(part_thickness_mm), pattern=pattern or "zigzag",
                    alternate=alternate or "reverse",
-                   raster_angle_deg=None if raster_angle_deg is None else _degrees(raster_angle_deg, "--raster-angle"))
+                   raster_angle_deg=None if raster_angle_deg is None else _degrees(raster_angle_deg, "--raster-angle"),
+                   flatness_target_mm=None if flatness_target_mm is None else _millimetres(flatness_target_mm,
+                                                                                            "--flatness-target"))
 
     @classmethod
     def from_toml(cls, path: Path) -> "JobSpec":
         """A job file: keys named like the ``plan`` options (scan, nominal, threshold, units,
         process, robot, tool, base, calibration, out, name, marker_diameter, part_thickness,
-        pattern, alternate, raster_angle); relative paths are taken from the job file's folder."""
+        pattern, alternate, raster_angle, flatness_target); relative paths are taken from the job
+        file's folder."""
         try:
             data = tomllib.loads(Path(path).read_text())
         except FileNotFoundError:
@@ -91,7 +97,7 @@ class JobSpec:
             raise InputFileError(path, f"not a TOML job file: {exc}") from None
         known = {"scan", "nominal", "threshold", "units", "process", "robot", "tool", "base",
                  "calibration", "out", "name", "marker_diameter", "part_thickness", "pattern", "alternate",
-                 "raster_angle"}
+                 "raster_angle", "flatness_target"}
         unknown = sorted(set(data) - known)
         if unknown:
             raise InputFileError(path, f"unknown key(s) {', '.join(unknown)} (known: {', '.join(sorted(known))})")
@@ -108,6 +114,7 @@ class JobSpec:
         try:
             check_bead_options(data.get("pattern", "zigzag"), data.get("alternate", "reverse"),
                                data.get("raster_angle"), keys=True)
+            check_flatness_target(data.get("flatness_target"), key=True)
         except RemanuError as exc:
             raise InputFileError(path, str(exc)) from None
         return cls.from_options(scan=rel(data["scan"]), nominal=data.get("nominal", "plane"),
@@ -119,7 +126,8 @@ class JobSpec:
                                 marker_diameter_mm=data.get("marker_diameter"),
                                 part_thickness_mm=data.get("part_thickness", 20.0),
                                 pattern=data.get("pattern", "zigzag"), alternate=data.get("alternate", "reverse"),
-                                raster_angle_deg=data.get("raster_angle"))
+                                raster_angle_deg=data.get("raster_angle"),
+                                flatness_target_mm=data.get("flatness_target"))
 
     def with_out(self, out: Path) -> "JobSpec":
         return replace(self, out=Path(out))
@@ -139,14 +147,32 @@ def check_bead_options(pattern, alternate, raster_angle_deg=None, keys: bool = F
         _degrees(raster_angle_deg, names[2])
 
 
+def check_flatness_target(target_mm, key: bool = False) -> None:
+    """Refuse a flatness target that is not a positive number of mm (None: no tuning)."""
+    if target_mm is not None:
+        _millimetres(target_mm, "flatness_target" if key else "--flatness-target")
+
+
 def _degrees(value, what: str) -> float:
     """``value`` (an angle, deg) as a finite float, else a :class:`RemanuError` naming ``what``."""
+    return _number(value, what, "a number of degrees")
+
+
+def _millimetres(value, what: str) -> float:
+    """``value`` (a length, mm) as a positive finite float, else a :class:`RemanuError` naming ``what``."""
+    number = _number(value, what, "a positive number of mm")
+    if number <= 0:
+        raise RemanuError(f"{what}: expected a positive number of mm, got {value!r}")
+    return number
+
+
+def _number(value, what: str, expected: str) -> float:
     try:
         number = float(value)
     except (TypeError, ValueError):
         number = math.nan
     if isinstance(value, bool) or not math.isfinite(number):
-        raise RemanuError(f"{what}: expected a number of degrees, got {value!r}")
+        raise RemanuError(f"{what}: expected {expected}, got {value!r}")
     return number
 
 
@@ -181,10 +207,26 @@ class Inspection:
 
 @dataclass(frozen=True, eq=False)
 class DefectPlan:
+    """One defect's layers, beads and their predicted surface; ``tuning``: the
+    :class:`toolpath.TuneResult` that chose its layers and speed, when the job asked for a
+    flatness target."""
+
     defect: object
     layers: list
     beads: list
     prediction: object
+    tuning: object = None
+
+    def tuning_json(self) -> dict:
+        t = self.tuning
+        out = {"defect": self.defect.id, "flatness_target_mm": t.flatness_target_mm, "met": t.feasible,
+               "reason": t.reason, "settings_tried": len(t.candidates)}
+        if t.choice is not None:
+            c = t.choice
+            out.update(layers=c.layers, layer_height_mm=round(c.layer_height_mm, 4),
+                       centre_spacing_mm=round(c.centre_spacing_mm, 4), travel_speed_m_min=round(c.travel_speed_m_min, 4),
+                       bead_area_mm2=round(c.bead_area_mm2, 4), flatness_mm=round(c.flatness_mm, 4))
+        return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -208,11 +250,14 @@ class Plan:
     def totals(self) -> dict:
         beads = [b for dp in self.defect_plans for b in dp.beads]
         path = sum(b.length_mm for b in beads)
-        arc_time = path / self.process.travel_speed_mm_s
+        # a bead with its own area (a tuned defect's) lays it at the speed that gives it (same wire feed)
+        nominal_area = beads_mod.process_bead(self.process).area_mm2
+        areas = [nominal_area if b.area_mm2 is None else b.area_mm2 for b in beads]
+        arc_time = sum(b.length_mm * a / nominal_area for b, a in zip(beads, areas)) / self.process.travel_speed_mm_s
         return {"layers": sum(len(dp.layers) for dp in self.defect_plans), "beads": len(beads),
                 "path_length_mm": round(path, 2), "arc_time_s": round(arc_time, 1),
                 "cycle_time_s": round(float(getattr(self.simulation, "cycle_time_s", arc_time)), 1),
-                "deposit_volume_mm3": round(path * self.process.bead_area_mm2, 1),
+                "deposit_volume_mm3": round(sum(b.length_mm * a for b, a in zip(beads, areas)), 1),
                 "defect_volume_mm3": round(sum(dp.defect.volume_mm3 for dp in self.defect_plans), 1)}
 
     def prediction_json(self) -> dict:
@@ -237,6 +282,8 @@ class Plan:
                        for dp in self.defect_plans for L in dp.layers]
         s["totals"] = self.totals()
         s["prediction"] = self.prediction_json()
+        if any(dp.tuning is not None for dp in self.defect_plans):
+            s["tuning"] = [dp.tuning_json() for dp in self.defect_plans if dp.tuning is not None]
         robot = self.simulation.to_json() if self.simulation is not None else {}
         robot.update({"tool": self.program.tool.to_dict(), "base": self.program.base.to_dict(),
                       "placement": self.placement})
@@ -307,8 +354,15 @@ def plan(spec: JobSpec, report: Callable[[str], None] = lambda s: None) -> Plan:
         report(line)
     check_depth_within_part(inspection, spec.part_thickness_mm, str(spec.scan))
     with _timer(timings, "layers_beads_prediction"):
-        defect_plans = plan_defects(inspection, process, pattern=spec.pattern, alternate=spec.alternate,
-                                    angle_deg=spec.raster_angle_deg)
+        if spec.flatness_target_mm is None:
+            defect_plans = plan_defects(inspection, process, pattern=spec.pattern, alternate=spec.alternate,
+                                        angle_deg=spec.raster_angle_deg)
+        else:
+            defect_plans = tune_defects(inspection, process, spec.flatness_target_mm, pattern=spec.pattern,
+                                        alternate=spec.alternate, angle_deg=spec.raster_angle_deg)
+            for dp in defect_plans:
+                report(f"defect {dp.defect.id}: {'tuned' if dp.tuning.feasible else 'target not met'}: "
+                       f"{dp.tuning.reason}")
     with _timer(timings, "robot"):
         program, placement, simulation, problems = robot_program(
             inspection, defect_plans, process, robot, tool=spec.tool, base=spec.base, name=spec.name,
@@ -370,6 +424,28 @@ def plan_defects(inspection: Inspection, process: Process, pattern: str = "zigza
     :func:`plan_defect_beads`) and the deposition prediction of every defect."""
     return plan_defect_beads(inspection, slice_defects(inspection, process), process, pattern=pattern,
                              alternate=alternate, angle_deg=angle_deg)
+
+
+def tune_defects(inspection: Inspection, process: Process, flatness_target_mm: float, pattern: str = "zigzag",
+                 alternate: str = "reverse", angle_deg: float | None = None) -> list[DefectPlan]:
+    """Every defect planned with the layer count and travel speed :func:`toolpath.tune` chooses
+    within the process window for ``flatness_target_mm`` (the least metal that meets it, else
+    the flattest without underfill: its ``tuning`` says which); a defect that every setting
+    leaves underfilled keeps the process's own layers (the underfill then stops the program)."""
+    plans, next_layer = [], 1
+    for d in inspection.defects:
+        tuning = toolpath.tune(inspection.deviation, d, process, flatness_target_mm, first_layer=next_layer,
+                               pattern=pattern, alternate=alternate, angle_deg=angle_deg)
+        if tuning.choice is None:
+            layers = layers_mod.slice_defect(inspection.deviation, d, process.layer_height_mm, process.overbuild_mm,
+                                             first_index=next_layer)
+            beads = toolpath.plan_beads(layers, process, pattern=pattern, angle_deg=angle_deg, alternate=alternate)
+        else:
+            layers, beads = tuning.layers, tuning.beads
+        next_layer += len(layers)
+        plans.append(DefectPlan(d, layers, beads, beads_mod.predict_deposition(inspection.deviation, d, beads, process),
+                                tuning))
+    return plans
 
 
 def robot_program(inspection: Inspection, defect_plans: list, process: Process, robot, tool: Frame | None = None,

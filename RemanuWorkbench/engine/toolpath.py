@@ -950,7 +950,7 @@ def _process_at(process, bead: bead_model.BeadShape, travel_speed_m_min: float, 
 
 
 def tune(dmap, defect, process, flatness_target_mm: float = 0.5, spacings_mm=None, travel_speeds_m_min=None,
-         extra_layers=(0, 1), heights: str = "even", **plan_options) -> TuneResult:
+         extra_layers=(0, 1), heights: str = "even", first_layer: int = 1, **plan_options) -> TuneResult:
     """Choose the layer count (hence the spacing) and the travel speed for ``defect`` that give no
     underfill and a predicted flatness ≤ ``flatness_target_mm`` with the least metal.
 
@@ -958,8 +958,10 @@ def tune(dmap, defect, process, flatness_target_mm: float = 0.5, spacings_mm=Non
     0.75 bead widths, the range of stable overlap) and ``travel_speeds_m_min`` (default the
     process's ``min/max_travel_speed_m_min``, else the nominal speed only). Each spacing L gives
     the layer height A/L and the count ceil((D + overbuild)·L/A), plus ``extra_layers``; every
-    distinct (count, speed) is sliced, planned (``plan_options`` go to :func:`plan_beads`) and
-    laid with the deposition model."""
+    distinct (count, speed) is sliced (layers numbered from ``first_layer``), planned
+    (``plan_options`` go to :func:`plan_beads`) and laid with the deposition model. The beads of
+    the choice carry their ``area_mm2``, so that they are welded at its travel speed and
+    predicted with its bead whatever process they are given to."""
     from .layers import layer_count, slice_defect
 
     bead = bead_model.process_bead(process)
@@ -982,7 +984,7 @@ def tune(dmap, defect, process, flatness_target_mm: float = 0.5, spacings_mm=Non
     for count, speed in settings:
         height = total / count
         variant = _process_at(process, bead, speed, height)
-        layers = slice_defect(dmap, defect, height, process.overbuild_mm, heights=heights)
+        layers = slice_defect(dmap, defect, height, process.overbuild_mm, first_index=first_layer, heights=heights)
         beads = plan_beads(layers, variant, **plan_options)
         prediction = bead_model.predict_deposition(dmap, defect, beads, variant)
         path = sum(b.length_mm for b in beads)
@@ -1011,5 +1013,6 @@ def tune(dmap, defect, process, flatness_target_mm: float = 0.5, spacings_mm=Non
                           f"every setting in the window leaves underfill (least: "
                           f"{min(c.underfill_area_mm2 for c in candidates):.1f} mm2)")
     variant, layers, beads = plans[pick]
+    area = bead_model.process_bead(variant).area_mm2
     return TuneResult(bool(meeting), flatness_target_mm, candidates[pick], tuple(candidates), reason,
-                      variant, layers, beads)
+                      variant, layers, [replace(b, area_mm2=area) for b in beads])
