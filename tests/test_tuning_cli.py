@@ -67,3 +67,18 @@ def test_a_bad_flatness_target_exits_2_with_one_line(window, capsys, value):
     assert main(["plan", str(scan), "--flatness-target", value, "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--flatness-target" in err[0] and not out.exists()
+
+
+def test_a_job_file_takes_the_flatness_target_and_names_itself_when_it_is_bad(window, capsys):
+    from RemanuWorkbench.engine.job import JobSpec
+
+    scan, process, folder = window
+    good = folder / "tuned.toml"
+    good.write_text(f'scan = "{scan.name}"\nprocess = "{process.name}"\nflatness_target = 0.4\n')
+    assert JobSpec.from_toml(good).flatness_target_mm == 0.4
+    bad = folder / "bad.toml"
+    bad.write_text(f'scan = "{scan.name}"\nflatness_target = -1\n')
+    assert main(["run", str(bad), "--out", str(folder / "never")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "bad.toml" in err[0] and "flatness_target" in err[0]
+    assert not (folder / "never").exists()
