@@ -205,6 +205,18 @@ class Inspection:
         return lines
 
 
+def bead_totals(beads, process: Process) -> tuple[float, float, float]:
+    """(welded length mm, arc-on time s, metal laid mm³) of ``beads``: each lays the deposition
+    model's bead of ``process`` (:func:`beads.process_bead`: from the wire, when the process gives
+    an efficiency) or its own ``area_mm2`` (a tuned defect's), at the travel speed that lays it
+    with the same wire feed."""
+    nominal_area = beads_mod.process_bead(process).area_mm2
+    lengths = np.array([b.length_mm for b in beads])
+    areas = np.array([nominal_area if b.area_mm2 is None else b.area_mm2 for b in beads])
+    return (float(lengths.sum()), float(np.sum(lengths * areas / nominal_area)) / process.travel_speed_mm_s,
+            float(np.sum(lengths * areas)))
+
+
 @dataclass(frozen=True, eq=False)
 class DefectPlan:
     """One defect's layers, beads and their predicted surface; ``tuning``: the
@@ -249,15 +261,11 @@ class Plan:
 
     def totals(self) -> dict:
         beads = [b for dp in self.defect_plans for b in dp.beads]
-        path = sum(b.length_mm for b in beads)
-        # a bead with its own area (a tuned defect's) lays it at the speed that gives it (same wire feed)
-        nominal_area = beads_mod.process_bead(self.process).area_mm2
-        areas = [nominal_area if b.area_mm2 is None else b.area_mm2 for b in beads]
-        arc_time = sum(b.length_mm * a / nominal_area for b, a in zip(beads, areas)) / self.process.travel_speed_mm_s
+        path, arc_time, deposit = bead_totals(beads, self.process)
         return {"layers": sum(len(dp.layers) for dp in self.defect_plans), "beads": len(beads),
                 "path_length_mm": round(path, 2), "arc_time_s": round(arc_time, 1),
                 "cycle_time_s": round(float(getattr(self.simulation, "cycle_time_s", arc_time)), 1),
-                "deposit_volume_mm3": round(sum(b.length_mm * a for b, a in zip(beads, areas)), 1),
+                "deposit_volume_mm3": round(deposit, 1),
                 "defect_volume_mm3": round(sum(dp.defect.volume_mm3 for dp in self.defect_plans), 1)}
 
     def prediction_json(self) -> dict:

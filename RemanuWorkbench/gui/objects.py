@@ -379,17 +379,18 @@ class Beads(StageObject):
     def show(self, obj, result, **inputs):
         from ..engine import toolpath
         from ..engine.frames import Frame
+        from ..engine.job import bead_totals
 
         beads = [b for dp in result.defect_plans for b in dp.beads]
         passes = toolpath.weld_passes(beads, result.nominal, Frame.identity(), result.process)
         obj.Path = shapes.weld_path(passes)
         preds = [dp.prediction for dp in result.defect_plans]
-        length = sum(b.length_mm for b in beads)
-        self.put(obj, BeadCount=len(beads), PathLength=length, DepositVolume=length * result.process.bead_area_mm2,
+        length, arc_time, deposit = bead_totals(beads, result.process)
+        self.put(obj, BeadCount=len(beads), PathLength=length, DepositVolume=deposit,
                  Flatness=max((p.flatness_mm for p in preds), default=0.0),
                  MinOverbuild=min((p.min_overbuild_mm for p in preds), default=0.0),
                  UnderfillArea=sum(p.underfill_area_mm2 for p in preds),
-                 ArcTime=length / result.process.travel_speed_mm_s)
+                 ArcTime=arc_time)
 
     def robot_program(self, obj):
         return job_program(obj)
