@@ -98,6 +98,25 @@ def test_report_draws_each_ring_along_its_path(contour_run):
         sorted(b["length_mm"] for b in rings), abs=0.01)   # flat part: each ring lies at one height
 
 
+def test_layer_plan_has_a_panel_a_layer_with_its_beads_numbered_in_order(contour_run):
+    """defect_1_layers.png: one panel per layer, titled with its heights, holding that layer's
+    beads (their centre lines) and their welding order at their starts."""
+    assert "defect_1_layers.png" in contour_run.summary["files"]
+    assert (contour_run.out / "defect_1_layers.png").is_file()
+    (fig,) = [f for f in contour_run.figures if f._suptitle is not None and "layer plan" in f._suptitle.get_text()]
+    panels = [ax for ax in fig.axes if ax.get_visible()]
+    layers = contour_run.summary["layers"]
+    assert len(panels) == len(layers)
+    for ax, layer in zip(panels, layers):
+        assert ax.get_title().startswith(f"layer {layer['index']}: ") and f"{len(layer['beads'])} beads" in ax.get_title()
+        numbers = [t for t in ax.texts if getattr(t, "arrow_patch", None) is None]
+        assert [t.get_text() for t in numbers] == [str(i + 1) for i in range(len(layer["beads"]))]
+        bead_lines = [line for line in ax.lines if line.get_linewidth() == 1.2]
+        assert len(bead_lines) == len(layer["beads"])
+        for line, bead in zip(bead_lines, layer["beads"]):
+            assert beads.path_length(np.asarray(line.get_xydata())) == pytest.approx(bead["length_mm"], abs=0.01)
+
+
 def test_bead_drawing_follows_the_path_and_points_the_travel_direction():
     ring = np.array([[-10, -5, 0], [10, -5, 0], [10, 5, 0], [-10, 5, 0], [-10, -5, 0]], float)
     drawn = [toolpath.Bead(layer=1, defect=1, index=1, start=ring[0], end=ring[-1], path=ring),

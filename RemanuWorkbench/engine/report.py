@@ -2,7 +2,8 @@
 
 Figures: the deviation map of the scan with the defects outlined; per defect, the bead paths of
 every layer and a cross-section of the scanned, nominal and predicted surfaces; the predicted
-deviation map. Pure matplotlib (Agg), no display needed.
+deviation map; and the layer plan, one panel a layer (its region, its height, its beads numbered
+in welding order). Pure matplotlib (Agg), no display needed.
 """
 from __future__ import annotations
 
@@ -63,10 +64,11 @@ def defect_figure(dp, path: Path) -> None:
     ax.set_title(f"defect {dp.defect.id}: {len(dp.layers)} layers, {len(dp.beads)} beads")
     ax.set_xlabel("u (mm)")
     ax.set_ylabel("v (mm)")
-    # Cross-section through the deepest point, across the bead direction.
+    # Cross-section through the deepest point, across the defect's long side (across the raster)
     ax = axes[1]
     i = np.unravel_index(np.argmin(np.where(pred.inside, pred.scanned, np.inf)), pred.scanned.shape)
-    along_u = dp.beads and abs(dp.beads[0].direction[0]) < 0.7
+    rows, cols = np.nonzero(pred.inside)
+    along_u = len(rows) > 0 and np.ptp(pred.u[cols]) < np.ptp(pred.v[rows])
     if along_u:
         x, s, p = pred.u, pred.scanned[i[0], :], pred.predicted[i[0], :]
     else:
@@ -83,8 +85,8 @@ def defect_figure(dp, path: Path) -> None:
     im = ax.imshow(shown, origin="lower", cmap="viridis",
                    extent=[pred.u[0], pred.u[-1], pred.v[0], pred.v[-1]])
     fig.colorbar(im, ax=ax, label="predicted height over nominal (mm)")
-    ax.set_title(f"predicted surface: flatness {pred.flatness_mm:.2f} mm, "
-                 f"underfill {pred.underfill_area_mm2:.1f} mm²")
+    ax.set_title(f"predicted: flatness {pred.flatness_mm:.2f} mm, underfill {pred.underfill_area_mm2:.1f} mm²",
+                 fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
@@ -109,6 +111,41 @@ def draw_bead_paths(ax, layers, beads, cmap) -> list:
     return lines
 
 
+def layer_plan_figure(dp, path: Path) -> None:
+    """The layer plan of one defect: a panel a layer, bottom first, with the layer's region,
+    the outline of the whole footprint for reference, its base and top above the nominal, and its
+    beads along their centre lines, numbered in welding order at their starts."""
+    plt = _pyplot()
+    count = max(1, len(dp.layers))
+    columns = min(3, count)
+    rows = -(-count // columns)
+    fig, axes = plt.subplots(rows, columns, figsize=(5.2 * columns, 3.6 * rows), squeeze=False)
+    cmap = plt.get_cmap("viridis")
+    footprint = [poly.exterior.xy for L in dp.layers[:1] for poly in getattr(L.region, "geoms", [L.region])]
+    for ax, layer in zip(axes.ravel(), dp.layers):
+        for x, y in footprint:
+            ax.plot(x, y, color="0.8", lw=0.6, ls="--")
+        for poly in getattr(layer.region, "geoms", [layer.region]):
+            x, y = poly.exterior.xy
+            ax.fill(x, y, color="0.92", zorder=0)
+            ax.plot(x, y, color="0.5", lw=0.8)
+        beads = [b for b in dp.beads if b.layer == layer.index]
+        draw_bead_paths(ax, dp.layers, beads, cmap)
+        for b in beads:
+            ax.annotate(str(b.index), b.points[0, :2], fontsize=7, ha="right", va="bottom", color="0.15")
+        ax.set_title(f"layer {layer.index}: {layer.base_mm:+.2f} to {layer.top_mm:+.2f} mm, {len(beads)} beads",
+                     fontsize=9)
+        ax.set_aspect("equal")
+        ax.autoscale()
+        ax.tick_params(labelsize=7)
+    for ax in axes.ravel()[len(dp.layers):]:
+        ax.set_visible(False)
+    fig.suptitle(f"defect {dp.defect.id}: layer plan (u, v mm; heights from the nominal)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
 def write_report(the_plan, out: Path) -> list[str]:
     """Write report.html and its figures into ``out``; return the file names written."""
     out = Path(out)
@@ -118,6 +155,9 @@ def write_report(the_plan, out: Path) -> list[str]:
     for dp in the_plan.defect_plans:
         name = f"defect_{dp.defect.id}.png"
         defect_figure(dp, out / name)
+        files.append(name)
+        name = f"defect_{dp.defect.id}_layers.png"
+        layer_plan_figure(dp, out / name)
         files.append(name)
     totals = the_plan.totals()
     pred = the_plan.prediction_json()
