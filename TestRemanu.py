@@ -64,6 +64,15 @@ class RepairJobCase(unittest.TestCase):
         self.assertEqual([o.Name for o in doc.Objects if "Invalid" in o.State], [])
         return doc
 
+    def reopen(self, doc, name: str):
+        """Save ``doc`` as ``name`` in the test folder, close it and open the file again."""
+        path = os.path.join(self.tmp, name)
+        doc.saveAs(path)
+        FreeCAD.closeDocument(doc.Name)
+        doc = FreeCAD.openDocument(path)
+        self.addCleanup(lambda: FreeCAD.closeDocument(doc.Name))
+        return doc
+
     def assertMatchesPlan(self, doc, the_plan):
         """The objects' numbers are the plan's (same engine calls, same parameters)."""
         from RemanuWorkbench.engine.post import krl
@@ -163,11 +172,7 @@ class RepairJobCase(unittest.TestCase):
         # The pose is saved with the document (TestRemanuGui poses a reopened one).
         sim.Step = sim.Steps // 2
         kept = [matrix(p) for p in sim.LinkPlacements]
-        path = os.path.join(self.tmp, "robot.FCStd")
-        doc.saveAs(path)
-        FreeCAD.closeDocument(doc.Name)
-        doc = FreeCAD.openDocument(path)
-        self.addCleanup(lambda: FreeCAD.closeDocument(doc.Name))
+        doc = self.reopen(doc, "robot.FCStd")
         sim = doc.getObject("Simulation")
         self.assertEqual(sim.Step, len(samples) // 2)
         for placement, pose in zip(sim.LinkPlacements, kept):
@@ -230,11 +235,7 @@ class RepairJobCase(unittest.TestCase):
         from RemanuWorkbench.engine.job import JobSpec, plan
 
         doc = self.new_job()
-        path = os.path.join(self.tmp, "job.FCStd")
-        doc.saveAs(path)
-        FreeCAD.closeDocument(doc.Name)
-        doc = FreeCAD.openDocument(path)
-        self.addCleanup(lambda: FreeCAD.closeDocument(doc.Name))
+        doc = self.reopen(doc, "job.FCStd")
         self.assertEqual(doc.getObject("Beads").BeadCount, self.plan.totals()["beads"])
         self.assertGreater(doc.getObject("Beads").Path.Size, 0)
 
@@ -285,11 +286,7 @@ class RepairJobCase(unittest.TestCase):
         beads.removeProperty("OverlapRatio")
         for name in ("Step", "LinkNames", "LinkPlacements"):      # a Simulation from before the robot was shown
             doc.getObject("Simulation").removeProperty(name)
-        path = os.path.join(self.tmp, "old.FCStd")
-        doc.saveAs(path)
-        FreeCAD.closeDocument(doc.Name)
-        doc = FreeCAD.openDocument(path)
-        self.addCleanup(lambda: FreeCAD.closeDocument(doc.Name))
+        doc = self.reopen(doc, "old.FCStd")
         self.assertAlmostEqual(doc.getObject("Beads").OverlapRatio, self.plan.process.overlap_ratio)
         sim = doc.getObject("Simulation")
         self.assertEqual((sim.Step, list(sim.LinkPlacements)), (0, []))
@@ -311,11 +308,7 @@ class RepairJobCase(unittest.TestCase):
         # a file saved when there were fewer choices opens with all of them, its value kept
         beads.Pattern = ["zigzag", "one_way"]
         beads.Pattern = "one_way"
-        path = os.path.join(self.tmp, "fewer-patterns.FCStd")
-        doc.saveAs(path)
-        FreeCAD.closeDocument(doc.Name)
-        doc = FreeCAD.openDocument(path)
-        self.addCleanup(lambda: FreeCAD.closeDocument(doc.Name))
+        doc = self.reopen(doc, "fewer-patterns.FCStd")
         beads = doc.getObject("Beads")
         self.assertEqual(beads.getEnumerationsOfProperty("Pattern"), list(toolpath.PATTERNS))
         self.assertEqual(beads.Pattern, "one_way")
