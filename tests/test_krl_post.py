@@ -181,11 +181,31 @@ def test_one_pass_is_approach_arc_on_weld_arc_off_retract(tmp_path):
         "BAS(#INITMOV,0)", "BAS(#TOOL,1)", "BAS(#BASE,1)", "BAS(#VEL_PTP,20.0)", "$APO.CDIS=0.5",
         "PTP XREMANU_HOME",
         "PTP XP1", "$VEL.CP=0.15", "LIN XP2",
-        "WAIT SEC 0.0", "$OUT[7]=TRUE", "WAIT FOR $IN[9]", "WAIT SEC 0.25",
+        "WAIT SEC 0.0",
+        # arc on; no arc-ok within 5 s: arc off and halt, and on resume the arc is tried again
+        "REPEAT", "$OUT[7]=TRUE", "$TIMER[1]=-5000", "$TIMER_STOP[1]=FALSE",
+        "WAIT FOR $IN[9] OR $TIMER_FLAG[1]", "$TIMER_STOP[1]=TRUE",
+        "IF NOT $IN[9] THEN", "$OUT[7]=FALSE", "HALT", "ENDIF", "UNTIL $IN[9]",
+        "WAIT SEC 0.25",
         "$VEL.CP=0.003333", "LIN XP3 C_DIS", "LIN XP4 C_DIS", "LIN XP5",
         "WAIT SEC 0.75", "$OUT[7]=FALSE",
         "$VEL.CP=0.15", "LIN XP6",
         "PTP XREMANU_HOME", "END"]
+
+
+def test_arc_ok_timeout_is_a_setting_and_zero_waits_without_limit(tmp_path):
+    io = WeldIO(arc_on_output=7, arc_ok_input=9, arc_ok_timeout_s=2.5, arc_ok_timer=4)
+    _, report = write_and_check(repair_program(weld_io=io), tmp_path / "timed")
+    texts = [s.text for s in report.program.statements]
+    assert "$TIMER[4]=-2500" in texts and "WAIT FOR $IN[9] OR $TIMER_FLAG[4]" in texts
+    _, report = write_and_check(repair_program(weld_io=replace(io, arc_ok_timeout_s=0.0)), tmp_path / "untimed")
+    texts = [s.text for s in report.program.statements]
+    assert "WAIT FOR $IN[9]" in texts and not any("TIMER" in t or t == "HALT" for t in texts)
+    for bad in (dict(arc_ok_timeout_s=-1.0), dict(arc_ok_timeout_s=float("nan")), dict(arc_ok_timer=0),
+                dict(arc_ok_timer=krl.MAX_TIMER_INDEX + 1)):
+        with pytest.raises(RemanuError, match="arc-ok t"):
+            krl.write_program(repair_program(weld_io=replace(io, **bad)), tmp_path / "bad")
+        assert not (tmp_path / "bad").exists() or not any((tmp_path / "bad").iterdir())
 
 
 def test_no_arc_ok_input_means_no_wait_for(tmp_path):

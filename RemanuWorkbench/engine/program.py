@@ -63,6 +63,10 @@ class WeldIO:
     arc_ok_input: int | None = 1   # $IN[n] waited for after arc on (None: no wait)
     arc_on_delay_s: float = 0.5    # dwell after arc on before moving (pre-heat / puddle)
     arc_off_delay_s: float = 0.5   # dwell at the end of a bead before arc off (crater fill)
+    # No arc-ok within this time (s): arc off and HALT at the bead's start; on resume the arc is
+    # tried again there (0: wait for it without a limit). $TIMER[arc_ok_timer] times the wait.
+    arc_ok_timeout_s: float = 5.0
+    arc_ok_timer: int = 1
 
 
 @dataclass(frozen=True, eq=False)

@@ -683,6 +683,10 @@ class Program(StageObject):
         Prop("App::PropertyInteger", "ArcOkInput",
              QT_TRANSLATE_NOOP("App::Property", "$IN number waited for after arc on (0: no wait)"),
              default=1, arg="arc_ok_input"),
+        Prop("App::PropertyFloat", "ArcOkTimeout",
+             QT_TRANSLATE_NOOP("App::Property", "Seconds the arc-ok input is waited for before the arc goes off and "
+                                                "the program halts at the bead's start (0: no limit)"),
+             default=5.0, arg="arc_ok_timeout_s"),
         Prop("App::PropertyPath", "OutputFolder",
              QT_TRANSLATE_NOOP("App::Property", "Folder the program is written to (empty: the document's folder)"),
              default=lambda d: d.output_folder, arg="out"),

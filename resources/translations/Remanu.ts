@@ -279,272 +279,272 @@
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="524"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
         <source>Arc-on time (s)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="403"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="404"/>
         <source>TCP in the flange frame (KUKA X, Y, Z mm, A, B, C deg); calibrated when Poses are given</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="404"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="405"/>
         <source>Flange poses touching the tip: JSON [[x, y, z, a, b, c], ...] (robot base frame)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="404"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="405"/>
         <source>Flange pose with the torch perpendicular to base XY: [x, y, z, a, b, c] or empty</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="404"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="405"/>
         <source>RMS residual of the poses used</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="404"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="405"/>
         <source>Largest residual of the poses used</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="404"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="405"/>
         <source>Residual of each pose (mm)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="404"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="405"/>
         <source>Pose left out as bad (1-based; 0: none)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="404"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="405"/>
         <source>How well the poses fix the TCP</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="456"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="457"/>
         <source>Defects: the expected error is given at the largest</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="458"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="459"/>
         <source>Scanner frame in robot base coordinates (KUKA X, Y, Z mm, A, B, C deg); calibrated when Markers are given</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="460"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="461"/>
         <source>Marker centres: JSON {&quot;scanner&quot;: {id: [x, y, z]}, &quot;robot&quot;: {id: [x, y, z]}}</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="460"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="461"/>
         <source>Marker localisation error if known (0: estimated from the residuals)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="460"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="461"/>
         <source>RMS marker residual</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="460"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="461"/>
         <source>Expected error at the target (RMS)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="460"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="461"/>
         <source>Markers left out as wrong</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="460"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="461"/>
         <source>Residual of each marker</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="518"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="519"/>
         <source>The beads to weld</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="518"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="519"/>
         <source>Torch TCP (empty: the robot model&apos;s default tool)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="518"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="519"/>
         <source>Scanner-to-robot frame (empty: part at the robot&apos;s work position)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="524"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
         <source>Robot model</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="524"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
         <source>Every pass reachable within limits and speeds</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="524"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
         <source>Safe to run: the post writes a program</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="524"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
         <source>Smallest distance of an axis from its limit</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="524"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
         <source>Largest axis speed over its maximum</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="524"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
         <source>Cycle time (s, a lower bound)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="524"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
         <source>Air moves (s)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="524"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
         <source>Arc on/off and interpass dwells (s)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="524"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
         <source>No contact of torch, links and obstacles</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="524"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
         <source>Smallest distance of torch and links from the obstacles (0: not checked)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="524"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
         <source>Smallest clearance of each body and where</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="524"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
         <source>Weld passes</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="524"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
         <source>Which base frame the program uses</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="524"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
         <source>Why the plan is not safe to run</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="524"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
         <source>Motion sample the robot is shown at: 0 is home, then every move in the order it runs (Remanu: Animate steps through them)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="524"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
         <source>Motion samples advanced per frame of the animation (25 frames a second)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="524"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
         <source>Motion samples (the simulation checked each)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="524"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
         <source>What the robot does at Step</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="524"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
         <source>Axis angles A1..A6 at Step (deg)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="524"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
         <source>The robot base in the document&apos;s (scanner) frame</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="524"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
         <source>The torch TCP in the flange frame (KUKA $TOOL) the program uses</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="524"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
         <source>The robot&apos;s links, base first, flange last</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="524"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
         <source>Pose of each link at Step in robot base coordinates (forward kinematics)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="665"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="666"/>
         <source>The simulated plan</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="666"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="667"/>
         <source>KRL program name (the .src/.dat file names)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="666"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="667"/>
         <source>TOOL_DATA number the program selects</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="666"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="667"/>
         <source>BASE_DATA number the program selects</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="666"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="667"/>
         <source>Arc switching: digital outputs with waits, or KUKA.ArcTech</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="666"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="667"/>
         <source>$OUT number that starts the arc</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="666"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="667"/>
         <source>$IN number waited for after arc on (0: no wait)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="666"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="667"/>
         <source>Folder the program is written to (empty: the document&apos;s folder)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="666"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="667"/>
         <source>Files of the program</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="666"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="667"/>
         <source>The main .src file</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="666"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="667"/>
         <source>The plan passed simulation and prediction</source>
         <translation type="unfinished"></translation>
     </message>
@@ -556,6 +556,11 @@
     <message>
         <location filename="../../RemanuWorkbench/gui/objects.py" line="332"/>
         <source>Between layers: reverse the start side, cross (also turn 90 deg), offset (reverse, passes shifted half a spacing) or none</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="667"/>
+        <source>Seconds the arc-ok input is waited for before the arc goes off and the program halts at the bead&apos;s start (0: no limit)</source>
         <translation type="unfinished"></translation>
     </message>
 </context>
@@ -625,22 +630,22 @@
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="722"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="727"/>
         <source>no weld pass</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="723"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="728"/>
         <source>{label}: the plan is not safe to run, no program: {why}</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="745"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="750"/>
         <source>{what} is not JSON: {error}</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="753"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="758"/>
         <source>{label}: its repair job has no Program (add one with KRL post...)</source>
         <translation type="unfinished"></translation>
     </message>

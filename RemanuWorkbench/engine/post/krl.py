@@ -41,7 +41,7 @@ from ..errors import RemanuError
 from ..frames import TOOL_DIRECTIONS, Frame, tool_direction_turn
 from ..program import Configuration, RobotProgram, WeldPass
 from .krl_check import (BUILTIN_TYPES, CONTEXT_WORDS, KEYWORDS, KNOWN_GLOBAL_POSITIONS,
-                        MAX_IO_INDEX, MAX_NAME_LENGTH, MAX_VEL_CP_M_S, REAL_MAX,
+                        MAX_IO_INDEX, MAX_NAME_LENGTH, MAX_TIMER_INDEX, MAX_VEL_CP_M_S, REAL_MAX,
                         SYSTEM_SUBPROGRAMS)
 
 TOOLTIP = """KUKA KRL post-processor (KR C4 / KSS 8): writes NAME.src and NAME.dat for a Remanu weld
@@ -59,6 +59,7 @@ _COMMENT_LENGTH = 100              # characters of a user label kept in a commen
 _CODE_WIDTH = 34                   # column of trailing comments
 _NEWLINE = "\r\n"                  # the controller is a Windows machine
 _MAX_TOOL_NUMBER, _MAX_BASE_NUMBER = 16, 32
+_MAX_TIMER_S = 3600.0              # an arc-ok wait longer than an hour is a setting gone wrong
 
 
 
@@ -355,6 +356,10 @@ def _check_program(program: RobotProgram, options: KrlOptions, arc_mode: str) ->
             raise RemanuError(f"arc-on output $OUT[{io.arc_on_output}]: outside 1..{MAX_IO_INDEX}")
         if io.arc_ok_input is not None and not 1 <= io.arc_ok_input <= MAX_IO_INDEX:
             raise RemanuError(f"arc-ok input $IN[{io.arc_ok_input}]: outside 1..{MAX_IO_INDEX}")
+        if not (math.isfinite(io.arc_ok_timeout_s) and 0 <= io.arc_ok_timeout_s <= _MAX_TIMER_S):
+            raise RemanuError(f"arc-ok timeout {io.arc_ok_timeout_s!r} s: expected 0 (no limit) to {_MAX_TIMER_S:g} s")
+        if io.arc_ok_timeout_s and not 1 <= io.arc_ok_timer <= MAX_TIMER_INDEX:
+            raise RemanuError(f"arc-ok timer $TIMER[{io.arc_ok_timer}]: outside 1..{MAX_TIMER_INDEX}")
         for delay, what in ((io.arc_on_delay_s, "arc-on delay"), (io.arc_off_delay_s, "arc-off delay")):
             if not (math.isfinite(delay) and delay >= 0):
                 raise RemanuError(f"{what} {delay!r} s: expected a time >= 0")
@@ -442,8 +447,10 @@ def _describe(lines: _Lines, plan: _Plan, module: _Module) -> None:
         lines.comment(" arc: KUKA.ArcTech calls and stArcDat_T weld data: check on your controller")
     else:
         io = program.weld_io
+        timed = (f" within {krl_real(io.arc_ok_timeout_s, 3)} s (else arc off and HALT)"
+                 if io.arc_ok_timeout_s > 0 else "")
         lines.comment(f" arc: $OUT[{io.arc_on_output}] on/off"
-                      + (f", arc established on $IN[{io.arc_ok_input}]" if io.arc_ok_input else ""))
+                      + (f", arc established on $IN[{io.arc_ok_input}]{timed}" if io.arc_ok_input else ""))
     lines.end_fold()
 
 
@@ -480,14 +487,37 @@ def _pass_digital(lines: _Lines, plan: _Plan, planned: _PlannedPass) -> None:
     approximate = plan.options.approximation_mm > 0
     lines.code(f"LIN {planned.point(planned.WELD_START)}", "weld start")
     lines.code("WAIT SEC 0.0", "advance-run stop: arc on here, not on the way")
-    lines.code(f"$OUT[{io.arc_on_output}]=TRUE", "arc on")
-    if io.arc_ok_input is not None:
-        lines.code(f"WAIT FOR $IN[{io.arc_ok_input}]", "arc established")
+    if io.arc_ok_input is not None and io.arc_ok_timeout_s > 0:
+        _arc_on_within(lines, io)
+    else:
+        lines.code(f"$OUT[{io.arc_on_output}]=TRUE", "arc on")
+        if io.arc_ok_input is not None:
+            lines.code(f"WAIT FOR $IN[{io.arc_ok_input}]", "arc established")
     lines.code(f"WAIT SEC {krl_real(io.arc_on_delay_s, 3)}", "arc-on dwell s")
     lines.code(f"$VEL.CP={_m_per_s(wp.weld_speed_mm_s)}", f"weld speed {krl_real(wp.weld_speed_mm_s, 3)} mm/s")
     _weld_moves(lines, planned, planned.WELD_START + 1, planned.weld_end, approximate)
     lines.code(f"WAIT SEC {krl_real(io.arc_off_delay_s, 3)}", "crater fill s (also an advance-run stop)")
     lines.code(f"$OUT[{io.arc_on_output}]=FALSE", "arc off")
+
+
+def _arc_on_within(lines: _Lines, io) -> None:
+    """Arc on, and its arc-ok input awaited for at most ``io.arc_ok_timeout_s``: $TIMER counts up
+    in ms from minus the timeout and $TIMER_FLAG turns TRUE at 0. Without an arc by then the arc
+    output goes off and the program halts where it stands, at the bead's start; resumed, it tries
+    again there, so no bead is run without its arc and the operator is not left at a silent wait."""
+    on, ok, timer = io.arc_on_output, io.arc_ok_input, io.arc_ok_timer
+    timeout = krl_real(io.arc_ok_timeout_s, 3)
+    lines.code("REPEAT", f"arc on, established within {timeout} s or halt")
+    lines.code(f"$OUT[{on}]=TRUE", "arc on")
+    lines.code(f"$TIMER[{timer}]=-{int(round(io.arc_ok_timeout_s * 1000))}", "ms: the flag turns TRUE at 0")
+    lines.code(f"$TIMER_STOP[{timer}]=FALSE")
+    lines.code(f"WAIT FOR $IN[{ok}] OR $TIMER_FLAG[{timer}]", "arc established, or the time is up")
+    lines.code(f"$TIMER_STOP[{timer}]=TRUE")
+    lines.code(f"IF NOT $IN[{ok}] THEN")
+    lines.code(f"$OUT[{on}]=FALSE", f"no arc within {timeout} s: arc off")
+    lines.code("HALT", "check torch, gas and wire; start again retries the arc here")
+    lines.code("ENDIF")
+    lines.code(f"UNTIL $IN[{ok}]")
 
 
 def _pass_arctech(lines: _Lines, plan: _Plan, planned: _PlannedPass) -> None:

@@ -38,6 +38,7 @@ REAL_MAX = 3.4028235e38       # KRL REAL is a 32-bit float
 INT_MAX = 2**31 - 1
 MAX_ERRORS_PER_FILE = 50
 MAX_IO_INDEX = 4096           # $IN[1..4096], $OUT[1..4096] on KR C4
+MAX_TIMER_INDEX = 32          # $TIMER[1..32]: what KR C2 and C4 both have (C4 may have more)
 
 KEYWORDS = frozenset("""
     AND B_AND B_EXOR B_NOT B_OR BRAKE C_DIS C_ORI C_PTP C_SPL C_VEL CA CASE CIRC CIRC_REL CONST
