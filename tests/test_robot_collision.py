@@ -73,6 +73,28 @@ def test_torch_driven_into_the_plate_is_reported_with_pass_and_points(kr5):
     assert sim.clearance["torch"]["mm"] == 0.0
 
 
+def test_a_colliding_weld_move_is_replanned_turned_about_the_torch(kr5):
+    """A torch 200 mm off the flange axis and a 60 mm fixture where the wrist is as programmed:
+    the weld move collides at rotation 0 (checked with no other rotation allowed); the
+    simulation then takes another rotation about tool Z whose whole motion is clear, the same
+    TCP path, and the independent solver confirms the program."""
+    offset_torch = Frame.from_kuka(300, 0, 200, 0, 90, 0)
+    bead = straight_pass(1, 1, (-60, 0, 0), (60, 0, 0), n_points=10)
+    program = plate_program(kr5, tool=offset_torch, passes=[bead])
+    fixture = Obstacle.box("fixture", [60, 60, 60], Frame.from_rt(np.eye(3), [1106.7, -60.0, 665.0]))
+    fixed = simulate(kr5, program, environment=[fixture], tool_z_step_deg=360.0)
+    assert fixed.reachable and not fixed.collision_free
+    assert any(c["bead"] == 1 and "fixture" in c["bodies"] for c in fixed.collisions)
+    sim = simulate(kr5, program, environment=[fixture])
+    assert sim.reachable and sim.collision_free and sim.safe, sim.problems
+    assert sim.passes[0].tool_z_rotation_deg != 0.0
+    for new, old in zip(sim.program.passes[0].all_poses, bead.all_poses):
+        np.testing.assert_allclose(new.translation, old.translation, atol=1e-9)
+        np.testing.assert_allclose(new.rotation[:, 2], old.rotation[:, 2], atol=1e-12)   # same torch axis
+    assert sim.clearance["robot"]["mm"] > 0.0
+    assert verify_program(kr5, sim.program) == []
+
+
 def test_obstacle_in_an_air_move_names_the_move(kr5):
     """A lamp in front of the torch at home: the PTP from home to the first approach hits it."""
     home_tcp = (link_poses_many(kr5, kr5.home_axes_deg)[-1] @ kr5.default_tool.matrix)[:3, 3]

@@ -28,8 +28,12 @@ within the joint speeds; a candidate that fails there gives way to the next in o
 (other branches and rotations about tool Z, up to 12), else the pass is not valid. Then the whole
 program is run densely -- the passes and the PTP air moves from home, between passes and back home
 -- and at every sample the torch, the links and the cell's obstacles are checked for contact, with
-the minimum clearance of torch and links to the obstacles (:mod:`.collision`). When a pass is out
-of reach, :mod:`.placement` says how far and which way to move the part.
+the minimum clearance of torch and links to the obstacles (:mod:`.collision`). A pass whose own
+move (approach, weld, retract) collides is given the next candidate in order of preference (up to
+24: another branch or rotation about tool Z, valid between its points) whose move is clear, and
+the program is run and checked again; a collision no candidate avoids (the torch itself in the
+part, an air move) is reported. When a pass is out of reach, :mod:`.placement` says how far and
+which way to move the part.
 """
 from __future__ import annotations
 
@@ -50,6 +54,7 @@ from .placement import PlacementAdvice, placement_advice
 
 _TURNS_DEG = np.arange(-2, 3) * 360.0       # turn offsets tried for every axis
 _BETWEEN_POINTS_TRIES = 12                   # candidates tried when the preferred fails between points
+_COLLISION_TRIES = 24                        # candidates tried for a pass whose weld move collides
 _SINGULAR_A5_DEG = 1.0                       # |A5| below this between the points: through the singularity
 _WRIST_FLIP_DEG = 45.0                       # A4 turning more than this within one sample step: a flip
 
@@ -351,7 +356,7 @@ def simulate(model: RobotModel, program: RobotProgram, limits_margin_deg: float 
     every_rotation = _tool_z_rotations(tool_z_step_deg)
     sampling = (sample_step_mm, sample_step_deg)
     previous = np.asarray(program.home_axes_deg, float)
-    motions, new_passes = [], []
+    motions, new_passes, chosen = [], [], []
     for weld_pass in program.passes:
         cand = _candidates(model, program, weld_pass, np.array([0.0]), previous, settings)
         r, b = cand.best()
@@ -368,32 +373,12 @@ def simulate(model: RobotModel, program: RobotProgram, limits_margin_deg: float 
                 if not _between_points(model, program, weld_pass, cand, r2, b2, limits_margin_deg, sampling):
                     r, b, between = r2, b2, []
                     break
-        axes = cand.axes_deg[r, b]
-        solved = ~cand.missing[r, b]
-        status = turn = None
-        if solved.any():
-            s, t = status_turn(model, axes[solved])
-            status, turn = int(s[0]), int(t[0])
-        reachable = bool(cand.valid[r, b]) and not between
-        problems = tuple(between) if cand.valid[r, b] else tuple(
-            _pass_problems(model, weld_pass, cand, r, b, status, limits_margin_deg,
-                           program.air_speed_mm_s))
-        angle = float(cand.rotations_deg[r])
-        motions.append(PassMotion(
-            layer=weld_pass.layer, bead=weld_pass.bead, label=weld_pass.label, axes_deg=axes,
-            reachable=reachable, status=status, turn=turn, tool_z_rotation_deg=angle,
-            min_joint_margin_deg=float(cand.min_margin_deg[r, b]),
-            min_abs_a5_deg=float(cand.min_abs_a5_deg[r, b]),
-            max_joint_speed_ratio=float(cand.speed_ratio[r, b].max(initial=0.0)),
-            problems=problems, branch=int(b) if solved.any() else None))
-        if reachable:
-            statuses, turns = status_turn(model, axes)
-            new_passes.append(_rotated_pass(weld_pass, angle, tuple(
-                Configuration(int(s), int(t), tuple(float(v) for v in q))
-                for s, t, q in zip(statuses, turns, axes))))
-            previous = axes[-1]
-        else:                                        # an unreachable pass is handed back as given
-            new_passes.append(replace(weld_pass, configurations=None))
+        motion, new_pass = _settled(model, program, weld_pass, cand, r, b, between, limits_margin_deg)
+        motions.append(motion)
+        new_passes.append(new_pass)
+        chosen.append((cand, previous, (r, b)))
+        if motion.reachable:
+            previous = motion.axes_deg[-1]
 
     samples = sample_motion(model, program.with_passes(new_passes),
                             [m.branch if m.reachable else None for m in motions],
@@ -402,6 +387,25 @@ def simulate(model: RobotModel, program: RobotProgram, limits_margin_deg: float 
     if check_collisions:
         scene = collision_scene(model, program.tool, torch, environment)
         check = check_motion(scene, link_poses_many(model, samples.axes_deg))
+        # a weld move that collides: another branch or rotation about tool Z whose own move is clear
+        hit = {samples.moves[samples.move[i]].pass_index for i in check.contact_samples
+               if samples.moves[samples.move[i]].kind == "LIN"}
+        rescued = False
+        for k in sorted(hit):
+            cand, before, taken = chosen[k]
+            if len(cand.rotations_deg) == 1:
+                cand = _candidates(model, program, program.passes[k], every_rotation, before, settings)
+            found = _clear_candidate(model, program, program.passes[k], cand, taken, scene, limits_margin_deg,
+                                     sampling)
+            if found is not None:
+                motions[k], new_passes[k] = _settled(model, program, program.passes[k], cand, *found, [],
+                                                     limits_margin_deg)
+                rescued = True
+        if rescued:
+            samples = sample_motion(model, program.with_passes(new_passes),
+                                    [m.branch if m.reachable else None for m in motions],
+                                    [m.axes_deg for m in motions], *sampling)
+            check = check_motion(scene, link_poses_many(model, samples.axes_deg))
     collisions = _collision_runs(samples, check, program.passes) if check else ()
     problems = [line for m in motions for line in m.problems]
     problems += [f"{c['where']}: {c['bodies'][0]} collides with {c['bodies'][1]}" for c in collisions]
@@ -438,6 +442,54 @@ def simulate(model: RobotModel, program: RobotProgram, limits_margin_deg: float 
         allowed_pairs=scene.allowed_pairs if scene else (),
         placement_advice=advice,
     )
+
+
+def _settled(model: RobotModel, program: RobotProgram, weld_pass: WeldPass, cand: _Candidates, r: int, b: int,
+             between: list[str], limits_margin_deg: float) -> tuple["PassMotion", WeldPass]:
+    """The :class:`PassMotion` of candidate (r, b) of a pass (``between``: its problems between
+    the programmed points) and the pass as the program runs it: turned about tool Z by the
+    candidate's rotation, with its configurations, when reachable; else as given."""
+    axes = cand.axes_deg[r, b]
+    solved = ~cand.missing[r, b]
+    status = turn = None
+    if solved.any():
+        s, t = status_turn(model, axes[solved])
+        status, turn = int(s[0]), int(t[0])
+    reachable = bool(cand.valid[r, b]) and not between
+    problems = tuple(between) if cand.valid[r, b] else tuple(
+        _pass_problems(model, weld_pass, cand, r, b, status, limits_margin_deg, program.air_speed_mm_s))
+    angle = float(cand.rotations_deg[r])
+    motion = PassMotion(
+        layer=weld_pass.layer, bead=weld_pass.bead, label=weld_pass.label, axes_deg=axes,
+        reachable=reachable, status=status, turn=turn, tool_z_rotation_deg=angle,
+        min_joint_margin_deg=float(cand.min_margin_deg[r, b]),
+        min_abs_a5_deg=float(cand.min_abs_a5_deg[r, b]),
+        max_joint_speed_ratio=float(cand.speed_ratio[r, b].max(initial=0.0)),
+        problems=problems, branch=int(b) if solved.any() else None)
+    if not reachable:                            # an unreachable pass is handed back as given
+        return motion, replace(weld_pass, configurations=None)
+    statuses, turns = status_turn(model, axes)
+    return motion, _rotated_pass(weld_pass, angle, tuple(
+        Configuration(int(s), int(t), tuple(float(v) for v in q)) for s, t, q in zip(statuses, turns, axes)))
+
+
+def _clear_candidate(model: RobotModel, program: RobotProgram, weld_pass: WeldPass, cand: _Candidates,
+                     taken: tuple[int, int], scene, limits_margin_deg: float,
+                     sampling: tuple[float, float]) -> tuple[int, int] | None:
+    """The first (r, b) in ``cand``'s preference order, other than ``taken``, that is valid, keeps
+    within limits, speeds and reach between its points, and whose weld move (approach, weld,
+    retract, densely sampled) touches nothing in ``scene``; None if there is none."""
+    for r, b in cand.ranking()[:_COLLISION_TRIES]:
+        if not cand.valid[r, b]:
+            break
+        if (r, b) == tuple(taken) or _between_points(model, program, weld_pass, cand, r, b, limits_margin_deg,
+                                                     sampling):
+            continue
+        rotated = _rotated_pass(weld_pass, float(cand.rotations_deg[r]), None)
+        axes, _, _ = lin_samples(model, program, rotated, b, cand.axes_deg[r, b], *sampling)
+        if check_motion(scene, link_poses_many(model, axes)).collision_free:
+            return r, b
+    return None
 
 
 def _between_points(model: RobotModel, program: RobotProgram, weld_pass: WeldPass, cand: _Candidates,
