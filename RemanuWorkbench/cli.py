@@ -70,14 +70,7 @@ def _cmd_calibrate_tcp(args) -> int:
     plane_pose = parse_kuka_frame(args.plane_pose, "--plane-pose") if args.plane_pose else None
     normal = _parse_vector(args.plane_normal, "--plane-normal") if args.plane_normal else None
     result = calibration.calibrate_tcp(poses, plane_pose=plane_pose, plane_normal=normal)
-    if args.record:
-        calibration.write_calibration_record(Path(args.record), tcp=result)
-    if args.json:
-        _print_json(result.to_json())
-    else:
-        for line in result.summary_lines(tool_number=args.tool_number):
-            print(line)
-    return 0
+    return _calibrated(args, result, "tcp", tool_number=args.tool_number)
 
 
 def _cmd_calibrate_frame(args) -> int:
@@ -87,12 +80,20 @@ def _cmd_calibrate_frame(args) -> int:
     robot = calibration.read_markers_csv(Path(args.robot))
     target = _parse_vector(args.target, "--target") if args.target else None
     result = calibration.calibrate_frame(scanner, robot, target=target)
+    return _calibrated(args, result, "frame", base_number=args.base_number)
+
+
+def _calibrated(args, result, kind: str, **summary_options) -> int:
+    """A calibration ``result`` (``kind`` "tcp" or "frame") into the ``--record`` file if asked,
+    then printed as JSON (``--json``) or as its summary lines."""
+    from .engine import calibration
+
     if args.record:
-        calibration.write_calibration_record(Path(args.record), frame=result)
+        calibration.write_calibration_record(Path(args.record), **{kind: result})
     if args.json:
         _print_json(result.to_json())
     else:
-        for line in result.summary_lines(base_number=args.base_number):
+        for line in result.summary_lines(**summary_options):
             print(line)
     return 0
 
