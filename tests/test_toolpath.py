@@ -134,10 +134,27 @@ def test_contour_rings_of_a_rectangle():
     assert len(found) == 2 and beads.path_length(found[1]) > 4 * (4 + 2)
 
 
+def test_contour_rings_with_rounded_corners():
+    """The same pocket's rings with corners of at least 2 mm radius: as far in from the walls
+    along the sides, each corner an arc of that radius: a rectangle's length less (8 - 2 pi) r."""
+    r = 2.0
+    rings = toolpath.contour_rings(box(-20, -10, 20, 10), 2.5, 5.0, corner_radius_mm=r)
+    assert [len(found) for found in rings] == [1, 1]
+    for (ring,), (half_u, half_v) in zip(rings, ((17.5, 7.5), (12.5, 2.5))):
+        assert np.array_equal(ring[0], ring[-1])
+        assert np.abs(ring).max(axis=0) == pytest.approx([half_u, half_v])
+        assert beads.path_length(ring) == pytest.approx(4 * (half_u + half_v) - (8 - 2 * np.pi) * r, rel=2e-3)
+        # the corner points lie on an arc of radius r about a centre r in from both sides
+        corner = ring[(ring[:, 0] > half_u - r) & (ring[:, 1] > half_v - r)]
+        assert len(corner) >= 3
+        assert np.hypot(*(corner - [half_u - r, half_v - r]).T) == pytest.approx(np.full(len(corner), r), abs=0.02)
+
+
 def test_contour_passes_in_a_rectangular_pocket(process):
     """A 60 x 30 pocket 1.2 mm deep, 2 layers, each of closed rings from the walls inward: the
     first half a spacing inside the walls, each next one a spacing further in, the spacing
-    L = A / (depth missing): A / (layer height) on the flat floor of the first layer."""
+    L = A / (depth missing): A / (layer height) on the flat floor of the first layer; corners
+    rounded to L / 2."""
     dmap, defect, sliced, planned = plan(slot(60, 30, 1.2), process, size_mm=(100.0, 60.0), pattern="contour",
                                          **QUICK)
     area = beads.process_bead(process).area_mm2
@@ -150,8 +167,9 @@ def test_contour_passes_in_a_rectangular_pocket(process):
         spacing = np.diff(offsets[:, 0]).mean()
         assert np.diff(offsets[:, 0]) == pytest.approx(np.full(len(offsets) - 1, spacing), abs=0.1)
         assert offsets[0] == pytest.approx([spacing / 2] * 2, abs=0.5)
-        for bead, (half_u, half_v) in zip(layer_beads, halves):       # a rectangle's length
-            assert bead.length_mm == pytest.approx(4 * (half_u + half_v), abs=1.0)      # corners a little cut
+        for bead, (half_u, half_v) in zip(layer_beads, halves):       # a rectangle's length, its
+            corners = (8 - 2 * np.pi) * spacing / 2                     # corners rounded to L / 2
+            assert bead.length_mm == pytest.approx(4 * (half_u + half_v) - corners, abs=1.0)
         if k == 0:
             assert spacing == pytest.approx(area / layer.height_mm, abs=0.3)
     prediction = beads.predict_deposition(dmap, defect, planned, process)

@@ -318,16 +318,21 @@ def order_passes(passes, reverse: bool, pattern: str) -> list[tuple[float, float
 # ------------------------------------------------------------------------------ contour rings
 
 def contour_rings(region, first_offset_mm: float, spacing_mm: float, count: int | None = None,
-                  min_length_mm: float = 0.0) -> list[list[np.ndarray]]:
+                  min_length_mm: float = 0.0, corner_radius_mm: float = 0.0) -> list[list[np.ndarray]]:
     """The centre lines of contour passes in ``region`` (a shapely (Multi)Polygon, part-frame
     u, v mm): its inward offsets at first_offset + k·spacing (mm), k = 0, 1, ... (``count`` of
-    them, or until nothing is left). Per offset, the boundary rings of what is left, as closed
-    (k, 2) polylines (first point repeated at the end): each part's outline counter-clockwise,
-    then its holes clockwise; rings shorter than ``min_length_mm`` are left out."""
+    them, or until nothing is left), each with its corners rounded to at least
+    ``corner_radius_mm`` (the offset opened by it). Per offset, the boundary rings of what is
+    left, as closed (k, 2) polylines (first point repeated at the end): each part's outline
+    counter-clockwise, then its holes clockwise; rings shorter than ``min_length_mm`` are left
+    out."""
     rings = []
     k = 0
+    r = corner_radius_mm
     while count is None or k < count:
-        inner = region.buffer(-(first_offset_mm + k * spacing_mm), quad_segs=4)
+        offset = first_offset_mm + k * spacing_mm
+        inner = (region.buffer(-(offset + r), quad_segs=8).buffer(r, quad_segs=8) if r > 0
+                 else region.buffer(-offset, quad_segs=4))
         if inner.is_empty:
             break
         found = []
@@ -453,7 +458,11 @@ def _island_rings(need: LayerNeed, cells, grid, frame: _PassFrame, bead, choice:
     rings = []
     if torch is None:                            # start at the island's first corner in the raster
         torch = frame.to_uv([frame.s[cells].min()], [frame.x[cells].min()])[0]
-    for found in contour_rings(outline, first, spacing, 1 if then_raster else None, min_length_mm):
+    # all rings: corners no tighter than half a spacing (a ring turning tighter lays its metal twice
+    # on the inside of the corner: on the demo's pocket 0.82 mm flat instead of 1.20); the one ring
+    # of contour_raster follows the wall as it is
+    corner = 0.0 if then_raster else spacing / 2
+    for found in contour_rings(outline, first, spacing, 1 if then_raster else None, min_length_mm, corner):
         for ring in found:
             rings.append(_ring_from(ring, torch, reverse))
             torch = rings[-1][-1]
