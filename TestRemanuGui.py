@@ -175,12 +175,24 @@ class RemanuGuiCase(unittest.TestCase):
         for widget, choices in (("pattern", toolpath.PATTERNS), ("alternate", toolpath.ALTERNATIONS)):
             combo = panel.w(widget)
             self.assertEqual([combo.itemText(i) for i in range(combo.count())], list(choices))
+        # the raster direction: along each defect's long axis, or a typed angle (enabled only then)
+        self.assertTrue(panel.w("autoAngle").isChecked())
+        self.assertFalse(panel.w("rasterAngle").isEnabled())
+        panel.w("autoAngle").setChecked(False)
+        self.assertTrue(panel.w("rasterAngle").isEnabled())
+        panel.w("rasterAngle").setValue(90.0)
         panel.w("layerHeight").setValue(1.0)
         panel.predict()
         self.assertIn("predicted flatness", panel.w("prediction").text())
+        beads = doc.getObject("Beads")
+        self.assertEqual((beads.AutoAngle, beads.RasterAngle.Value), (False, 90.0))
+        across = beads.BeadCount                   # the grooves' short way: more, shorter passes
+        panel.w("autoAngle").setChecked(True)
         panel.w("layerHeight").setValue(0.9)
         self.assertTrue(panel.accept())
-        self.assertGreater(doc.getObject("Beads").BeadCount, 10)
+        self.assertTrue(beads.AutoAngle)
+        self.assertGreater(beads.BeadCount, 10)
+        self.assertGreater(across, beads.BeadCount)
 
         # TCP: poses pasted, residuals shown as they come, the TCP found, a Tool made.
         Gui.runCommand("Remanu_CalibrateTcp")

@@ -375,7 +375,8 @@ class LayersPanel(TaskPanel):
                 Bind("overbuild", "Layers", "Overbuild"), Bind("heightRule", "Layers", "HeightRule"),
                 Bind("pattern", "Beads", "Pattern"), Bind("alternate", "Beads", "Alternate"),
                 Bind("centreSpacing", "Beads", "CentreSpacing"), Bind("overlapRatio", "Beads", "OverlapRatio"),
-                Bind("travelSpeed", "Beads", "TravelSpeed"))
+                Bind("travelSpeed", "Beads", "TravelSpeed"), Bind("autoAngle", "Beads", "AutoAngle"),
+                Bind("rasterAngle", "Beads", "RasterAngle"))
     MESSAGE = "prediction"
 
     def prepare(self):
@@ -385,6 +386,9 @@ class LayersPanel(TaskPanel):
     def setup(self):
         self.w("preset").currentTextChanged.connect(self.take_preset)
         self.w("predict").clicked.connect(self.predict)
+        auto, angle = self.w("autoAngle"), self.w("rasterAngle")
+        angle.setEnabled(not auto.isChecked())
+        auto.toggled.connect(lambda checked: angle.setEnabled(not checked))
         self.show_prediction()
 
     def take_preset(self, name: str):

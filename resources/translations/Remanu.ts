@@ -675,103 +675,103 @@
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="417"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="421"/>
         <source>{layers} layers, {beads} beads, {length:.0f} mm of weld, arc time {arc:.0f} s
 predicted flatness {flatness:.3f} mm; lowest point {lowest:.3f} mm above the nominal; underfill {underfill:.1f} mm²</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="527"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="531"/>
         <source>Flange poses</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="623"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="627"/>
         <source>CSV (*.csv)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="547"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="551"/>
         <source>the plane pose is six numbers x, y, z, a, b, c</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="557"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="561"/>
         <source>{count} complete pose(s): at least 3 are needed</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="572"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="576"/>
         <source> (orientation not calibrated)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="575"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="579"/>
         <source>RMS {rms:.4f} mm, max {max:.4f} mm over {count} poses</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="579"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="583"/>
         <source>pose {number} looks bad: left out</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="585"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="589"/>
         <source>TCP calibration needs at least 3 complete poses</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="620"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="624"/>
         <source>Scanner markers</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="623"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="627"/>
         <source>Robot markers</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="674"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="678"/>
         <source>{count} complete marker(s): at least 3 are needed</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="690"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="694"/>
         <source>RMS {rms:.4f} mm over {count} markers</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="692"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="696"/>
         <source>; left out as wrong: {markers}</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="695"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="699"/>
         <source>expected error at defect {number}: {error:.4f} mm RMS</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="701"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="705"/>
         <source>frame calibration needs at least 3 markers measured in both</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="751"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="755"/>
         <source>not safe to run, no program: {problems}</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="754"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="758"/>
         <source>{files}: {passes} passes, cycle time {cycle:.0f} s, joint margin {margin:.1f} deg</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="767"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="771"/>
         <source>Remanu: wrote {files}</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="770"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="774"/>
         <source>Remanu: the plan is not safe to run: no program written</source>
         <translation type="unfinished"></translation>
     </message>
@@ -1208,12 +1208,12 @@ predicted flatness {flatness:.3f} mm; lowest point {lowest:.3f} mm above the nom
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../ui/layers.ui" line="270"/>
+        <location filename="../ui/layers.ui" line="312"/>
         <source>Predict</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../ui/layers.ui" line="273"/>
+        <location filename="../ui/layers.ui" line="315"/>
         <source>Plan the beads with these values and predict the repaired surface</source>
         <translation type="unfinished"></translation>
     </message>
@@ -1225,6 +1225,31 @@ predicted flatness {flatness:.3f} mm; lowest point {lowest:.3f} mm above the nom
     <message>
         <location filename="../ui/layers.ui" line="161"/>
         <source>reverse the start side, cross (turn 90 deg), offset (reverse, passes shifted half a spacing) or none</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/layers.ui" line="267"/>
+        <source>Raster along the defect&apos;s long axis</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/layers.ui" line="270"/>
+        <source>Run the raster passes along each defect&apos;s long axis (else at the raster angle below)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/layers.ui" line="277"/>
+        <source>Raster angle</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/layers.ui" line="287"/>
+        <source> °</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/layers.ui" line="302"/>
+        <source>Pass direction from the part&apos;s u axis</source>
         <translation type="unfinished"></translation>
     </message>
 </context>
