@@ -95,6 +95,34 @@ def test_a_colliding_weld_move_is_replanned_turned_about_the_torch(kr5):
     assert verify_program(kr5, sim.program) == []
 
 
+def test_an_air_move_over_a_clamp_is_raised_until_clear(kr5):
+    """Two beads 160 mm apart with a clamp between them, 100 mm high, in the way of the PTP air
+    move from the first bead's retract to the second's approach (25 mm up): the simulation raises
+    those ends (50, 100, 200 mm more) until the move is clear, the weld points unchanged; a clamp
+    below the air move (20 mm) raises nothing."""
+    beads = [straight_pass(1, 1, (-100, -80, 0), (100, -80, 0), lift_mm=25.0),
+             straight_pass(1, 2, (-100, 80, 0), (100, 80, 0), lift_mm=25.0)]
+    program = plate_program(kr5, passes=beads)
+
+    def lifts(sim):
+        return [round(float(np.linalg.norm(end.translation - weld.translation)), 6) for p in sim.program.passes
+                for end, weld in ((p.approach, p.points[0]), (p.retract, p.points[-1]))]
+
+    low = Obstacle.box("clamp", [20, 40, 40], kr5.work_position)
+    sim = simulate(kr5, program, environment=[low])
+    assert sim.collision_free and lifts(sim) == [25.0] * 4
+    high = Obstacle.box("clamp", [20, 40, 200], kr5.work_position)
+    sim = simulate(kr5, program, environment=[high])
+    assert sim.reachable and sim.collision_free and sim.safe, sim.problems
+    first_approach, first_retract, second_approach, second_retract = lifts(sim)
+    assert second_approach > 100.0 and second_approach - 25.0 in (50.0, 100.0, 200.0)
+    assert first_retract - 25.0 in (0.0, 50.0, 100.0, 200.0)
+    assert (first_approach, second_retract) == (25.0, 25.0)                 # the other ends stay
+    for new, old in zip(sim.program.passes, beads):
+        np.testing.assert_allclose([p.translation for p in new.points], [p.translation for p in old.points], atol=1e-9)
+    assert verify_program(kr5, sim.program) == []
+
+
 def test_obstacle_in_an_air_move_names_the_move(kr5):
     """A lamp in front of the torch at home: the PTP from home to the first approach hits it."""
     home_tcp = (link_poses_many(kr5, kr5.home_axes_deg)[-1] @ kr5.default_tool.matrix)[:3, 3]

@@ -31,9 +31,11 @@ program is run densely -- the passes and the PTP air moves from home, between pa
 the minimum clearance of torch and links to the obstacles (:mod:`.collision`). A pass whose own
 move (approach, weld, retract) collides is given the next candidate in order of preference (up to
 24: another branch or rotation about tool Z, valid between its points) whose move is clear, and
-the program is run and checked again; a collision no candidate avoids (the torch itself in the
-part, an air move) is reported. When a pass is out of reach, :mod:`.placement` says how far and
-which way to move the part.
+the program is run and checked again; a PTP air move that collides has its ends (the retract
+before it, the approach after it) raised 50, then 100, then 200 mm further out until it is clear
+(a raise that takes a pass out of reach is not made). A collision none of this avoids (the torch
+itself in the part, an obstacle at home) is reported. When a pass is out of reach,
+:mod:`.placement` says how far and which way to move the part.
 """
 from __future__ import annotations
 
@@ -55,6 +57,7 @@ from .placement import PlacementAdvice, placement_advice
 _TURNS_DEG = np.arange(-2, 3) * 360.0       # turn offsets tried for every axis
 _BETWEEN_POINTS_TRIES = 12                   # candidates tried when the preferred fails between points
 _COLLISION_TRIES = 24                        # candidates tried for a pass whose weld move collides
+_AIR_MOVE_LIFTS_MM = (50.0, 100.0, 200.0)     # an air move that collides: its ends raised by these, in turn
 _SINGULAR_A5_DEG = 1.0                       # |A5| below this between the points: through the singularity
 _WRIST_FLIP_DEG = 45.0                       # A4 turning more than this within one sample step: a flip
 
@@ -358,21 +361,7 @@ def simulate(model: RobotModel, program: RobotProgram, limits_margin_deg: float 
     previous = np.asarray(program.home_axes_deg, float)
     motions, new_passes, chosen = [], [], []
     for weld_pass in program.passes:
-        cand = _candidates(model, program, weld_pass, np.array([0.0]), previous, settings)
-        r, b = cand.best()
-        if not cand.comfortable[r, b]:
-            cand = _candidates(model, program, weld_pass, every_rotation, previous, settings)
-            r, b = cand.best()
-        between = _between_points(model, program, weld_pass, cand, r, b, limits_margin_deg, sampling)
-        if between and len(cand.rotations_deg) == 1:      # try the other rotations about tool Z too
-            cand = _candidates(model, program, weld_pass, every_rotation, previous, settings)
-        if between:
-            for r2, b2 in cand.ranking()[:_BETWEEN_POINTS_TRIES]:
-                if not cand.valid[r2, b2]:
-                    break
-                if not _between_points(model, program, weld_pass, cand, r2, b2, limits_margin_deg, sampling):
-                    r, b, between = r2, b2, []
-                    break
+        cand, r, b, between = _choose(model, program, weld_pass, previous, every_rotation, settings, sampling)
         motion, new_pass = _settled(model, program, weld_pass, cand, r, b, between, limits_margin_deg)
         motions.append(motion)
         new_passes.append(new_pass)
@@ -380,10 +369,14 @@ def simulate(model: RobotModel, program: RobotProgram, limits_margin_deg: float 
         if motion.reachable:
             previous = motion.axes_deg[-1]
 
-    samples = sample_motion(model, program.with_passes(new_passes),
-                            [m.branch if m.reachable else None for m in motions],
-                            [m.axes_deg for m in motions], *sampling)
+    def run() -> MotionSamples:
+        return sample_motion(model, program.with_passes(new_passes),
+                             [m.branch if m.reachable else None for m in motions],
+                             [m.axes_deg for m in motions], *sampling)
+
+    samples = run()
     check = scene = None
+    passes = list(program.passes)            # as planned, or with approach / retract raised
     if check_collisions:
         scene = collision_scene(model, program.tool, torch, environment)
         check = check_motion(scene, link_poses_many(model, samples.axes_deg))
@@ -394,19 +387,34 @@ def simulate(model: RobotModel, program: RobotProgram, limits_margin_deg: float 
         for k in sorted(hit):
             cand, before, taken = chosen[k]
             if len(cand.rotations_deg) == 1:
-                cand = _candidates(model, program, program.passes[k], every_rotation, before, settings)
-            found = _clear_candidate(model, program, program.passes[k], cand, taken, scene, limits_margin_deg,
-                                     sampling)
+                cand = _candidates(model, program, passes[k], every_rotation, before, settings)
+            found = _clear_candidate(model, program, passes[k], cand, taken, scene, limits_margin_deg, sampling)
             if found is not None:
-                motions[k], new_passes[k] = _settled(model, program, program.passes[k], cand, *found, [],
-                                                     limits_margin_deg)
+                motions[k], new_passes[k] = _settled(model, program, passes[k], cand, *found, [], limits_margin_deg)
                 rescued = True
         if rescued:
-            samples = sample_motion(model, program.with_passes(new_passes),
-                                    [m.branch if m.reachable else None for m in motions],
-                                    [m.axes_deg for m in motions], *sampling)
+            samples = run()
             check = check_motion(scene, link_poses_many(model, samples.axes_deg))
-    collisions = _collision_runs(samples, check, program.passes) if check else ()
+        # an air move that collides: its ends (the retract before, the approach after) raised
+        lifted: dict = {}
+        for lift_mm in _AIR_MOVE_LIFTS_MM:
+            ends = _air_move_ends(samples, check)
+            if not ends:
+                break
+            for k, end in ends:
+                lifted.setdefault(k, set()).add(end)
+            for k, raised in lifted.items():
+                passes[k] = _raised(program.passes[k], raised, lift_mm)
+                cand, r, b, between = _choose(model, program, passes[k], chosen[k][1], every_rotation, settings,
+                                              sampling)
+                motion, new_pass = _settled(model, program, passes[k], cand, r, b, between, limits_margin_deg)
+                if motion.reachable or not motions[k].reachable:
+                    motions[k], new_passes[k] = motion, new_pass
+                else:                                    # raised out of reach: keep it as it was
+                    passes[k] = program.passes[k]
+            samples = run()
+            check = check_motion(scene, link_poses_many(model, samples.axes_deg))
+    collisions = _collision_runs(samples, check, passes) if check else ()
     problems = [line for m in motions for line in m.problems]
     problems += [f"{c['where']}: {c['bodies'][0]} collides with {c['bodies'][1]}" for c in collisions]
 
@@ -421,7 +429,7 @@ def simulate(model: RobotModel, program: RobotProgram, limits_margin_deg: float 
         if advice is not None:
             problems.append(advice.text())
 
-    arc, air, dwell = _cycle_times(model, program, motions)
+    arc, air, dwell = _cycle_times(model, program.with_passes(passes), motions)
     margins = [m.min_joint_margin_deg for m in motions if np.isfinite(m.min_joint_margin_deg)]
     return Simulation(
         model=model.name,
@@ -442,6 +450,60 @@ def simulate(model: RobotModel, program: RobotProgram, limits_margin_deg: float 
         allowed_pairs=scene.allowed_pairs if scene else (),
         placement_advice=advice,
     )
+
+
+def _choose(model: RobotModel, program: RobotProgram, weld_pass: WeldPass, previous: np.ndarray,
+            every_rotation: np.ndarray, settings: dict, sampling: tuple[float, float]):
+    """The candidates of a pass and the one it takes: (cand, r, b, problems between its points).
+    The programmed orientation first; all rotations about tool Z when no branch of it is
+    comfortable, or when the preferred fails between the points (then the next in preference,
+    up to :data:`_BETWEEN_POINTS_TRIES`)."""
+    limits_margin_deg = settings["limits_margin_deg"]
+    cand = _candidates(model, program, weld_pass, np.array([0.0]), previous, settings)
+    r, b = cand.best()
+    if not cand.comfortable[r, b]:
+        cand = _candidates(model, program, weld_pass, every_rotation, previous, settings)
+        r, b = cand.best()
+    between = _between_points(model, program, weld_pass, cand, r, b, limits_margin_deg, sampling)
+    if between and len(cand.rotations_deg) == 1:      # try the other rotations about tool Z too
+        cand = _candidates(model, program, weld_pass, every_rotation, previous, settings)
+    if between:
+        for r2, b2 in cand.ranking()[:_BETWEEN_POINTS_TRIES]:
+            if not cand.valid[r2, b2]:
+                break
+            if not _between_points(model, program, weld_pass, cand, r2, b2, limits_margin_deg, sampling):
+                r, b, between = r2, b2, []
+                break
+    return cand, r, b, between
+
+
+def _air_move_ends(samples: MotionSamples, check: MotionCheck) -> set[tuple[int, str]]:
+    """(pass index, "retract" or "approach") of the ends of every PTP air move in contact: the
+    pass before it (its retract) and the pass after it (its approach); home is no pass."""
+    ends = set()
+    for i in {int(samples.move[j]) for j in check.contact_samples}:
+        if samples.moves[i].kind != "PTP":
+            continue
+        if i > 0 and samples.moves[i - 1].kind == "LIN":
+            ends.add((samples.moves[i - 1].pass_index, "retract"))
+        if i + 1 < len(samples.moves) and samples.moves[i + 1].kind == "LIN":
+            ends.add((samples.moves[i + 1].pass_index, "approach"))
+    return ends
+
+
+def _raised(weld_pass: WeldPass, ends: set[str], lift_mm: float) -> WeldPass:
+    """``weld_pass`` with its approach and/or retract (``ends``) moved ``lift_mm`` further out,
+    away from the weld point it leads to or leaves."""
+    def out(pose: Frame, weld: Frame) -> Frame:
+        away = pose.translation - weld.translation
+        norm = float(np.linalg.norm(away))
+        if norm == 0.0:
+            return pose
+        return Frame.from_rt(pose.rotation, pose.translation + away / norm * lift_mm)
+
+    approach = out(weld_pass.approach, weld_pass.points[0]) if "approach" in ends else weld_pass.approach
+    retract = out(weld_pass.retract, weld_pass.points[-1]) if "retract" in ends else weld_pass.retract
+    return replace(weld_pass, approach=approach, retract=retract)
 
 
 def _settled(model: RobotModel, program: RobotProgram, weld_pass: WeldPass, cand: _Candidates, r: int, b: int,
