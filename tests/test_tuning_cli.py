@@ -49,7 +49,12 @@ def test_a_reachable_target_is_met_with_the_tuned_layers_and_speed(window, capsy
     length = sum(b["length_mm"] for layer in summary["layers"] for b in layer["beads"])
     assert summary["totals"]["deposit_volume_mm3"] == pytest.approx(length * tuning["bead_area_mm2"], rel=1e-3)
     assert summary["totals"]["arc_time_s"] == pytest.approx(length / (tuning["travel_speed_m_min"] * 1000 / 60), rel=1e-3)
-    assert "defect 1: tuned:" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "defect 1: tuned:" in out
+    # the plan in a line per defect, and the robot check, as the summary has them
+    assert (f"defect 1: {tuning['layers']} layers, {summary['totals']['beads']} beads; "
+            f"predicted flatness {predicted['flatness_mm']:.3f} mm") in out
+    assert "no underfill" in out and "robot KUKA KR5 arc: reachable, no collision, cycle time" in out
 
 
 def test_an_unreachable_target_says_so_and_plans_the_flattest(window, capsys):

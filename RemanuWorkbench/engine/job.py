@@ -229,6 +229,14 @@ class DefectPlan:
     prediction: object
     tuning: object = None
 
+    def summary_line(self) -> str:
+        """One line: layers, beads and what the prediction says of the repaired surface."""
+        p = self.prediction
+        underfill = (f"underfill {p.underfill_area_mm2:.1f} mm2" if p.underfill_area_mm2 > 0 else "no underfill")
+        return (f"defect {self.defect.id}: {len(self.layers)} layers, {len(self.beads)} beads; predicted flatness "
+                f"{p.flatness_mm:.3f} mm, {p.min_overbuild_mm:+.3f} to {p.max_overbuild_mm:+.3f} mm over the "
+                f"nominal, {underfill}")
+
     def tuning_json(self) -> dict:
         t = self.tuning
         out = {"defect": self.defect.id, "flatness_target_mm": t.flatness_target_mm, "met": t.feasible,
@@ -371,10 +379,17 @@ def plan(spec: JobSpec, report: Callable[[str], None] = lambda s: None) -> Plan:
             for dp in defect_plans:
                 report(f"defect {dp.defect.id}: {'tuned' if dp.tuning.feasible else 'target not met'}: "
                        f"{dp.tuning.reason}")
+    for dp in defect_plans:
+        report(dp.summary_line())
     with _timer(timings, "robot"):
         program, placement, simulation, problems = robot_program(
             inspection, defect_plans, process, robot, tool=spec.tool, base=spec.base, name=spec.name,
             source=Path(spec.scan).name, part_thickness_mm=spec.part_thickness_mm)
+    if simulation is not None:
+        collisions = ("collisions not checked" if not simulation.collisions_checked else
+                      "no collision" if simulation.collision_free else f"{len(simulation.collisions)} collision(s)")
+        report(f"robot {simulation.model}: {'reachable' if simulation.reachable else 'NOT reachable'}, "
+               f"{collisions}, cycle time {simulation.cycle_time_s:.0f} s")
     return Plan(spec=spec, inspection=inspection, process=process, defect_plans=defect_plans,
                 program=program, simulation=simulation, placement=placement, problems=problems,
                 timings=timings)
