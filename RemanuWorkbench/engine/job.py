@@ -462,12 +462,13 @@ def tune_defects(inspection: Inspection, process: Process, flatness_target_mm: f
         if tuning.choice is None:
             layers = layers_mod.slice_defect(inspection.deviation, d, process.layer_height_mm, process.overbuild_mm,
                                              first_index=next_layer)
-            beads = toolpath.plan_beads(layers, process, pattern=pattern, angle_deg=angle_deg, alternate=alternate)
+            (planned,) = plan_defect_beads(inspection, [(d, layers)], process, pattern=pattern, alternate=alternate,
+                                           angle_deg=angle_deg)
         else:
-            layers, beads = tuning.layers, tuning.beads
-        next_layer += len(layers)
-        plans.append(DefectPlan(d, layers, beads, beads_mod.predict_deposition(inspection.deviation, d, beads, process),
-                                tuning))
+            planned = DefectPlan(d, tuning.layers, tuning.beads,
+                                 beads_mod.predict_deposition(inspection.deviation, d, tuning.beads, process))
+        next_layer += len(planned.layers)
+        plans.append(replace(planned, tuning=tuning))
     return plans
 
 

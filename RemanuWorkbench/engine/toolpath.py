@@ -828,11 +828,11 @@ def pass_headings(points: np.ndarray, normals: np.ndarray, tilted: bool) -> np.n
     travel = np.gradient(points, axis=0) if len(points) > 1 else np.array([[1.0, 0.0, 0.0]])
     if tilted and len(points) > 2:
         along = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))))
-        ahead = np.column_stack([np.interp(np.minimum(along + CORNER_TURN_MM, along[-1]), along, points[:, k])
-                                 for k in range(points.shape[1])])
-        behind = np.column_stack([np.interp(np.maximum(along - CORNER_TURN_MM, 0.0), along, points[:, k])
-                                  for k in range(points.shape[1])])
-        return ahead - behind
+
+        def at(s):                                   # the path's points at distances s along it
+            return np.column_stack([np.interp(s, along, points[:, k]) for k in range(points.shape[1])])
+
+        return at(np.minimum(along + CORNER_TURN_MM, along[-1])) - at(np.maximum(along - CORNER_TURN_MM, 0.0))
     if tilted:
         return travel
     headings = np.empty_like(travel)

@@ -164,6 +164,18 @@ class TaskPanel:
         timer.timeout.connect(slot)
         return timer
 
+    def keep(self, role: str, kind, values: dict):
+        """Put ``values`` (property name -> engine value) into the job's ``role`` object, made (a
+        ``kind``, undone on Cancel) when the job has none yet; returns the object."""
+        obj = self.objects[role]
+        if obj is None:
+            obj = self.objects[role] = kind.create(self.job, **values)
+            self.created.append(obj)
+        else:
+            for key, value in values.items():
+                obj.Proxy.set(obj, key, value)
+        return obj
+
     def load(self) -> None:
         for b in self.BINDINGS:
             if self.objects.get(b.role) is not None:
@@ -588,15 +600,8 @@ class TcpPanel(TablePanel):
         if len(rows) < 3:
             raise RemanuError(translate("Remanu", "TCP calibration needs at least 3 complete poses"))
         plane = self.plane_pose()
-        values = {"Poses": json.dumps([v for _, v in rows]), "PlanePose": json.dumps(plane) if plane else ""}
-        tool = self.objects["Tool"]
-        if tool is None:
-            tool = Tool.create(self.job, **values)
-            self.created.append(tool)
-            self.objects["Tool"] = tool
-        else:
-            for key, value in values.items():
-                setattr(tool, key, value)
+        tool = self.keep("Tool", Tool, {"Poses": json.dumps([v for _, v in rows]),
+                                        "PlanePose": json.dumps(plane) if plane else ""})
         self.doc.recompute()
         if tool.Status:
             raise RemanuError(tool.Status)
@@ -703,15 +708,7 @@ class FramePanel(TablePanel):
     def apply(self):
         if len(self.rows()) < 3:
             raise RemanuError(translate("Remanu", "frame calibration needs at least 3 markers measured in both"))
-        values = {"Markers": json.dumps(self.markers()), "Fle": self.w("fle").value()}
-        base = self.objects["CellFrame"]
-        if base is None:
-            base = CellFrame.create(self.job, **values)
-            self.created.append(base)
-            self.objects["CellFrame"] = base
-        else:
-            for key, value in values.items():
-                base.Proxy.set(base, key, value)
+        base = self.keep("CellFrame", CellFrame, {"Markers": json.dumps(self.markers()), "Fle": self.w("fle").value()})
         self.doc.recompute()
         if base.Status:
             raise RemanuError(base.Status)
