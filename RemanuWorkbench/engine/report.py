@@ -121,7 +121,8 @@ def layer_plan_figure(dp, path: Path) -> None:
     rows = -(-count // columns)
     fig, axes = plt.subplots(rows, columns, figsize=(5.2 * columns, 3.6 * rows), squeeze=False)
     cmap = plt.get_cmap("viridis")
-    footprint = [poly.exterior.xy for L in dp.layers[:1] for poly in getattr(L.region, "geoms", [L.region])]
+    # the footprint is the top layer's region (the layers below shrink towards the deepest point)
+    footprint = [poly.exterior.xy for L in dp.layers[-1:] for poly in getattr(L.region, "geoms", [L.region])]
     for ax, layer in zip(axes.ravel(), dp.layers):
         for x, y in footprint:
             ax.plot(x, y, color="0.8", lw=0.6, ls="--")

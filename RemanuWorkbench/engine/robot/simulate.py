@@ -404,14 +404,11 @@ def simulate(model: RobotModel, program: RobotProgram, limits_margin_deg: float 
             for k, end in ends:
                 lifted.setdefault(k, set()).add(end)
             for k, raised in lifted.items():
-                passes[k] = _raised(program.passes[k], raised, lift_mm)
-                cand, r, b, between = _choose(model, program, passes[k], chosen[k][1], every_rotation, settings,
-                                              sampling)
-                motion, new_pass = _settled(model, program, passes[k], cand, r, b, between, limits_margin_deg)
-                if motion.reachable or not motions[k].reachable:
-                    motions[k], new_passes[k] = motion, new_pass
-                else:                                    # raised out of reach: keep it as it was
-                    passes[k] = program.passes[k]
+                higher = _raised(program.passes[k], raised, lift_mm)
+                cand, r, b, between = _choose(model, program, higher, chosen[k][1], every_rotation, settings, sampling)
+                motion, new_pass = _settled(model, program, higher, cand, r, b, between, limits_margin_deg)
+                if motion.reachable or not motions[k].reachable:     # raised out of reach: kept as it was
+                    passes[k], motions[k], new_passes[k] = higher, motion, new_pass
             samples = run()
             check = check_motion(scene, link_poses_many(model, samples.axes_deg))
     collisions = _collision_runs(samples, check, passes) if check else ()
