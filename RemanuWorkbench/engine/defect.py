@@ -132,12 +132,52 @@ class Defect:
     cols: np.ndarray
     depth: np.ndarray
     core: np.ndarray
+    chart: "DeviationMap | None" = None
 
     def to_json(self) -> dict:
         r = lambda v: [round(float(x), 4) for x in v]
-        return {"id": self.id, "volume_mm3": round(self.volume_mm3, 3),
-                "max_depth_mm": round(self.max_depth_mm, 4), "area_mm2": round(self.area_mm2, 3),
-                "centroid": r(self.centroid), "bbox_min": r(self.bbox_min), "bbox_max": r(self.bbox_max)}
+        out = {"id": self.id, "volume_mm3": round(self.volume_mm3, 3),
+               "max_depth_mm": round(self.max_depth_mm, 4), "area_mm2": round(self.area_mm2, 3),
+               "centroid": r(self.centroid), "bbox_min": r(self.bbox_min), "bbox_max": r(self.bbox_max)}
+        if self.chart is not None:      # measured in a local chart of its own: say where it lies
+            out["frame"] = [[round(float(x), 6) for x in row] for row in self.chart.part_frame.matrix]
+        return out
+
+
+def map_of(dmap, defect: Defect) -> DeviationMap:
+    """The deviation map ``defect`` lives in: its own local chart (a defect on a nominal that
+    flattens into no single chart, see :class:`AtlasMap`), else the scan's map ``dmap``. Every
+    stage after the defects (layers, beads, prediction, solids, passes) works in this map and
+    maps to the scanner frame through its ``nominal``."""
+    return defect.chart if defect.chart is not None else dmap
+
+
+@dataclass(frozen=True, eq=False)
+class AtlasMap:
+    """The deviation of a scan from a nominal that flattens into no single (u, v) chart (a
+    closed free-form mesh: a blade, a die): kept point by point. ``points`` (n, 3) and
+    ``normals`` (scanner frame), ``w`` (n,) signed deviation (mm, negative: material missing,
+    NaN off the nominal), ``triangle`` (n,) the nominal triangle under each point. The defects
+    found in it (:func:`find_defects`) each carry a :class:`DeviationMap` over a local chart
+    of the nominal round them (``Defect.chart``)."""
+
+    nominal: object
+    points: np.ndarray
+    normals: np.ndarray | None
+    w: np.ndarray
+    triangle: np.ndarray
+    cell_mm: float
+    period_u = None
+    closed = False
+
+    @property
+    def part_frame(self) -> Frame:
+        return self.nominal.part_frame
+
+    @property
+    def deviation(self) -> np.ndarray:
+        """(n,) the points' signed deviation (what a map's cells hold, here per point)."""
+        return self.w
 
 
 # --------------------------------------------------------------------------- the map
@@ -149,7 +189,12 @@ def deviation_map(points: np.ndarray, nominal, cell_mm: float = 1.0,
     filled from their neighbours, since a scanner sees steep groove walls sparsely). On a surface
     of revolution seen all round, u wraps (see the module docstring) and the cell edge becomes
     the period over the nearest whole number of cells. With the scan's ``normals``, points on the
-    far face of a thin wall (``nominal.own_side``) are left out: they belong to the other side."""
+    far face of a thin wall (``nominal.own_side``) are left out: they belong to the other side.
+    A nominal that flattens into no single chart (``nominal.atlas``) gives an :class:`AtlasMap`."""
+    if getattr(nominal, "atlas", False):
+        triangle, w = nominal.project(points, normals)
+        return AtlasMap(nominal, np.asarray(points, float), None if normals is None else np.asarray(normals, float),
+                        w, triangle, float(cell_mm))
     if normals is not None and "normals" in inspect.signature(nominal.to_surface).parameters:
         # The nominal measures each point against the side it faces (a mesh of a thin wall).
         uvw = np.asarray(nominal.to_surface(points, normals), float)
@@ -291,7 +336,42 @@ def find_defects(dmap: DeviationMap, threshold_mm: float = 0.2, min_area_mm2: fl
     radius first (bridges pinholes and narrow ridges of noise, so a defect is not split into
     fragments). ``bevel_mm`` > 0 widens each defect's core (the footprint layers and beads fill)
     by a weld-preparation margin. ``rim_mm`` widens each region (or the bevel, if wider) for the
-    volume integral."""
+    volume integral. On an :class:`AtlasMap`, each defect is found and measured in a local
+    chart of its own (:func:`_defects_in_charts`)."""
+    if isinstance(dmap, AtlasMap):
+        return _defects_in_charts(dmap, threshold_mm, min_area_mm2, rim_mm, closing_mm=closing_mm, bevel_mm=bevel_mm)
+    return _regions(dmap, threshold_mm, min_area_mm2, rim_mm, closing_mm, bevel_mm)
+
+
+def find_overbuild(dmap, threshold_mm: float = 0.2, min_area_mm2: float = 5.0, rim_mm: float = 3.0) -> list[Defect]:
+    """Material above the nominal (spatter, old deposits, bumps): connected regions higher than
+    ``threshold_mm`` and larger than ``min_area_mm2``, largest volume first, measured as
+    :func:`find_defects` measures defects, with ``depth``/``max_depth_mm`` their height above
+    the nominal, ``centroid`` and ``bbox_*`` above it. Reported, never planned for deposition.
+    (On a curved nominal the volume uses the element below the surface: off by height/radius.)"""
+    if isinstance(dmap, AtlasMap):
+        return _defects_in_charts(replace(dmap, w=-dmap.w), threshold_mm, min_area_mm2, rim_mm, above=True)
+    return _regions(_turned_over(dmap), threshold_mm, min_area_mm2, rim_mm, above=True)
+
+
+def overbuild_json(region: Defect) -> dict:
+    """An overbuild region in summary.json and ``inspect --json`` (INTERFACE.md)."""
+    out = region.to_json()
+    out["max_height_mm"] = out.pop("max_depth_mm")
+    out.pop("frame", None)
+    return out
+
+
+def _turned_over(dmap: DeviationMap) -> DeviationMap:
+    """The map with its deviation negated: material above the nominal reads as missing."""
+    return replace(dmap, deviation=-dmap.deviation, raw=-dmap.raw)
+
+
+def _regions(dmap: DeviationMap, threshold_mm: float, min_area_mm2: float, rim_mm: float = 3.0,
+             closing_mm: float = 0.0, bevel_mm: float = 0.0, above: bool = False) -> list[Defect]:
+    """:func:`find_defects` on one map; ``above``: the map was turned over (:func:`_turned_over`)
+    to find material above the nominal, so centroids and boxes are put back above it."""
+    side = 1.0 if above else -1.0
     depth = -dmap.deviation
     known = np.isfinite(depth)
     mask = known & (depth > threshold_mm)
@@ -328,13 +408,77 @@ def find_defects(dmap: DeviationMap, threshold_mm: float = 0.2, min_area_mm2: fl
         deepest = np.argmax(np.where(core, d, -np.inf))
         max_depth = _peak_depth(dmap, rows[deepest], cols[deepest])
         weights = np.clip(d, 0, None)
-        centroid = np.append(np.average(uv, axis=0, weights=weights), -np.average(d / 2, weights=weights))
-        corners = nominal.from_surface(_box_in_surface(uv[core], dmap.cell_mm, max_depth))
+        centroid = np.append(np.average(uv, axis=0, weights=weights), side * np.average(d / 2, weights=weights))
+        corners = nominal.from_surface(_box_in_surface(uv[core], dmap.cell_mm, -side * max_depth))
         defects.append(Defect(
             id=0, volume_mm3=volume, area_mm2=area, max_depth_mm=max_depth,
             centroid=nominal.from_surface(centroid[None])[0],
             bbox_min=corners.min(axis=0), bbox_max=corners.max(axis=0),
             rows=rows, cols=cols, depth=d, core=core))
+    defects.sort(key=lambda d: -d.volume_mm3)
+    return [replace(d, id=i + 1) for i, d in enumerate(defects)]
+
+
+CHART_MARGIN_MM = 15.0      # sound surface kept round a defect in its chart (rim, bevel, beads' run-on)
+
+
+def _defects_in_charts(atlas: AtlasMap, threshold_mm: float, min_area_mm2: float, rim_mm: float,
+                       above: bool = False, **options) -> list[Defect]:
+    """Defects on a nominal with no single chart: the points deeper than the threshold are
+    grouped where they lie close on the part (single linkage at two cells), largest group
+    first; each group gets a chart of the nominal round it (``nominal.chart``: the connected
+    patch within its extent plus :data:`CHART_MARGIN_MM`, turned little enough to flatten), the
+    points over that patch a :class:`DeviationMap` in it, and :func:`find_defects` the defects
+    in that map that hold the group's points. Volumes integrate the depth over the nominal's
+    own area in each chart. Ids: largest volume first, as on one map."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    cell = atlas.cell_mm
+    deep = np.flatnonzero(np.nan_to_num(atlas.w, nan=0.0) < -threshold_mm)
+    if len(deep) < 3:
+        return []
+    # Group on a grid of half a cell: one representative per occupied voxel.
+    keys = np.floor(atlas.points[deep] / (cell / 2)).astype(np.int64)
+    _, voxel, voxel_count = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
+    voxel = voxel.ravel()
+    centres = np.zeros((len(voxel_count), 3))
+    np.add.at(centres, voxel, atlas.points[deep])
+    centres /= voxel_count[:, None]
+    pairs = cKDTree(centres).query_pairs(2 * cell, output_type="ndarray")
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(centres),) * 2)
+    _, group_of_voxel = connected_components(graph, directed=False)
+    group = group_of_voxel[voxel]
+    # A group smaller than a quarter of the least defect area is noise.
+    voxel_area = (cell / 2) ** 2 * 2          # a voxel's share of a surface seen at any slant
+    sizes = np.bincount(group_of_voxel, minlength=group_of_voxel.max() + 1) * voxel_area
+    order = [g for g in np.argsort(-sizes) if sizes[g] >= min_area_mm2 / 4]
+    consumed = np.zeros(len(deep), bool)
+    defects = []
+    for g in order:
+        members = deep[(group == g) & ~consumed]
+        if len(members) < 3:
+            continue
+        centre = atlas.points[members].mean(axis=0)
+        radius = float(np.linalg.norm(atlas.points[members] - centre, axis=1).max()) + CHART_MARGIN_MM
+        chart, inside = atlas.nominal.chart(atlas.triangle[members], centre, radius)
+        over = inside[atlas.triangle] & np.isfinite(atlas.w)
+        if over.sum() < 10:
+            continue
+        normals = None if atlas.normals is None else atlas.normals[over]
+        cmap = deviation_map(atlas.points[over], chart, cell_mm=cell, normals=normals)
+        rows, cols = cmap.cell_index(chart.to_surface(atlas.points[deep])[:, :2])
+        found = _regions(_turned_over(cmap) if above else cmap, threshold_mm, min_area_mm2, rim_mm, above=above,
+                         **options)
+        for d in found:
+            region = np.zeros(cmap.shape, bool)
+            region[d.rows, d.cols] = True
+            held = (rows >= 0) & region[np.maximum(rows, 0), np.maximum(cols, 0)] & inside[atlas.triangle[deep]]
+            if not (held & ~consumed).any() or not held[np.searchsorted(deep, members)].any():
+                continue            # another group's defect, or one already measured
+            consumed |= held
+            defects.append(replace(d, chart=cmap))
     defects.sort(key=lambda d: -d.volume_mm3)
     return [replace(d, id=i + 1) for i, d in enumerate(defects)]
 

@@ -36,6 +36,9 @@ from .surface import MeshSurface
 
 CAD_SUFFIXES = {".step", ".stp", ".brep", ".iges", ".igs"}
 MESH_SUFFIXES = {".stl", ".ply", ".obj", ".off"}
+CHART_MAX_TURN_DEG = 70.0   # a local chart holds triangles turned less than this from its mean normal
+ATLAS_FOLD_DEG = 80.0       # covered triangles turned further than this from the mean: no single chart
+ATLAS_FOLD_SHARE = 0.01     # ... over more than this share of the covered area
 FACE_REFERENCE = re.compile(r"^(?P<path>.+?)#Face(?P<number>\d+)$")
 
 
@@ -170,7 +173,10 @@ class MeshNominal(Nominal):
     ``period_u``: the arc length of u all round a closed face (a full cylinder), else None;
     ``edge_tolerance_mm``: a point farther than this from the face whose foot lies within this
     of the face's open border is off the face (NaN coordinates: it belongs to a neighbouring
-    face, such as the end of a shaft that noise puts just under its barrel's rim).
+    face, such as the end of a shaft that noise puts just under its barrel's rim);
+    ``atlas``: the part of the mesh the scan covers folds over (a closed free-form part: a blade
+    seen round its edge), so no single (u, v) chart holds it: the deviation is measured point by
+    point (:meth:`signed_deviation`) and each defect in a local :meth:`chart` of its own.
     """
 
     surface: MeshSurface
@@ -185,6 +191,7 @@ class MeshNominal(Nominal):
     period: float | None = None
     edge_tolerance_mm: float = 0.1
     kind: str = "mesh"
+    atlas: bool = False
 
     @property
     def period_u(self) -> float | None:
@@ -263,6 +270,50 @@ class MeshNominal(Nominal):
         what = f"CAD face ({self.surface_type})" if self.kind == "cad-face" else "mesh"
         fit = "" if self.registration is None else f", registered with rms {self.rms_mm:.4f} mm"
         return f"{what} {self.source}, {self.surface.area:.1f} mm2{fit}"
+
+    # -- local charts --
+    def chart(self, seed_triangles: np.ndarray, centre: np.ndarray, radius_mm: float,
+              max_turn_deg: float = CHART_MAX_TURN_DEG) -> tuple["MeshNominal", np.ndarray]:
+        """A local chart round a defect: the triangles within ``radius_mm`` of ``centre``
+        (scanner frame) that are connected to ``seed_triangles`` (the defect's feet) and turned
+        less than ``max_turn_deg`` from their mean normal, so that they flatten into a height
+        field over the plane of that normal (a defect patch is small and flattens well; the
+        whole part does not). Returns (the chart, a plain mesh nominal with (u, v) in that
+        plane; (m,) bool, which of this mesh's triangles it holds)."""
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+
+        surface = self.surface
+        seeds = np.unique(np.asarray(seed_triangles, np.int64))
+        normal = (surface.face_normals[seeds] * surface.face_areas[seeds, None]).sum(axis=0)
+        normal /= max(np.linalg.norm(normal), 1e-300)
+        centroids = surface.vertices[surface.triangles].mean(axis=1)
+        near = ((np.linalg.norm(centroids - centre, axis=1) <= radius_mm)
+                & (surface.face_normals @ normal > np.cos(np.radians(max_turn_deg))))
+        near[seeds] &= surface.face_normals[seeds] @ normal > 0
+        chosen = np.flatnonzero(near)
+        # Triangles sharing a vertex are neighbours; keep the pieces that hold a seed.
+        incidence = coo_matrix((np.ones(3 * len(chosen)), (np.repeat(np.arange(len(chosen)), 3),
+                                                           surface.triangles[chosen].ravel())),
+                               shape=(len(chosen), len(surface.vertices))).tocsr()
+        _, piece = connected_components(incidence @ incidence.T, directed=False)
+        seeded = np.isin(piece, piece[np.isin(chosen, seeds)])
+        chosen = chosen[seeded]
+        inside = np.zeros(len(surface.triangles), bool)
+        inside[chosen] = True
+        used, local = np.unique(surface.triangles[chosen], return_inverse=True)
+        patch = MeshSurface(surface.vertices[used], local.reshape(-1, 3), surface.vertex_normals[used])
+        frame = _face_frame(patch, patch.vertices, np.ones(len(used)))
+        return (MeshNominal(surface=patch, uv_mm=None, part_frame=frame, rms_mm=self.rms_mm,
+                            inlier_fraction=self.inlier_fraction, surface_type=self.surface_type,
+                            registration=self.registration, source=self.source, kind=self.kind),
+                inside)
+
+    def project(self, points: np.ndarray, normals: np.ndarray | None = None):
+        """(n,) nominal triangle under each scanner-frame point and (n,) its signed deviation
+        (mm; NaN off the face), ``normals`` as for :meth:`to_surface`."""
+        _, triangle, _, w = self._project(points, normals)
+        return triangle, w
 
     # -- geometry --
     def _project(self, points, normals=None):
@@ -401,20 +452,37 @@ def fit_mesh_nominal(points: np.ndarray, nominal: CadFace | str, normals: np.nda
         fit = register(points, part, initial=initial, scan_normals=normals, source=source, **register_options)
         to_scan, rms = fit.nominal_to_scan, fit.rms_mm
     surface = MeshSurface(to_scan.apply(face.vertices), face.triangles, to_scan.apply_vector(face.normals))
+    atlas = False
     if face.uv_mm is not None:
         frame = _face_frame(surface, surface.vertices, np.ones(len(surface.vertices)))
     else:
         # A mesh: the plane of the part of it the scan covers.
-        foot, triangle, _ = surface.closest(np.asarray(points)[:: max(1, len(points) // 50000)])
+        sample = np.asarray(points)[:: max(1, len(points) // 50000)]
+        foot, triangle, _ = surface.closest(sample)
         frame = _face_frame(surface, foot, np.ones(len(foot)), triangle)
+        # Covered: under the scan points on the surface (not under clutter beside it).
+        on = np.linalg.norm(sample - foot, axis=1) < max(1.0, 5 * rms if np.isfinite(rms) else 1.0)
+        atlas = folds_over(surface, triangle[on], frame.rotation[:, 2])
     nominal_obj = MeshNominal(surface=surface, uv_mm=face.uv_mm, part_frame=frame, rms_mm=rms,
                               inlier_fraction=1.0 if fit is None else fit.fitness,
                               surface_type=face.surface_type, registration=fit, source=face.source,
                               face_params=dict(face.params), period=face.period_u_mm,
-                              kind="cad-face" if face.uv_mm is not None else "mesh")
+                              kind="cad-face" if face.uv_mm is not None else "mesh",
+                              atlas=atlas)
     if registered:
         object.__setattr__(nominal_obj, "rms_mm", _rms_on_face(nominal_obj, points, normals))
     return nominal_obj
+
+
+def folds_over(surface: MeshSurface, covered: np.ndarray, normal: np.ndarray) -> bool:
+    """True when the ``covered`` triangles of a mesh (those under the scan) do not flatten into
+    one height field over the plane of ``normal``: more than :data:`ATLAS_FOLD_SHARE` of their
+    area is turned further than :data:`ATLAS_FOLD_DEG` from it (both flanks of a blade, the far
+    side of a closed part)."""
+    covered = np.unique(covered)
+    area = surface.face_areas[covered]
+    turned = surface.face_normals[covered] @ normal < np.cos(np.radians(ATLAS_FOLD_DEG))
+    return bool(area[turned].sum() > ATLAS_FOLD_SHARE * max(area.sum(), 1e-300))
 
 
 def _face_frame(surface: MeshSurface, where: np.ndarray, weights: np.ndarray, triangle=None) -> Frame:

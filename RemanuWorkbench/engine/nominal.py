@@ -984,6 +984,66 @@ def fit_cone(points: np.ndarray, source: str = "scan", normals: np.ndarray | Non
     return _fit_primitive(points, "cone", source, normals)
 
 
+# --------------------------------------------------------------------------- does the fit explain the scan?
+
+EXPLAINED_SIGMAS = 4.0          # a point within this many scan-noise sigmas (or the defect threshold) is explained
+MIN_EXPLAINED_SHARE = 0.5       # a nominal must explain at least this share of the scanned surface
+NOISE_NEIGHBOURS = 16
+
+
+def scan_noise_mm(points: np.ndarray, sample: int = 3000, seed: int = 0) -> float:
+    """The scanner's own noise (mm), independent of any nominal: the median RMS distance of a
+    point's ``NOISE_NEIGHBOURS`` nearest neighbours to their least-squares plane, over a random
+    ``sample`` of the points (local patches a fraction of a mm across: curvature adds nothing
+    measurable; an edge or a wall adds to few of them, and the median ignores those)."""
+    from scipy.spatial import cKDTree
+
+    points = np.asarray(points, float)
+    rng = np.random.default_rng(seed)
+    centres = points[rng.choice(len(points), min(sample, len(points)), replace=False)]
+    _, index = cKDTree(points).query(centres, k=min(NOISE_NEIGHBOURS, len(points)))
+    patches = points[index] - points[index].mean(axis=1, keepdims=True)
+    # The smallest eigenvalue of each patch's scatter is its mean squared distance to its plane.
+    smallest = np.linalg.eigvalsh(np.einsum("kni,knj->kij", patches, patches) / patches.shape[1])[:, 0]
+    return float(np.median(np.sqrt(np.clip(smallest, 0.0, None))))
+
+
+@dataclass(frozen=True)
+class FitCheck:
+    """How well a nominal explains the scanned surface: ``explained_share`` of the surface
+    points within ``band_mm`` of it (``EXPLAINED_SIGMAS`` times ``scan_noise_mm``, at least the
+    defect threshold); ``warning`` (None when the share is at least ``MIN_EXPLAINED_SHARE``):
+    the nominal leaves much of the sound surface far from it (a plane forced on a shaft), so
+    what it calls defects would be phantoms."""
+
+    explained_share: float
+    band_mm: float
+    scan_noise_mm: float
+    warning: str | None
+
+    def to_json(self) -> dict:
+        return {"explained_share": round(self.explained_share, 4), "band_mm": round(self.band_mm, 4),
+                "scan_noise_mm": round(self.scan_noise_mm, 5)}
+
+
+def check_fit(nominal: Nominal, points: np.ndarray, deviation: np.ndarray, threshold_mm: float) -> FitCheck:
+    """:class:`FitCheck` of ``nominal`` over the surface ``points`` (n, 3) and their signed
+    ``deviation`` from it (n,, NaN: off the nominal). A real defect covers a minority of the
+    surface (a worn band a third of a shaft, grooves a few percent of a plate); a wrong kind of
+    surface leaves most of it outside the band (a plane on a shaft: 20-40 % inside)."""
+    noise = scan_noise_mm(points)
+    band = max(EXPLAINED_SIGMAS * noise, threshold_mm)
+    w = np.asarray(deviation, float)
+    w = w[np.isfinite(w)]
+    share = float(np.mean(np.abs(w) < band)) if len(w) else 0.0
+    warning = None
+    if share < MIN_EXPLAINED_SHARE:
+        warning = (f"the {nominal.kind} nominal explains only {100 * share:.0f} % of the scanned surface "
+                   f"(within {band:.2f} mm; at least {100 * MIN_EXPLAINED_SHARE:.0f} % expected): it is not "
+                   "the part's surface (try --nominal auto or the part's CAD/mesh)")
+    return FitCheck(share, band, noise, warning)
+
+
 # --------------------------------------------------------------------------- free-form
 
 def fit_freeform(points: np.ndarray, source: str = "scan", normals: np.ndarray | None = None,

@@ -27,6 +27,9 @@ from .frames import Frame
 from .surface import MeshSurface
 
 MIN_KEPT_POINTS = 30
+COARSE_POINTS = 5000        # scan points each global candidate is judged on
+GLOBAL_ATTEMPTS = 3         # RANSAC runs (other seeds) before the best candidate is taken
+GOOD_COARSE_SHARE = 0.97    # a candidate putting this share of the points near the surface ends the search
 
 
 @dataclass(frozen=True, eq=False)
@@ -86,18 +89,26 @@ def register(scan_points: np.ndarray, nominal, initial: Frame | None = None, sca
     # "Near" the nominal: the zone the fit is judged in. The trimming band starts at a third of
     # it, so points scattered evenly around the surface (no fit) keep at most about a third.
     near_mm = max(0.05 * surface.diagonal, 3.0 * spacing)
+    start_band = min(3.0 * voxel_mm, near_mm / 3)
     if initial is not None:
-        candidates = [("initial", initial)]
+        name, start = "initial", initial
     else:
-        candidates = global_candidates(scan_points, surface, voxel_mm, scan_normals, seed)
-    best = None
-    for name, start in candidates:
-        fit = _trimmed_icp(fine_points, surface, start, min(3.0 * voxel_mm, near_mm / 3), k_sigma, near_mm)
-        # Candidates compete on one yardstick: the scan points they put close to the surface.
-        score = int(np.sum(fit[6] < near_mm / 5))
-        if best is None or score > best[0]:
-            best = (score, name, fit[:6])
-    _, name, (frame, kept, rms, band, near, rounds) = best
+        # Candidates compete on one yardstick, after a short ICP on a few thousand points: the
+        # share of scan points they put close to the surface. A smooth part (a blade's airfoil)
+        # gives FPFH few distinct features, so RANSAC is tried again with other seeds until a
+        # candidate puts nearly every point on the surface.
+        probe = fine_points[:COARSE_POINTS]
+        best = None
+        for attempt in range(GLOBAL_ATTEMPTS):
+            for candidate in global_candidates(scan_points, surface, voxel_mm, scan_normals, seed + attempt):
+                fit = _trimmed_icp(probe, surface, candidate[1], start_band, k_sigma, near_mm, max_rounds=30)
+                score = float(np.mean(fit[6] < near_mm / 5))
+                if best is None or score > best[0]:
+                    best = (score, candidate[0], fit[0])
+            if best[0] >= GOOD_COARSE_SHARE:
+                break
+        _, name, start = best
+    frame, kept, rms, band, near, rounds, _ = _trimmed_icp(fine_points, surface, start, start_band, k_sigma, near_mm)
     n_kept, n_near = int(kept.sum()), int(near.sum())
     fitness = n_kept / max(n_near, 1)
     if n_kept < MIN_KEPT_POINTS or fitness < min_fitness:

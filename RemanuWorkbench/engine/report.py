@@ -30,6 +30,8 @@ def _pyplot():
 def deviation_figure(the_plan, path: Path) -> None:
     plt = _pyplot()
     dmap = the_plan.inspection.deviation
+    if not hasattr(dmap, "u0"):         # no single chart (a closed free-form nominal): per point
+        return point_deviation_figure(the_plan, path)
     extent = [dmap.u0, dmap.u0 + dmap.shape[1] * dmap.cell_mm, dmap.v0, dmap.v0 + dmap.shape[0] * dmap.cell_mm]
     fig, ax = plt.subplots(figsize=(8, 5.5))
     lim = max(0.5, float(np.nanmax(np.abs(dmap.deviation))) if np.isfinite(dmap.deviation).any() else 1.0)
@@ -43,6 +45,34 @@ def deviation_figure(the_plan, path: Path) -> None:
     ax.set_xlabel("u (mm, part frame)")
     ax.set_ylabel("v (mm, part frame)")
     ax.set_title("Scan deviation map")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def point_deviation_figure(the_plan, path: Path, max_points: int = 60_000) -> None:
+    """The scan points coloured by their deviation from a nominal that has no single (u, v)
+    chart, seen along the scan's thinnest principal direction, each defect labelled."""
+    plt = _pyplot()
+    atlas = the_plan.inspection.deviation
+    step = max(1, len(atlas.points) // max_points)
+    points, w = atlas.points[::step], atlas.w[::step]
+    centre = points.mean(axis=0)
+    _, _, axes = np.linalg.svd(points - centre, full_matrices=False)
+    xy = (points - centre) @ axes[:2].T
+    lim = max(0.5, float(np.nanmax(np.abs(w))) if np.isfinite(w).any() else 1.0)
+    fig, ax = plt.subplots(figsize=(8, 5.5))
+    order = np.argsort(-np.abs(np.nan_to_num(w)))[::-1]          # the largest deviations on top
+    im = ax.scatter(xy[order, 0], xy[order, 1], c=w[order], s=1.0, cmap="RdBu", vmin=-lim, vmax=lim)
+    fig.colorbar(im, ax=ax, label="deviation from nominal (mm)")
+    for d in the_plan.inspection.defects:
+        at = (d.centroid - centre) @ axes[:2].T
+        ax.annotate(f"defect {d.id}\n{d.volume_mm3:.0f} mm³, {d.max_depth_mm:.2f} mm", at, ha="center",
+                    fontsize=8, bbox=dict(boxstyle="round", fc="white", alpha=0.8))
+    ax.set_aspect("equal")
+    ax.set_xlabel("mm (scan's first principal direction)")
+    ax.set_ylabel("mm (second)")
+    ax.set_title("Scan deviation from the nominal mesh")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
