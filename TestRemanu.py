@@ -32,7 +32,44 @@ def _executions(doc):
     return {o.Name: o.Proxy.executions for o in doc.Objects if hasattr(o.Proxy, "executions")}
 
 
-class RepairJobCase(unittest.TestCase):
+class PlanChecks:
+    """Checks of a job's objects against an engine plan (mixed into the cases)."""
+
+    def assertMatchesPlan(self, doc, the_plan):
+        """The objects' numbers are the plan's (same engine calls, same parameters)."""
+        from RemanuWorkbench.engine.post import krl
+
+        defects = doc.getObject("Defects")
+        self.assertEqual(defects.Count, len(the_plan.inspection.defects))
+        for d in the_plan.inspection.defects:
+            solid = doc.getObject(f"Defect{d.id}")
+            self.assertAlmostEqual(solid.Volume.Value, d.volume_mm3, places=6)
+            self.assertAlmostEqual(solid.MaxDepth.Value, d.max_depth_mm, places=9)
+            self.assertTrue(solid.Shape.isValid())
+            self.assertAlmostEqual(solid.Shape.Volume / d.volume_mm3, 1.0, delta=0.08)
+        totals, prediction = the_plan.totals(), the_plan.prediction_json()
+        self.assertEqual(doc.getObject("Layers").LayerCount, totals["layers"])
+        beads = doc.getObject("Beads")
+        self.assertEqual(beads.BeadCount, totals["beads"])
+        self.assertAlmostEqual(beads.PathLength.Value, totals["path_length_mm"], places=2)
+        self.assertAlmostEqual(beads.Flatness.Value, prediction["flatness_mm"], places=4)
+        self.assertAlmostEqual(beads.MinOverbuild.Value, prediction["min_overbuild_mm"], places=4)
+        self.assertAlmostEqual(beads.DepositVolume.Value, totals["deposit_volume_mm3"], places=1)
+        sim = doc.getObject("Simulation")
+        self.assertEqual(sim.Safe, the_plan.safe)
+        self.assertEqual(sim.Passes, len(the_plan.program.passes))
+        self.assertAlmostEqual(sim.CycleTime, the_plan.simulation.cycle_time_s, places=6)
+        self.assertAlmostEqual(sim.MinJointMargin.Value, the_plan.simulation.min_joint_margin_deg, places=6)
+        self.assertEqual(sim.CollisionFree, the_plan.simulation.collision_free)
+        if math.isfinite(the_plan.simulation.min_clearance_mm):
+            self.assertAlmostEqual(sim.Clearance.Value, the_plan.simulation.min_clearance_mm, places=6)
+        program = doc.getObject("Program")
+        src, _ = krl.render_program(the_plan.program)
+        self.assertEqual(program.Source, src)
+        self.assertEqual(program.Files, [f"{the_plan.program.name}.src", f"{the_plan.program.name}.dat"])
+
+
+class RepairJobCase(PlanChecks, unittest.TestCase):
     """The job as objects against ``job.plan``; one engine plan for the whole class."""
 
     @classmethod
@@ -72,39 +109,6 @@ class RepairJobCase(unittest.TestCase):
         doc = FreeCAD.openDocument(path)
         self.addCleanup(lambda: FreeCAD.closeDocument(doc.Name))
         return doc
-
-    def assertMatchesPlan(self, doc, the_plan):
-        """The objects' numbers are the plan's (same engine calls, same parameters)."""
-        from RemanuWorkbench.engine.post import krl
-
-        defects = doc.getObject("Defects")
-        self.assertEqual(defects.Count, len(the_plan.inspection.defects))
-        for d in the_plan.inspection.defects:
-            solid = doc.getObject(f"Defect{d.id}")
-            self.assertAlmostEqual(solid.Volume.Value, d.volume_mm3, places=6)
-            self.assertAlmostEqual(solid.MaxDepth.Value, d.max_depth_mm, places=9)
-            self.assertTrue(solid.Shape.isValid())
-            self.assertAlmostEqual(solid.Shape.Volume / d.volume_mm3, 1.0, delta=0.08)
-        totals, prediction = the_plan.totals(), the_plan.prediction_json()
-        self.assertEqual(doc.getObject("Layers").LayerCount, totals["layers"])
-        beads = doc.getObject("Beads")
-        self.assertEqual(beads.BeadCount, totals["beads"])
-        self.assertAlmostEqual(beads.PathLength.Value, totals["path_length_mm"], places=2)
-        self.assertAlmostEqual(beads.Flatness.Value, prediction["flatness_mm"], places=4)
-        self.assertAlmostEqual(beads.MinOverbuild.Value, prediction["min_overbuild_mm"], places=4)
-        self.assertAlmostEqual(beads.DepositVolume.Value, totals["deposit_volume_mm3"], places=1)
-        sim = doc.getObject("Simulation")
-        self.assertEqual(sim.Safe, the_plan.safe)
-        self.assertEqual(sim.Passes, len(the_plan.program.passes))
-        self.assertAlmostEqual(sim.CycleTime, the_plan.simulation.cycle_time_s, places=6)
-        self.assertAlmostEqual(sim.MinJointMargin.Value, the_plan.simulation.min_joint_margin_deg, places=6)
-        self.assertEqual(sim.CollisionFree, the_plan.simulation.collision_free)
-        if math.isfinite(the_plan.simulation.min_clearance_mm):
-            self.assertAlmostEqual(sim.Clearance.Value, the_plan.simulation.min_clearance_mm, places=6)
-        program = doc.getObject("Program")
-        src, _ = krl.render_program(the_plan.program)
-        self.assertEqual(program.Source, src)
-        self.assertEqual(program.Files, [f"{the_plan.program.name}.src", f"{the_plan.program.name}.dat"])
 
     def assertRobotOnPath(self, doc):
         """At the first weld point of the first pass, the robot's TCP as the document shows it
@@ -284,16 +288,95 @@ class RepairJobCase(unittest.TestCase):
         doc = self.new_job(plan=self.plan)
         beads = doc.getObject("Beads")
         beads.removeProperty("OverlapRatio")
+        nominal = doc.getObject("Nominal")                        # a Nominal from before model nominals
+        nominal.removeProperty("Model")
+        nominal.Kind = ["plane", "cylinder", "sphere", "cone", "freeform", "auto"]
+        nominal.Kind = "plane"
         for name in ("Step", "LinkNames", "LinkPlacements"):      # a Simulation from before the robot was shown
             doc.getObject("Simulation").removeProperty(name)
         doc = self.reopen(doc, "old.FCStd")
         self.assertAlmostEqual(doc.getObject("Beads").OverlapRatio, self.plan.process.overlap_ratio)
+        nominal = doc.getObject("Nominal")
+        self.assertEqual((nominal.Kind, nominal.Model), ("plane", ""))
+        self.assertEqual(nominal.getEnumerationsOfProperty("Kind")[-1], "model")
         sim = doc.getObject("Simulation")
         self.assertEqual((sim.Step, list(sim.LinkPlacements)), (0, []))
         sim.Step = 3                                                 # poses the robot (the plan computed first)
         self.assertEqual(sim.Status, "")
         self.assertEqual((sim.Step, len(sim.LinkPlacements)), (3, len(sim.LinkNames)))
         self.assertGreater(len(sim.LinkNames), 6)
+
+    def test_moved_job_folder_finds_its_files(self):
+        """Scan, preset file and output folder are stored relative to the document's folder: the
+        whole job folder moved elsewhere recomputes to the same plan and writes into its new place."""
+        from RemanuWorkbench import RESOURCES
+        from RemanuWorkbench.engine.job import JobSpec
+        from RemanuWorkbench.gui.objects import build_job
+
+        folder = os.path.join(self.tmp, "job-folder")
+        for sub in ("scans", "presets", "out"):
+            os.makedirs(os.path.join(folder, sub))
+        scan = shutil.copy(self.scan, os.path.join(folder, "scans", "plate.ply"))
+        preset = shutil.copy(RESOURCES / "presets" / "paw-a3.json", os.path.join(folder, "presets", "paw.json"))
+        doc = FreeCAD.newDocument("RemanuMoved")
+        # (the plan's results stand for this job's: the preset file is a copy of the plan's preset)
+        build_job(doc, JobSpec(scan=scan, base=self.base, process=preset, out=os.path.join(folder, "out")),
+                  plan=self.plan)
+        doc.recompute()
+        self.assertEqual(doc.getObject("Scan").File, scan)            # absolute until the document has a folder
+        path = os.path.join(folder, "out", "job.FCStd")
+        doc.saveAs(path)
+        stored = [doc.getObject(n).getPropertyByName(p) for n, p in
+                  (("Scan", "File"), ("Layers", "Preset"), ("Program", "OutputFolder"))]
+        self.assertEqual(stored, [os.path.join("..", "scans", "plate.ply"), os.path.join("..", "presets", "paw.json"),
+                                  "."])
+        self.assertEqual([o.Name for o in doc.Objects if "Touched" in o.State], [])   # saving changed nothing
+        FreeCAD.closeDocument(doc.Name)
+
+        moved = os.path.join(self.tmp, "elsewhere", "renamed-job")
+        shutil.move(folder, moved)
+        doc = FreeCAD.openDocument(os.path.join(moved, "out", "job.FCStd"))
+        self.addCleanup(lambda: FreeCAD.closeDocument(doc.Name))
+        self.assertEqual(doc.getObject("Scan").Proxy.path(doc.getObject("Scan")),
+                         os.path.join(moved, "scans", "plate.ply"))
+        doc.getObject("Scan").touch()
+        doc.recompute()
+        self.assertEqual([o.Name for o in doc.Objects if "Invalid" in o.State], [])
+        self.assertMatchesPlan(doc, self.plan)
+        program = doc.getObject("Program")
+        self.assertEqual(program.Proxy.write(program), [os.path.join(moved, "out", f"{program.ProgramName}.{x}")
+                                                        for x in ("src", "dat")])
+
+        # Save As elsewhere: the names follow (relative to the new folder); a copy leaves them alone.
+        other = os.path.join(self.tmp, "elsewhere", "saved-as.FCStd")
+        doc.saveCopy(os.path.join(self.tmp, "copy.FCStd"))
+        self.assertEqual(doc.getObject("Scan").File, os.path.join("..", "scans", "plate.ply"))
+        doc.saveAs(other)
+        self.assertEqual(doc.getObject("Scan").File, os.path.join("renamed-job", "scans", "plate.ply"))
+        self.assertEqual(doc.getObject("Program").OutputFolder, os.path.join("renamed-job", "out"))
+        copy = FreeCAD.openDocument(os.path.join(self.tmp, "copy.FCStd"))
+        self.addCleanup(lambda: FreeCAD.closeDocument(copy.Name))
+        self.assertEqual(copy.getObject("Scan").File,
+                         os.path.relpath(os.path.join(moved, "scans", "plate.ply"), self.tmp))
+        self.assertEqual(copy.getObject("Scan").Proxy.signature(copy.getObject("Scan")),
+                         doc.getObject("Scan").Proxy.signature(doc.getObject("Scan")))
+
+    def test_old_absolute_path_falls_back_beside_the_document(self):
+        doc = self.new_job(plan=self.plan)
+        folder = os.path.join(self.tmp, "beside")
+        os.makedirs(folder)
+        shutil.copy(self.scan, folder)
+        doc.saveAs(os.path.join(folder, "beside.FCStd"))
+        scan = doc.getObject("Scan")
+        scan.File = os.path.join(self.tmp, "gone", "plate.ply")     # as a file of an older version keeps it
+        self.assertEqual(scan.Proxy.path(scan), os.path.join(folder, "plate.ply"))
+
+    def test_model_kind_needs_a_model(self):
+        doc = self.new_job(plan=self.plan)
+        nominal = doc.getObject("Nominal")
+        nominal.Kind = "model"
+        doc.recompute()
+        self.assertIn("no model file is given (property Model)", nominal.Status)
 
     def test_bead_patterns_are_the_planners(self):
         from dataclasses import replace
@@ -354,6 +437,84 @@ class RepairJobCase(unittest.TestCase):
             self.assertTrue(os.path.isfile(os.path.join(out, name)), name)
         summary = json.load(open(os.path.join(out, "summary.json")))
         self.assertEqual(summary["totals"]["beads"], self.plan.totals()["beads"])
+
+
+def _freeform_parts():
+    """tests/freeform_parts.py (the generated free-form parts of the engine's tests), by its path."""
+    import importlib.util
+    from pathlib import Path
+
+    import RemanuWorkbench
+
+    path = Path(RemanuWorkbench.__file__).resolve().parent.parent / "tests" / "freeform_parts.py"
+    spec = importlib.util.spec_from_file_location("remanu_freeform_parts", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+class ModelNominalCase(PlanChecks, unittest.TestCase):
+    """A mesh of the sound part as the nominal: a dented turbine blade, whose scan wraps round
+    its leading edge (no single (u, v) chart: the defect is measured in a local chart of its own),
+    planned by the engine, written as a document (``remanu plan --nominal blade.stl``), moved and
+    recomputed."""
+
+    @classmethod
+    def setUpClass(cls):
+        from RemanuWorkbench.cad.document import write_repair_document
+        from RemanuWorkbench.engine.cloud import write_ply
+        from RemanuWorkbench.engine.job import JobSpec, plan
+
+        parts = _freeform_parts()
+        cls.tmp = tempfile.mkdtemp(prefix="remanu-fc-model-")
+        cls.folder = os.path.join(cls.tmp, "blade-job")
+        os.makedirs(cls.folder)
+        blade = parts.turbine_blade()
+        model = os.path.join(cls.folder, "blade.stl")
+        blade.export(model)
+        scan, *_ = parts.dented_scan(blade, [20.0, -10.0, 60.0],
+                                     eyes=[[-40.0, -250.0, 60.0], [-220.0, -90.0, 70.0], [60, 240, 150]])
+        write_ply(os.path.join(cls.folder, "blade_scan.ply"), scan)
+        out = os.path.join(cls.folder, "out")
+        cls.plan = plan(JobSpec(scan=os.path.join(cls.folder, "blade_scan.ply"), nominal=model, out=out))
+        write_repair_document(cls.plan, os.path.join(out, "repair.FCStd"))
+
+    @classmethod
+    def tearDownClass(cls):
+        shutil.rmtree(cls.tmp, ignore_errors=True)
+
+    def test_model_nominal_document_moves_and_recomputes(self):
+        import numpy as np
+
+        ins = self.plan.inspection
+        self.assertTrue(ins.nominal.atlas)                  # the case this covers: a chart per defect
+        self.assertEqual(len(ins.defects), 1)
+        self.assertAlmostEqual(ins.defects[0].volume_mm3, 38.6, delta=1.0)
+        moved = os.path.join(self.tmp, "archive", "blade-job")
+        shutil.move(self.folder, moved)
+        doc = FreeCAD.openDocument(os.path.join(moved, "out", "repair.FCStd"))
+        self.addCleanup(lambda: FreeCAD.closeDocument(doc.Name))
+        nominal = doc.getObject("Nominal")
+        self.assertEqual((nominal.Kind, nominal.Model), ("model", os.path.join("..", "blade.stl")))
+        self.assertEqual(doc.getObject("Scan").File, os.path.join("..", "blade_scan.ply"))
+        doc.getObject("Scan").touch()
+        doc.recompute()
+        self.assertEqual({o.Name: o.Status for o in doc.Objects if "Invalid" in o.State}, {})
+        self.assertEqual({o.Name for o in doc.Objects if getattr(o.Proxy, "computations", 0)},
+                         {"Scan", "Nominal", "Deviation", "Defects", "Defect1", "Layers", "Beads", "Simulation",
+                          "Program"})
+        self.assertMatchesPlan(doc, self.plan)
+        self.assertAlmostEqual(nominal.Rms.Value, ins.nominal.rms_mm, places=9)
+        self.assertGreater(len(nominal.Shape.Edges), 100)          # the mesh drawn as sections
+        deviation = doc.getObject("Deviation")
+        self.assertEqual(len(deviation.Colors), deviation.Points.CountPoints)
+        self.assertAlmostEqual(deviation.MinDeviation.Value, float(np.nanmin(ins.deviation.deviation)), places=9)
+        outline = doc.getObject("Defects").Shape
+        self.assertEqual(len(outline.Wires), 1)
+        self.assertTrue(outline.Wires[0].isClosed())
+        # the outline lies on the blade round the defect
+        self.assertLess(outline.BoundBox.Center.distanceToPoint(FreeCAD.Vector(*ins.defects[0].centroid)), 10.0)
+        self.assertGreater(doc.getObject("Layers").Path.Size, 0)
 
 
 class RobotDrawingCase(unittest.TestCase):

@@ -1,16 +1,25 @@
 """The ``remanu`` command line: a thin face over the engine (INTERFACE.md fixes its names).
 
 Exit status: 0 done; 2 bad input or usage (one line on stderr, nothing written); 3 the plan was
-computed but is not safe to run (summary.json written with the reasons, no controller file).
+computed but is not safe to run (summary.json written with the reasons, no controller file);
+1 an internal failure (one line on stderr naming the stage and the input); 130 interrupted.
+
+No input of any kind ends in a Python traceback: every failure goes through the one path in
+:func:`main`, which prints ``remanu: <what and where>`` as a single line. ``--debug`` (before or
+after the command) prints the full traceback instead, and lets library warnings through.
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import logging
 import sys
+import traceback
+import warnings
 from pathlib import Path
 
-from .engine.errors import RemanuError
+from .engine.errors import InternalError, RemanuError, stage_error
 
 
 def _print_json(obj) -> None:
@@ -38,8 +47,11 @@ def _cmd_inspect(args) -> int:
     from .engine import job
 
     spec = job.JobSpec.from_options(scan=Path(args.scan), nominal=args.nominal,
-                                    threshold_mm=args.threshold, units=args.units)
+                                    threshold_mm=args.threshold, units=args.units, crop=args.crop,
+                                    segment=args.segment)
     inspection = job.inspect(spec)
+    if inspection.fit.warning:
+        print(f"remanu: warning: {spec.scan}: {inspection.fit.warning}", file=sys.stderr)
     if args.json:
         _print_json(inspection.to_json())
     else:
@@ -57,7 +69,7 @@ def _cmd_plan(args) -> int:
         calibration=args.calibration, out=Path(args.out), name=args.name,
         part_thickness_mm=args.part_thickness, marker_diameter_mm=args.marker_diameter,
         pattern=args.pattern, alternate=args.alternate, raster_angle_deg=args.raster_angle,
-        flatness_target_mm=args.flatness_target)
+        flatness_target_mm=args.flatness_target, crop=args.crop, segment=args.segment)
     return job.run_job(spec, report=print).exit_status
 
 
@@ -101,14 +113,33 @@ def _calibrated(args, result, kind: str, **summary_options) -> int:
 def _cmd_markers(args) -> int:
     from .engine import calibration
 
-    markers = calibration.find_markers_in_file(Path(args.scan), diameter_mm=args.diameter,
-                                               units=args.units)
+    if args.crop is None:
+        markers = calibration.find_markers_in_file(Path(args.scan), diameter_mm=args.diameter,
+                                                   units=args.units)
+    else:
+        markers = _markers_inside(Path(args.scan), args.diameter, args.units, args.crop)
     if args.json:
         _print_json(calibration.markers_to_json(markers))
     else:
         for line in calibration.markers_summary_lines(markers):
             print(line)
     return 0
+
+
+def _markers_inside(path: Path, diameter_mm: float, units, crop: str):
+    """The tooling balls among the scan's points inside the ``--crop`` box."""
+    from .engine.cloud import read_cloud
+    from .engine.errors import DegenerateInputError
+    from .engine.markers import find_markers
+    from .engine.segment import parse_crop, separate_part
+
+    box = parse_crop(crop, "--crop")
+    inside, _ = separate_part(read_cloud(path, units=units), crop=box, auto=False, source=str(path))
+    markers = find_markers(inside.points, diameter_mm)
+    if not markers:
+        raise DegenerateInputError(f"{path}: no tooling ball of diameter {diameter_mm:g} mm found among the "
+                                   f"{len(inside)} points inside the --crop box; check --diameter, --units and --crop")
+    return markers
 
 
 # --- controller files ----------------------------------------------------------------------------
@@ -131,19 +162,50 @@ def _parse_vector(text: str, what: str):
     return v
 
 
+class _Parser(argparse.ArgumentParser):
+    """The parser of ``remanu`` and of each of its commands: ``--debug`` on every one of them; a
+    usage error as one line (exit 2); and ``inputs``, the dests of the command's positional
+    arguments and required text options (its input files), which failures are reported on."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                          help="on failure, print the Python traceback (and let warnings through)")
+
+    def add_argument(self, *names, **options):
+        action = super().add_argument(*names, **options)
+        if not action.option_strings or (action.required and action.type is None):
+            self.set_defaults(inputs=(*(self.get_default("inputs") or ()), action.dest))
+        return action
+
+    def error(self, message):
+        command = self.prog.removeprefix("remanu").strip()
+        self.exit(2, f"remanu: {command + ': ' if command else ''}{message} (see '{self.prog} --help')\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="remanu", description="Robotic weld repair: scan, defects, "
-                                "layers, beads, robot simulation and KUKA KRL.")
+    p = _Parser(prog="remanu", description="Robotic weld repair: scan, defects, "
+                "layers, beads, robot simulation and KUKA KRL.")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
 
     def scan_options(sp):
-        sp.add_argument("--nominal", default="plane", metavar="KIND",
-                        help="nominal surface: plane (default), auto, cylinder, ...")
+        sp.add_argument("--nominal", default="auto", metavar="KIND",
+                        help="nominal surface: auto (default: the simplest that fits), plane, cylinder, sphere, "
+                             "cone, freeform, a CAD face part.step#Face6 or a mesh good.stl")
         sp.add_argument("--threshold", type=float, default=None, metavar="MM",
                         help="deviation below the nominal that counts as a defect (default from the process)")
         sp.add_argument("--units", choices=["mm", "m", "in"], default=None,
                         help="units of the scan file (default: mm, or detected from its extent)")
+        crop_option(sp)
+        sp.add_argument("--segment", choices=["auto", "none"], default="auto",
+                        help="auto (default): leave out the table or fixture plate under the part, clamps, "
+                             "tooling balls and stray returns; none: keep every point")
+
+    def crop_option(sp):
+        sp.add_argument("--crop", default=None, metavar="X0,Y0,Z0,X1,Y1,Z1",
+                        help="keep only the points inside this box (scan coordinates, mm, after unit conversion; "
+                             "write --crop=-100,... when it starts with a minus)")
 
     sp = sub.add_parser("demo", help="the paper's plate with two grooves, planned end to end")
     sp.add_argument("--out", default="remanu-demo", metavar="DIR")
@@ -221,6 +283,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("scan", metavar="SCAN")
     sp.add_argument("--diameter", type=float, required=True, metavar="MM")
     sp.add_argument("--units", choices=["mm", "m", "in"], default=None)
+    crop_option(sp)
     sp.add_argument("--json", action="store_true")
     sp.set_defaults(func=_cmd_markers)
 
@@ -234,15 +297,52 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
+    """Run ``remanu`` with ``argv`` (default: the process's) and return its exit status."""
     try:
-        return int(args.func(args) or 0)
-    except RemanuError as exc:
-        print(f"remanu: {exc}", file=sys.stderr)
-        return exc.exit_status
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:  # --help (0), or a usage error already printed as one line (2)
+        return int(exc.code or 0)
+    debug = getattr(args, "debug", False)
+    try:
+        with warnings.catch_warnings(), _library_logs(debug):
+            if not debug:
+                warnings.simplefilter("ignore")  # library notices are not the user's to act on
+            return int(args.func(args) or 0)
     except KeyboardInterrupt:
         print("remanu: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:
+        failure = stage_error(_command(args), exc, _inputs(args))
+        if debug:
+            traceback.print_exception(failure, file=sys.stderr)
+        else:
+            hint = " (run with --debug for the traceback)" if isinstance(failure, InternalError) else ""
+            print(f"remanu: {failure}{hint}", file=sys.stderr)
+        return failure.exit_status
+
+
+@contextlib.contextmanager
+def _library_logs(shown: bool):
+    """Libraries' log records (trimesh logs what it works around, with tracebacks) shown or not."""
+    if not shown:
+        logging.disable(logging.CRITICAL)
+    try:
+        yield
+    finally:
+        logging.disable(logging.NOTSET)
+
+
+def _command(args) -> str:
+    """The command as typed: "inspect", "calibrate tcp", ... (the stage of a failure outside the
+    pipeline's own stages)."""
+    return " ".join(str(c) for c in (args.command, getattr(args, "what", None)) if c)
+
+
+def _inputs(args) -> str:
+    """The files the command was given, as text ("" for the demo)."""
+    values = [getattr(args, dest) for dest in getattr(args, "inputs", ())]
+    flat = [v for value in values for v in (value if isinstance(value, (list, tuple)) else [value])]
+    return " and ".join(str(v) for v in flat if v is not None)
 
 
 if __name__ == "__main__":

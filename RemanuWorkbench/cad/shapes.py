@@ -52,6 +52,8 @@ def nominal_shape(nominal, points: np.ndarray, margin_mm: float = 2.0, lines: in
     """The nominal over the scanned area: a plane as a rectangle, a curved surface as a net of
     ``lines`` u and v lines (surface coordinates of ``points``, scanner frame, widened by
     ``margin_mm``)."""
+    if getattr(nominal, "atlas", False):
+        return _mesh_sections(nominal, lines)
     uv = nominal.to_surface(points)[:, :2]
     (u0, v0), (u1, v1) = uv.min(axis=0) - margin_mm, uv.max(axis=0) + margin_mm
     if nominal.kind == "plane":
@@ -61,6 +63,24 @@ def nominal_shape(nominal, points: np.ndarray, margin_mm: float = 2.0, lines: in
     net = [np.column_stack([np.full_like(t, u), v0 + (v1 - v0) * t, 0 * t]) for u in np.linspace(u0, u1, lines)]
     net += [np.column_stack([u0 + (u1 - u0) * t, np.full_like(t, v), 0 * t]) for v in np.linspace(v0, v1, lines)]
     return Part.makeCompound([Part.makePolygon([_vector(p) for p in nominal.from_surface(uvw)]) for uvw in net])
+
+
+def _mesh_sections(nominal, count: int) -> Part.Shape:
+    """A mesh nominal with no single (u, v) chart (a closed free-form part) drawn as ``count``
+    sections across its longest extent (line segments, scanner frame)."""
+    import trimesh
+
+    surface = nominal.surface
+    mesh = trimesh.Trimesh(surface.vertices, surface.triangles, process=False)
+    extent = np.ptp(surface.vertices, axis=0)
+    axis = np.eye(3)[int(np.argmax(extent))]
+    low = surface.vertices @ axis
+    heights = np.linspace(low.min(), low.max(), count + 2)[1:-1]
+    segments = [seg for h in heights
+                for seg in trimesh.intersections.mesh_plane(mesh, axis, axis * h)]
+    edges = [Part.LineSegment(_vector(a), _vector(b)).toShape() for a, b in segments
+             if np.linalg.norm(np.subtract(a, b)) > 1e-9]
+    return Part.makeCompound(edges) if edges else Part.Shape()
 
 
 def mesh_kernel(mesh):
@@ -81,6 +101,12 @@ def solid_from_mesh(mesh) -> Part.Shape:
     return solids[0] if len(solids) == 1 else Part.makeCompound(solids)
 
 
+def solids_shape(meshes) -> Part.Shape:
+    """Closed triangle meshes (trimesh, mm) as one compound of Part solids (an empty shape for none)."""
+    solids = [solid_from_mesh(mesh) for mesh in meshes]
+    return Part.makeCompound(solids) if solids else Part.Shape()
+
+
 def _rings(region):
     for polygon in getattr(region, "geoms", [region]):
         if polygon.is_empty:
@@ -94,18 +120,19 @@ def _ring_points(nominal, ring_uv: np.ndarray, w_mm: float) -> np.ndarray:
     return nominal.from_surface(np.column_stack([ring_uv, np.full(len(ring_uv), w_mm)]))
 
 
-def outline_shape(nominal, outlines) -> Part.Shape:
-    """The outlines of (region, w_mm) pairs (shapely (Multi)Polygons in the nominal's surface
-    coordinates u, v, at offset w_mm) as a compound of closed wires (an empty shape for none)."""
+def outline_shape(outlines) -> Part.Shape:
+    """The outlines of (nominal, region, w_mm) triples (shapely (Multi)Polygons in the nominal's
+    surface coordinates u, v, at offset w_mm; each defect's own map's nominal) as a compound of
+    closed wires (an empty shape for none)."""
     wires = [Part.makePolygon([_vector(p) for p in _ring_points(nominal, ring, w_mm)])
-             for region, w_mm in outlines for ring in _rings(region)]
+             for nominal, region, w_mm in outlines for ring in _rings(region)]
     return Part.makeCompound(wires) if wires else Part.Shape()
 
 
-def outline_path(nominal, outlines) -> Path.Path:
-    """Tool path tracing each (region, w_mm) outline: a rapid to its first corner, then G1."""
+def outline_path(outlines) -> Path.Path:
+    """Tool path tracing each (nominal, region, w_mm) outline: a rapid to its first corner, then G1."""
     commands = []
-    for region, w_mm in outlines:
+    for nominal, region, w_mm in outlines:
         for ring in _rings(region):
             pts = _ring_points(nominal, ring, w_mm)
             commands.append(Path.Command("G0", dict(zip("XYZ", map(float, pts[0])))))

@@ -25,7 +25,7 @@ from ..engine import defect as defect_mod
 from ..engine import nominal as nominal_mod
 from ..engine.errors import RemanuError
 from ..engine.frames import Frame
-from ..engine.job import (Inspection, JobSpec, Plan, plan_defect_beads, program_frames, remove_markers,
+from ..engine.job import (Inspection, JobSpec, Plan, check_fit, plan_defect_beads, program_frames, remove_markers,
                           slice_defects, surface_points)
 from ..engine.process import Process, load_process
 
@@ -44,7 +44,9 @@ class Stage:
     scan: cloud_mod.Cloud | None = None
     points_read: int = 0
     markers: tuple = ()              # tooling balls found in the scan (their points left out)
+    segmentation: object = None      # what was left out of the scan (crop box, table, clamps) and why
     nominal: nominal_mod.PlaneNominal | None = None
+    material: object = None          # which side of the nominal is the material, and why
     deviation: defect_mod.DeviationMap | None = None
     inspection: Inspection | None = None
     process: Process | None = None
@@ -64,20 +66,37 @@ def with_values(process: Process, **values) -> Process:
 
 # --- scan -> nominal -> deviation -> defects (job.inspect, one call each) ---------------------------
 def read_scan(path, units: str | None = None, nb_neighbors: int = 16, std_ratio: float = 3.0,
-              marker_diameter_mm: float | None = None) -> Stage:
-    """The scan read and cleaned; with ``marker_diameter_mm``, the cell's tooling balls found
-    and their points left out first (they are not part of the part)."""
+              marker_diameter_mm: float | None = None, crop=None, segment: str = "auto") -> Stage:
+    """The scan read, the part separated and cleaned, as ``job.inspect`` does it: with
+    ``marker_diameter_mm``, the cell's tooling balls found and their points left out first; then
+    the points outside the ``crop`` box ((lower, upper) corners, scan frame, mm; None: no box)
+    and, with ``segment`` "auto", the table, fixtures, clamps and strays
+    (:func:`segment.separate_part`); then the outliers."""
+    from ..engine import segment as segment_mod
+
+    crop = None if crop is None else segment_mod.parse_crop(crop, "crop box")
     raw = cloud_mod.read_cloud(path, units=units)
     scan, markers = remove_markers(raw, marker_diameter_mm) if marker_diameter_mm else (raw, [])
+    balls = len(raw) - len(scan)
+    scan, segmentation = segment_mod.separate_part(scan, crop=crop, auto=segment_mod.check_mode(segment) == "auto",
+                                                   source=str(path))
+    if balls:
+        segmentation = segmentation.with_dropped_first(
+            [segment_mod.DroppedPart(balls, f"tooling balls ({len(markers)} markers)")])
     cleaned = cloud_mod.remove_statistical_outliers(scan, nb_neighbors=nb_neighbors, std_ratio=std_ratio)
-    return Stage(spec=JobSpec(scan=Path(path), units=units, marker_diameter_mm=marker_diameter_mm or None),
-                 scan=cleaned, points_read=len(raw), markers=tuple(markers))
+    return Stage(spec=JobSpec(scan=Path(path), units=units, marker_diameter_mm=marker_diameter_mm or None,
+                              crop=crop, segment=segment),
+                 scan=cleaned, points_read=len(raw), markers=tuple(markers), segmentation=segmentation)
 
 
 def fit_nominal(stage: Stage, kind: str = "plane") -> Stage:
+    """The nominal ``kind`` (an analytic kind, or a CAD face / mesh file) fitted or registered to
+    the scan, its material side decided as ``job.inspect`` decides it."""
     nominal = nominal_mod.fit_nominal(stage.scan.points, kind, source=str(stage.spec.scan),
                                       normals=stage.scan.normals)
-    return replace(stage, nominal=nominal, spec=replace(stage.spec, nominal=kind))
+    nominal, material = nominal_mod.orient_material(nominal, stage.scan.normals is not None,
+                                                    air_direction=getattr(stage.segmentation, "up", None))
+    return replace(stage, nominal=nominal, material=material, spec=replace(stage.spec, nominal=kind))
 
 
 def map_deviation(stage: Stage, cell_mm: float) -> Stage:
@@ -90,16 +109,46 @@ def find_defects(stage: Stage, threshold_mm: float, min_area_mm2: float, rim_mm:
         raise RemanuError(f"the defect threshold must be positive, got {threshold_mm}")
     defects = defect_mod.find_defects(stage.deviation, threshold_mm=threshold_mm,
                                       min_area_mm2=min_area_mm2, rim_mm=rim_mm)
+    # as job.inspect: material above the nominal (reported, never planned) and whether the nominal
+    # explains the scan at all
+    overbuild = defect_mod.find_overbuild(stage.deviation, threshold_mm=threshold_mm, min_area_mm2=min_area_mm2)
+    points, normals = surface_points(stage.nominal, stage.scan.points, stage.scan.normals)
+    fit = check_fit(stage.nominal, stage.deviation, points, normals, threshold_mm)
     inspection = Inspection(source=str(stage.spec.scan), cloud=stage.scan, nominal=stage.nominal,
                             deviation=stage.deviation, defects=defects, points_read=stage.points_read,
-                            markers=list(stage.markers))
+                            markers=list(stage.markers), overbuild=overbuild, fit=fit, material=stage.material,
+                            segmentation=stage.segmentation)
     return replace(stage, inspection=inspection, spec=replace(stage.spec, threshold_mm=threshold_mm))
+
+
+@dataclass(frozen=True)
+class _Above:
+    """A nominal seen from its other side (w -> -w): material above it reads as missing below."""
+
+    nominal: object
+
+    def from_surface(self, uvw: np.ndarray) -> np.ndarray:
+        uvw = np.array(uvw, float)
+        uvw[..., 2] *= -1.0
+        return self.nominal.from_surface(uvw)
+
+
+def overbuild_solid(inspection: Inspection, region):
+    """The material of an overbuild region (``Inspection.overbuild``: above the nominal) as a
+    closed triangle mesh (trimesh, scanner frame, mm): the nominal below, the scanned surface on
+    top, built as :func:`defect.defect_solid` builds a defect's on the map turned over."""
+    dmap = inspection.map_of(region)
+    return defect_mod.defect_solid(replace(dmap, nominal=_Above(dmap.nominal)), region)
 
 
 # --- layers -> beads -> prediction (job.plan's "layers_beads" and "prediction") ---------------------
 def slice_layers(stage: Stage, preset: str, heights: str = "even", **process_values) -> Stage:
     """The layers of every defect with the process ``preset`` (a bundled name or a JSON file),
     ``process_values`` overriding its fields (layer_height_mm, overbuild_mm, ...)."""
+    fit = stage.inspection.fit
+    if fit is not None and fit.warning:
+        # as job.plan: a nominal that is not the part's surface turns sound metal into phantom defects
+        raise RemanuError(f"{fit.warning}; nothing planned")
     process = with_values(load_process(preset), **process_values)
     sliced = slice_defects(stage.inspection, process, heights=heights)
     return replace(stage, process=process, sliced=tuple(sliced), spec=replace(stage.spec, process=str(preset)))
@@ -221,9 +270,11 @@ def from_plan(plan: Plan) -> dict[str, Stage]:
     "scan", "nominal", "deviation", "defects", "layers", "beads", "simulation"."""
     ins = plan.inspection
     spec = plan.spec
-    scan = Stage(spec=JobSpec(scan=Path(spec.scan), units=spec.units, marker_diameter_mm=spec.marker_diameter_mm),
-                 scan=ins.cloud, points_read=ins.points_read, markers=tuple(ins.markers))
-    nominal = replace(scan, nominal=ins.nominal, spec=replace(scan.spec, nominal=spec.nominal))
+    scan = Stage(spec=JobSpec(scan=Path(spec.scan), units=spec.units, marker_diameter_mm=spec.marker_diameter_mm,
+                              crop=spec.crop, segment=spec.segment),
+                 scan=ins.cloud, points_read=ins.points_read, markers=tuple(ins.markers),
+                 segmentation=ins.segmentation)
+    nominal = replace(scan, nominal=ins.nominal, material=ins.material, spec=replace(scan.spec, nominal=spec.nominal))
     deviation = replace(nominal, deviation=ins.deviation)
     threshold = plan.process.defect_threshold_mm if spec.threshold_mm is None else spec.threshold_mm
     defects = replace(deviation, inspection=ins, spec=replace(deviation.spec, threshold_mm=threshold))

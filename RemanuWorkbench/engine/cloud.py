@@ -26,12 +26,15 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputFileError, require_file
+from .errors import InputFileError, one_line, require_file
 
 UNIT_SCALE = {"mm": 1.0, "m": 1000.0, "cm": 10.0, "in": 25.4}
 TEXT_SUFFIXES = {".xyz", ".asc", ".csv", ".txt", ".pts"}
 MESH_SUFFIXES = {".stl", ".obj", ".off"}
 SCAN_FORMATS = "PLY, PCD, XYZ/ASC/CSV/TXT, PTS, E57, STL or OBJ"
+# Beyond this (in the file's unit: 10 000 km in mm) a coordinate is a corrupted number, not a
+# measurement, and would only overflow the deviation map's grid downstream.
+MAX_COORDINATE = 1e10
 
 
 
@@ -126,6 +129,8 @@ def read_mesh(path, units: str | None = None):
         raise InputFileError(path, f"unknown mesh format {suffix or '(no extension)'}; use STL, OBJ, OFF or PLY")
     if suffix == ".stl":
         _check_stl(path)
+    elif suffix == ".off":
+        _check_off(path)
     elif suffix == ".ply":
         header = _ply_header(path)
         if not header.has_faces:
@@ -134,7 +139,7 @@ def read_mesh(path, units: str | None = None):
     try:
         mesh = trimesh.load(str(path), force="mesh", process=False)
     except Exception as exc:  # trimesh raises many types for malformed meshes
-        raise InputFileError(path, f"cannot read mesh: {_one_line(exc)}") from None
+        raise InputFileError(path, f"cannot read mesh: {one_line(exc)}") from None
     vertices = np.asarray(getattr(mesh, "vertices", np.empty((0, 3))), float)
     faces = np.asarray(getattr(mesh, "faces", np.empty((0, 3))), np.int64)
     if len(faces) == 0:
@@ -165,13 +170,23 @@ def write_ply(path, points: np.ndarray, binary: bool = True, normals: np.ndarray
 
 
 def _check_points(path, points: np.ndarray) -> None:
+    """Refuse what cannot be a scan: no points, not three coordinates each, non-finite or absurd
+    coordinates, or points that all coincide (a single point included)."""
     if len(points) == 0:
         raise InputFileError(path, "the file holds no points")
-    bad = ~np.isfinite(points).all(axis=1)
-    if bad.any():
-        first = int(np.flatnonzero(bad)[0])
-        raise InputFileError(path, f"{int(bad.sum())} points have non-finite coordinates "
-                                   f"(NaN or infinity), the first is point {first + 1}")
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise InputFileError(path, f"the points have {points.shape[1] if points.ndim == 2 else 1} "
+                                   "coordinates each, not 3 (x, y, z)")
+    for bad, what in ((~np.isfinite(points).all(axis=1), "non-finite coordinates (NaN or infinity)"),
+                      ((np.abs(np.nan_to_num(points)) > MAX_COORDINATE).any(axis=1),
+                       f"coordinates beyond {MAX_COORDINATE:.0e} (corrupted numbers)")):
+        if bad.any():
+            first = int(np.flatnonzero(bad)[0])
+            raise InputFileError(path, f"{int(bad.sum())} points have {what}, the first is point {first + 1}")
+    if len(points) == 1:
+        raise InputFileError(path, "the file holds a single point")
+    if not np.ptp(points, axis=0).any():
+        raise InputFileError(path, f"all {len(points)} points coincide")
 
 
 def _decide_units(points: np.ndarray, units: str | None) -> tuple[str, str]:
@@ -193,8 +208,11 @@ def _unit_or_none(normals: np.ndarray) -> np.ndarray | None:
     return np.where(ok[:, None], normals / np.where(ok, length, 1.0)[:, None], 0.0)
 
 
-def _one_line(exc) -> str:
-    return " ".join(str(exc).split()) or type(exc).__name__
+def _check_unique(path: Path, kind: str, names: list[str], what: str) -> None:
+    """A header that names a column twice is damaged (numpy could not even lay the rows out)."""
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise InputFileError(path, f"bad {kind} header: {what} name {', '.join(map(repr, twice))} more than once")
 
 
 # --- PLY -------------------------------------------------------------------------------------------
@@ -245,6 +263,8 @@ def _ply_header(path: Path) -> _PlyHeader:
             raise InputFileError(path, f"bad PLY header line {number}: {line.strip()!r}")
     if fmt is None:
         raise InputFileError(path, "bad PLY header: no valid 'format' line")
+    for name, _, props in elements:
+        _check_unique(path, "PLY", [p[0] for p in props], f"properties of element {name!r}")
     return _PlyHeader(fmt, elements, end.end(), len(lines) + 1)
 
 
@@ -311,16 +331,25 @@ def _ascii_columns(path: Path, skip_lines: int, count: int, names: list[str], ki
     """The ``count`` text rows after ``skip_lines`` header lines of a ``kind`` file (PLY, PCD), one
     column per name of the header's ``names``: a missing row or a row of another length is an
     error naming the file (``row``/``rows``: what a row is, for the message)."""
-    try:
-        data = np.loadtxt(path, skiprows=skip_lines, max_rows=count, ndmin=2, dtype=np.float64)
-    except ValueError as exc:
-        raise InputFileError(path, f"{kind} data is malformed: {_one_line(exc)}") from None
+    data = _loadtxt(path, f"{kind} data is malformed", skiprows=skip_lines, max_rows=count)
     if len(data) < count:
         raise InputFileError(path, f"{kind} data is truncated: {len(data)} of {count} {rows}")
     if data.shape[1] != len(names):
         raise InputFileError(path, f"{kind} data is malformed: {data.shape[1]} values per {row}, "
                                    f"the header names {len(names)}")
     return dict(zip(names, data.T))
+
+
+def _loadtxt(path: Path, problem: str, **options) -> np.ndarray:
+    """``np.loadtxt(path, **options)`` as a 2-d float64 array; text it cannot read is an
+    :class:`InputFileError` "``problem``: why"."""
+    try:
+        return np.loadtxt(path, ndmin=2, dtype=np.float64, **options)
+    except UnicodeDecodeError:
+        raise InputFileError(path, f"{problem}: binary bytes in the text") from None
+    except ValueError as exc:
+        why = one_line(exc).split("; use `usecols`")[0]  # numpy's advice is for programmers
+        raise InputFileError(path, f"{problem}: {why}") from None
 
 
 # --- PCD -------------------------------------------------------------------------------------------
@@ -333,17 +362,17 @@ def _read_pcd(path: Path):
     # One column per field component (a field of COUNT c takes c columns).
     names = [f if c == 1 else f"{f}_{i}" for f, c in zip(fields, counts) for i in range(c)]
     kinds = [f"<{t.lower()}{n}" for t, n, c in zip(types, sizes, counts) for _ in range(c)]
+    dtype = np.dtype(list(zip(names, kinds)))
     if data_kind == "ascii":
         columns = _ascii_columns(path, header_lines, n_points, names, "PCD", "point", "points")
     elif data_kind == "binary":
-        dtype = np.dtype(list(zip(names, kinds)))
         need = header_len + n_points * dtype.itemsize
         if size < need:
             raise InputFileError(path, f"PCD data is truncated: {size} bytes, the header announces {need}")
         data = np.fromfile(path, dtype=dtype, count=n_points, offset=header_len)
         columns = {n: data[n] for n in names}
     else:
-        columns = _read_pcd_compressed(path, header_len, n_points, size)
+        columns = _read_pcd_compressed(path, header_len, n_points * dtype.itemsize, n_points, size)
     points = np.column_stack([columns[k] for k in "xyz"]).astype(np.float64)
     normals = colors = None
     if {"normal_x", "normal_y", "normal_z"} <= set(columns):
@@ -365,13 +394,18 @@ def _read_pcd(path: Path):
     return points, normals, colors
 
 
-def _read_pcd_compressed(path: Path, header_len: int, n_points: int, size: int) -> dict:
+def _read_pcd_compressed(path: Path, header_len: int, data_bytes: int, n_points: int, size: int) -> dict:
+    """Decoded by Open3D, once the block's two sizes agree with the header (``data_bytes``: the
+    points' size uncompressed) and with the file."""
     o3d = open3d_quiet()
 
     if size < header_len + 8:
         raise InputFileError(path, "PCD data is truncated (no compressed block)")
-    compressed, _ = np.fromfile(path, dtype="<u4", count=2, offset=header_len)
-    if size < header_len + 8 + int(compressed):
+    compressed, uncompressed = (int(n) for n in np.fromfile(path, dtype="<u4", count=2, offset=header_len))
+    if uncompressed != data_bytes:
+        raise InputFileError(path, f"PCD data is malformed: the compressed block holds {uncompressed} bytes, "
+                                   f"the header's {n_points} points take {data_bytes}")
+    if size < header_len + 8 + compressed:
         raise InputFileError(path, "PCD data is truncated (compressed block cut short)")
     pcd = o3d.io.read_point_cloud(str(path), format="pcd", remove_nan_points=False,
                                   remove_infinite_points=False)
@@ -384,6 +418,9 @@ def _read_pcd_compressed(path: Path, header_len: int, n_points: int, size: int) 
     if pcd.has_colors():
         columns["rgb_colors"] = np.asarray(pcd.colors, np.float64)
     return columns
+
+
+PCD_SIZES = {"F": (4, 8), "U": (1, 2, 4, 8), "I": (1, 2, 4, 8)}  # TYPE: its possible SIZEs (bytes)
 
 
 def _pcd_header(path: Path):
@@ -411,15 +448,22 @@ def _pcd_header(path: Path):
         n_points = int(entries.get("POINTS", [width * height])[0])
         data_kind = entries["DATA"][0].lower()
     except (KeyError, ValueError, IndexError) as exc:
-        raise InputFileError(path, f"bad PCD header: missing or malformed {_one_line(exc)}") from None
+        raise InputFileError(path, f"bad PCD header: missing or malformed {one_line(exc)}") from None
     if not {"x", "y", "z"} <= set(fields):
         raise InputFileError(path, "PCD has no x, y, z fields")
+    _check_unique(path, "PCD", fields, "FIELDS")
     if not (len(sizes) == len(counts) == len(types) == len(fields)) or not set(types) <= {"F", "U", "I"}:
         raise InputFileError(path, "bad PCD header: FIELDS, SIZE, TYPE and COUNT do not match")
+    for field_name, kind, size, count in zip(fields, types, sizes, counts):
+        if size not in PCD_SIZES[kind] or count < 1:
+            raise InputFileError(path, f"bad PCD header: field {field_name!r} has TYPE {kind}, SIZE {size}, "
+                                       f"COUNT {count}")
     if data_kind not in ("ascii", "binary", "binary_compressed"):
         raise InputFileError(path, f"bad PCD header: DATA {data_kind!r}")
     if n_points == 0:
         raise InputFileError(path, "the file holds no points")
+    if width < 1 or height < 1 or n_points != width * height:
+        raise InputFileError(path, f"bad PCD header: POINTS {n_points} is not WIDTH {width} x HEIGHT {height}")
     return fields, sizes, counts, types, n_points, height, data_kind, header_len, header_lines
 
 
@@ -447,16 +491,15 @@ def _read_text(path: Path):
     first_data = lines[skip]
     delimiter = ";" if ";" in first_data else ("," if "," in first_data else None)
     names = _column_names(lines[skip - 1], delimiter) if skip else []
-    try:
-        data = np.loadtxt(path, delimiter=delimiter, skiprows=skip, ndmin=2, comments=("#", "//"),
-                          dtype=np.float64)
-    except ValueError as exc:
-        raise InputFileError(path, f"not a point list x y z: {_one_line(exc)}") from None
+    data = _loadtxt(path, "not a point list x y z", delimiter=delimiter, skiprows=skip, comments=("#", "//"))
     if data.shape[1] < 3:
         raise InputFileError(path, f"not a point list x y z: {data.shape[1]} columns")
     if announced is not None and len(data) != announced:
         raise InputFileError(path, f"PTS file announces {announced} points but holds {len(data)} (truncated?)")
     index = {n: i for i, n in enumerate(names)} if {"x", "y", "z"} <= set(names) else {}
+    if index and len(names) > data.shape[1]:
+        raise InputFileError(path, f"the header names columns {', '.join(names)} but the rows hold "
+                                   f"{data.shape[1]} values")
     cols = [index.get(k, i) for i, k in enumerate("xyz")]
     points = data[:, cols]
     normals = colors = None
@@ -475,7 +518,10 @@ def _read_text(path: Path):
 def _column_names(line: str, delimiter: str | None) -> list[str]:
     text = line.lstrip("#/ ").lower()
     parts = text.split(delimiter) if delimiter else text.split()
-    return [p.strip().strip('"') for p in parts]
+    names = [p.strip().strip('"') for p in parts]
+    while names and not names[-1]:  # a trailing delimiter
+        names.pop()
+    return names
 
 
 def _numbers(line: str):
@@ -508,7 +554,8 @@ def _read_e57(path: Path):
             if with_colour:
                 colours.append(np.column_stack([scan["colorRed"], scan["colorGreen"], scan["colorBlue"]]) / 255.0)
     except Exception as exc:  # libE57Format raises its own exception types
-        raise InputFileError(path, f"cannot read E57: {_one_line(exc)}") from None
+        # libE57Format appends its debug context (source lines) after '****'.
+        raise InputFileError(path, f"cannot read E57: {one_line(exc).split(' ****')[0]}") from None
     if not clouds:
         raise InputFileError(path, "the E57 file holds no scans")
     points = np.vstack(clouds).astype(np.float64)
@@ -538,6 +585,22 @@ def _check_stl(path: Path) -> None:
     if size < 84 + 50 * faces:
         raise InputFileError(path, f"binary STL is truncated: {faces} faces need {84 + 50 * faces} bytes, "
                                    f"the file has {size}")
+
+
+def _check_off(path: Path) -> None:
+    """OFF: an 'OFF' keyword, the vertex and face counts, then a line per vertex and face."""
+    data = path.read_bytes()
+    words = re.sub(rb"#[^\n]*", b"", data[:4096]).split()
+    if not words or not words[0].endswith(b"OFF"):
+        raise InputFileError(path, "not an OFF file (it does not start with 'OFF')")
+    counts = words[1:3]
+    if len(counts) < 2 or not all(c.isdigit() for c in counts):
+        raise InputFileError(path, "bad OFF header: no vertex and face counts after 'OFF'")
+    vertices, faces = int(counts[0]), int(counts[1])
+    lines = data.count(b"\n") + 1
+    if lines < vertices + faces + 1:
+        raise InputFileError(path, f"OFF data is truncated: {vertices} vertices and {faces} faces announced, "
+                                   f"the file has {lines} lines")
 
 
 def _sample_mesh(mesh, count: int, seed: int):

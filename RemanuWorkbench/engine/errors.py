@@ -1,4 +1,5 @@
-"""Errors a user can act on. The faces turn them into one line (CLI: stderr, exit status)."""
+"""Errors a user can act on, and the one for failures that are not the user's. The faces turn
+them into one line (CLI: stderr, exit status)."""
 
 
 class RemanuError(Exception):
@@ -29,6 +30,52 @@ class UnsafePlanError(RemanuError):
         self.problems = list(problems)
         super().__init__("plan is not safe to run: " + "; ".join(self.problems[:5])
                          + (f" (+{len(self.problems) - 5} more)" if len(self.problems) > 5 else ""))
+
+
+class InternalError(Exception):
+    """An unexpected failure inside one stage of the engine (a bug, or a library giving up on input
+    that should have been refused as a :class:`RemanuError`): not the user's to fix. Exit 1.
+
+    ``stage`` names the stage ("read", "nominal", ... or the command), ``source`` the input it
+    worked on ("" when the stage does not know it: the face fills it in), ``error`` the original
+    exception (also the ``__cause__``, so a traceback shows where it came from)."""
+
+    exit_status = 1
+
+    def __init__(self, stage: str, source, error: BaseException):
+        self.stage, self.source, self.error = stage, str(source or ""), error
+        super().__init__(stage, self.source, error)
+
+    def __str__(self):
+        on = f" on {self.source}" if self.source else ""
+        return f"internal error in stage {self.stage!r}{on}: {type(self.error).__name__}: {one_line(self.error)}"
+
+
+def stage_error(stage: str, error: Exception, source="") -> Exception:
+    """What ``error``, escaping the pipeline stage ``stage`` working on ``source``, is reported as:
+    a :class:`RemanuError` unchanged; an :class:`InternalError` of an inner stage unchanged (given
+    ``source`` when it names none); an ``OSError`` on a named file (a folder that cannot be
+    written, a file removed meanwhile) as a :class:`RemanuError` naming it; anything else wrapped
+    in an :class:`InternalError` naming the stage. Only ``Exception``: KeyboardInterrupt and
+    SystemExit are not for this."""
+    if isinstance(error, RemanuError):
+        return error
+    if isinstance(error, InternalError):
+        error.source = error.source or str(source or "")
+        return error
+    if isinstance(error, OSError) and error.filename and error.strerror:
+        wrapped = RemanuError(f"{error.filename}: {error.strerror}")
+    else:
+        wrapped = InternalError(stage, source, error)
+    wrapped.__cause__ = error
+    return wrapped
+
+
+def one_line(error: BaseException, limit: int = 400) -> str:
+    """An exception's message on one line (its type name when it has none), at most ``limit``
+    characters."""
+    text = " ".join(str(error).split()) or type(error).__name__
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def require_file(path, allow_empty: bool = False):

@@ -26,6 +26,7 @@ from . import cloud as cloud_mod
 from . import defect as defect_mod
 from . import layers as layers_mod
 from . import nominal as nominal_mod
+from . import segment as segment_mod
 from . import toolpath
 from .errors import InputFileError, RemanuError
 from .frames import Frame, parse_kuka_frame, plane_frame
@@ -38,7 +39,7 @@ class JobSpec:
     """What to do: the scan, the nominal, the process, the robot cell and where to write."""
 
     scan: Path
-    nominal: str = "plane"
+    nominal: str = "auto"
     threshold_mm: float | None = None
     units: str | None = None
     process: str = "paw-a3"
@@ -53,19 +54,24 @@ class JobSpec:
     alternate: str = "reverse"
     raster_angle_deg: float | None = None   # None: along the defect's long axis
     flatness_target_mm: float | None = None  # given: tune each defect's layers and speed to it
+    crop: tuple | None = None                # (lower, upper) corners, scan frame mm: only the points inside
+    segment: str = "auto"                    # auto: leave out table, fixtures, clamps, strays; none: keep all
 
     def __post_init__(self):
         check_bead_options(self.pattern, self.alternate, self.raster_angle_deg)
         check_flatness_target(self.flatness_target_mm)
+        segment_mod.check_mode(self.segment)
 
     @classmethod
-    def from_options(cls, scan, nominal="plane", threshold_mm=None, units=None, process="paw-a3",
+    def from_options(cls, scan, nominal="auto", threshold_mm=None, units=None, process="paw-a3",
                      robot="kr5_arc", tool=None, base=None, calibration=None, out=Path("remanu-out"),
                      name="REPAIR", marker_diameter_mm=None, part_thickness_mm=20.0, pattern="zigzag",
-                     alternate="reverse", raster_angle_deg=None, flatness_target_mm=None) -> "JobSpec":
+                     alternate="reverse", raster_angle_deg=None, flatness_target_mm=None, crop=None,
+                     segment="auto") -> "JobSpec":
         """From command-line style options: tool/base as "X,Y,Z,A,B,C" text, a calibration record;
         ``pattern``, ``alternate`` and ``raster_angle_deg`` as :func:`toolpath.plan_beads` takes them;
-        ``flatness_target_mm`` as :func:`toolpath.tune` takes it (None: no tuning)."""
+        ``flatness_target_mm`` as :func:`toolpath.tune` takes it (None: no tuning); ``crop`` as
+        "X0,Y0,Z0,X1,Y1,Z1" text and ``segment`` as :func:`segment.separate_part` takes them."""
         tool_frame = parse_kuka_frame(tool, "--tool") if isinstance(tool, str) else tool
         base_frame = parse_kuka_frame(base, "--base") if isinstance(base, str) else base
         if calibration:
@@ -74,21 +80,23 @@ class JobSpec:
             cal_tool, cal_base = read_calibration_record(Path(calibration))
             tool_frame = tool_frame or cal_tool
             base_frame = base_frame or cal_base
-        return cls(scan=Path(scan), nominal=nominal or "plane", threshold_mm=threshold_mm,
+        return cls(scan=Path(scan), nominal=nominal or "auto", threshold_mm=threshold_mm,
                    units=units, process=process, robot=robot, tool=tool_frame, base=base_frame,
                    out=Path(out), name=name, marker_diameter_mm=marker_diameter_mm,
                    part_thickness_mm=float(part_thickness_mm), pattern=pattern or "zigzag",
                    alternate=alternate or "reverse",
                    raster_angle_deg=None if raster_angle_deg is None else _degrees(raster_angle_deg, "--raster-angle"),
                    flatness_target_mm=None if flatness_target_mm is None else _millimetres(flatness_target_mm,
-                                                                                            "--flatness-target"))
+                                                                                            "--flatness-target"),
+                   crop=None if crop is None else segment_mod.parse_crop(crop, "--crop"),
+                   segment=segment_mod.check_mode(segment or "auto", "--segment"))
 
     @classmethod
     def from_toml(cls, path: Path) -> "JobSpec":
         """A job file: keys named like the ``plan`` options (scan, nominal, threshold, units,
         process, robot, tool, base, calibration, out, name, marker_diameter, part_thickness,
-        pattern, alternate, raster_angle, flatness_target); relative paths are taken from the job
-        file's folder."""
+        pattern, alternate, raster_angle, flatness_target, crop, segment); relative paths are taken
+        from the job file's folder."""
         try:
             data = tomllib.loads(Path(path).read_text())
         except FileNotFoundError:
@@ -97,7 +105,7 @@ class JobSpec:
             raise InputFileError(path, f"not a TOML job file: {exc}") from None
         known = {"scan", "nominal", "threshold", "units", "process", "robot", "tool", "base",
                  "calibration", "out", "name", "marker_diameter", "part_thickness", "pattern", "alternate",
-                 "raster_angle", "flatness_target"}
+                 "raster_angle", "flatness_target", "crop", "segment"}
         unknown = sorted(set(data) - known)
         if unknown:
             raise InputFileError(path, f"unknown key(s) {', '.join(unknown)} (known: {', '.join(sorted(known))})")
@@ -115,9 +123,11 @@ class JobSpec:
             check_bead_options(data.get("pattern", "zigzag"), data.get("alternate", "reverse"),
                                data.get("raster_angle"), keys=True)
             check_flatness_target(data.get("flatness_target"), key=True)
+            crop = None if data.get("crop") is None else segment_mod.parse_crop(data["crop"], "crop")
+            segment_mod.check_mode(data.get("segment", "auto"), "segment")
         except RemanuError as exc:
             raise InputFileError(path, str(exc)) from None
-        return cls.from_options(scan=rel(data["scan"]), nominal=data.get("nominal", "plane"),
+        return cls.from_options(scan=rel(data["scan"]), nominal=data.get("nominal", "auto"),
                                 threshold_mm=data.get("threshold"), units=data.get("units"),
                                 process=process, robot=data.get("robot", "kr5_arc"),
                                 tool=data.get("tool"), base=data.get("base"),
@@ -127,7 +137,8 @@ class JobSpec:
                                 part_thickness_mm=data.get("part_thickness", 20.0),
                                 pattern=data.get("pattern", "zigzag"), alternate=data.get("alternate", "reverse"),
                                 raster_angle_deg=data.get("raster_angle"),
-                                flatness_target_mm=data.get("flatness_target"))
+                                flatness_target_mm=data.get("flatness_target"), crop=crop,
+                                segment=data.get("segment", "auto"))
 
     def with_out(self, out: Path) -> "JobSpec":
         return replace(self, out=Path(out))
@@ -189,19 +200,43 @@ class Inspection:
     points_read: int
     timings: dict = field(default_factory=dict)
     markers: list = field(default_factory=list)
+    overbuild: list = field(default_factory=list)   # material above the nominal: reported, never planned
+    fit: nominal_mod.FitCheck | None = None         # does the nominal explain the scan?
+    material: nominal_mod.MaterialSide | None = None  # which side is the material, and why
+    segmentation: object = None                     # what was left out of the scan, and why
 
     def to_json(self) -> dict:
-        return {"points": int(self.points_read), "nominal": self.nominal.to_json(),
-                "defects": [d.to_json() for d in self.defects]}
+        nominal = self.nominal.to_json()
+        if self.fit is not None:
+            nominal["fit"] = self.fit.to_json()
+            if self.fit.warning:
+                nominal["warning"] = self.fit.warning
+        if self.material is not None:
+            nominal["material_side"] = self.material.to_json()
+        return {"points": int(self.points_read), "nominal": nominal,
+                "defects": [d.to_json() for d in self.defects],
+                "overbuild": [defect_mod.overbuild_json(o) for o in self.overbuild],
+                **({} if self.segmentation is None else {"segmentation": self.segmentation.to_json()})}
+
+    def map_of(self, defect) -> defect_mod.DeviationMap:
+        """The deviation map ``defect`` is measured, sliced and planned in (its own local chart
+        on a nominal with none for the whole part, see :func:`defect.map_of`)."""
+        return defect_mod.map_of(self.deviation, defect)
 
     def summary_lines(self) -> list[str]:
         n = self.nominal
         lines = [f"{self.source}: {self.points_read} points, {len(self.cloud)} after clean-up",
                  f"nominal {n.describe()}",
                  f"{len(self.defects)} defect(s)"]
+        if self.segmentation is not None:
+            lines.insert(1, self.segmentation.summary_line())
         for d in self.defects:
             lines.append(f"  defect {d.id}: volume {d.volume_mm3:.1f} mm3, max depth {d.max_depth_mm:.3f} mm, "
                          f"area {d.area_mm2:.1f} mm2, centroid {np.round(d.centroid, 2).tolist()}")
+        for o in self.overbuild:
+            lines.append(f"  overbuild {o.id} (above the nominal, not planned): volume {o.volume_mm3:.1f} mm3, "
+                         f"max height {o.max_depth_mm:.3f} mm, area {o.area_mm2:.1f} mm2, "
+                         f"centroid {np.round(o.centroid, 2).tolist()}")
         return lines
 
 
@@ -262,6 +297,7 @@ class Plan:
     placement: str
     problems: list
     timings: dict
+    surface: object = None          # the scan reconstructed as a surface mesh (trimesh), scanner frame
 
     @property
     def safe(self) -> bool:
@@ -294,7 +330,8 @@ class Plan:
         s = self.inspection.to_json()
         s["layers"] = [{"index": L.index, "defect": L.defect, "height_mm": round(L.height_mm, 4),
                         "base_mm": round(L.base_mm, 4),
-                        "beads": [self._bead_json(b) for b in dp.beads if b.layer == L.index]}
+                        "beads": [self._bead_json(b, self.inspection.map_of(dp.defect).nominal)
+                                  for b in dp.beads if b.layer == L.index]}
                        for dp in self.defect_plans for L in dp.layers]
         s["totals"] = self.totals()
         s["prediction"] = self.prediction_json()
@@ -312,21 +349,21 @@ class Plan:
         s["files"] = files
         return s
 
-    def _bead_json(self, bead) -> dict:
+    @staticmethod
+    def _bead_json(bead, nominal) -> dict:
         """A bead in summary.json, scan frame mm: its length, start and end, and for a polyline
-        bead (a contour ring) its ``path``, every point of its centre line."""
-        fields = {"length_mm": round(bead.length_mm, 3), "start": self._to_scan(bead.start),
-                  "end": self._to_scan(bead.end)}
-        if bead.path is not None:
-            fields["path"] = self._to_scan(bead.path)
-        return fields
+        bead (a contour ring) its ``path``, every point of its centre line; ``nominal``: the
+        surface its (u, v, w) are over."""
+        def to_scan(surface_points) -> list:
+            # Rounded to 0.1 µm: [x, y, z] for one point, [[x, y, z], ...] for (k, 3).
+            points = np.asarray(surface_points, float)
+            scan = np.round(nominal.from_surface(np.atleast_2d(points)), 4).tolist()
+            return scan[0] if points.ndim == 1 else scan
 
-    def _to_scan(self, surface_points) -> list:
-        """Part-frame (u, v, w) point(s) as scan-frame coordinates rounded to 0.1 µm: [x, y, z]
-        for one point, [[x, y, z], ...] for (k, 3)."""
-        points = np.asarray(surface_points, float)
-        scan = np.round(self.inspection.nominal.from_surface(np.atleast_2d(points)), 4).tolist()
-        return scan[0] if points.ndim == 1 else scan
+        fields = {"length_mm": round(bead.length_mm, 3), "start": to_scan(bead.start), "end": to_scan(bead.end)}
+        if bead.path is not None:
+            fields["path"] = to_scan(bead.path)
+        return fields
 
 
 # --- stages ----------------------------------------------------------------------------------------
@@ -341,11 +378,22 @@ def inspect(spec: JobSpec, process: Process | None = None, timings: dict | None 
     if spec.marker_diameter_mm:
         with _timer(timings, "markers"):
             scan, markers = remove_markers(scan, spec.marker_diameter_mm)
+    with _timer(timings, "segment"):
+        # The part alone: the crop box, then (unless --segment none) table, fixtures, clamps and
+        # strays left out; the tooling balls, already out, are listed first.
+        balls = points_read - len(scan)
+        scan, segmentation = segment_mod.separate_part(scan, crop=spec.crop, auto=spec.segment == "auto",
+                                                       source=str(spec.scan))
+        if balls:
+            segmentation = segmentation.with_dropped_first(
+                [segment_mod.DroppedPart(balls, f"tooling balls ({len(markers)} markers)")])
     with _timer(timings, "clean"):
         cleaned = cloud_mod.remove_statistical_outliers(scan)
     with _timer(timings, "nominal"):
         nominal = nominal_mod.fit_nominal(cleaned.points, spec.nominal, source=str(spec.scan),
                                           normals=cleaned.normals)
+        nominal, material = nominal_mod.orient_material(nominal, cleaned.normals is not None,
+                                                        air_direction=getattr(segmentation, "up", None))
     with _timer(timings, "defects"):
         points, normals = surface_points(nominal, cleaned.points, cleaned.normals)
         dmap = defect_mod.deviation_map(points, nominal, cell_mm=process.map_cell_mm, normals=normals)
@@ -354,8 +402,43 @@ def inspect(spec: JobSpec, process: Process | None = None, timings: dict | None 
             raise RemanuError(f"--threshold must be positive, got {threshold}")
         defects = defect_mod.find_defects(dmap, threshold_mm=threshold,
                                           min_area_mm2=process.min_defect_area_mm2)
+        overbuild = defect_mod.find_overbuild(dmap, threshold_mm=threshold, min_area_mm2=process.min_defect_area_mm2)
+        fit = check_fit(nominal, dmap, points, normals, threshold)
     return Inspection(source=str(spec.scan), cloud=cleaned, nominal=nominal, deviation=dmap,
-                      defects=defects, points_read=points_read, timings=timings, markers=markers)
+                      defects=defects, points_read=points_read, timings=timings, markers=markers,
+                      overbuild=overbuild, fit=fit, material=material, segmentation=segmentation)
+
+
+def reconstruct_surface(inspection: Inspection, voxel_mm: float | None = None, depth: int = 8):
+    """The cleaned scan as a surface mesh (``trimesh.Trimesh``, scanner frame, mm): screened
+    Poisson trimmed where it invents surface (:func:`surface.poisson_mesh`) on the scan thinned
+    to ``voxel_mm`` (default the deviation map's cell: the resolution the defects are measured
+    at), its normals estimated from the points and turned to the nominal's outward
+    side (a consistent orientation without a slow propagation over the whole scan)."""
+    from . import surface as surface_mod
+
+    cell = getattr(inspection.deviation, "cell_mm", 1.0)
+    points = cloud_mod.voxel_down_sample(inspection.cloud.points, voxel_mm or cell)
+    nominal = inspection.nominal
+    if hasattr(nominal, "surface"):            # a mesh nominal: its normal at each point's foot
+        _, triangle, weights = nominal.surface.closest(points)
+        outward = nominal.surface.normals_at(triangle, weights)
+    else:
+        outward = nominal.normal_at(nominal.to_surface(points)[:, :2])
+    hinted = cloud_mod.Cloud(points=points, normals=np.nan_to_num(outward))
+    return surface_mod.poisson_mesh(cloud_mod.estimate_normals(hinted, recompute=True), depth=depth)
+
+
+def check_fit(nominal, dmap, points: np.ndarray, normals: np.ndarray | None, threshold_mm: float,
+              sample: int = 50_000) -> nominal_mod.FitCheck:
+    """:func:`nominal.check_fit` over at most ``sample`` of the surface points (their deviation:
+    the map's own per point, or the nominal's)."""
+    step = max(1, len(points) // sample)
+    if isinstance(dmap, defect_mod.AtlasMap):
+        deviation = dmap.w[::step]
+    else:
+        deviation = nominal.signed_deviation(points[::step], None if normals is None else normals[::step])
+    return nominal_mod.check_fit(nominal, points[::step], deviation, threshold_mm)
 
 
 def plan(spec: JobSpec, report: Callable[[str], None] = lambda s: None) -> Plan:
@@ -368,6 +451,9 @@ def plan(spec: JobSpec, report: Callable[[str], None] = lambda s: None) -> Plan:
     inspection = inspect(spec, process, timings)
     for line in inspection.summary_lines():
         report(line)
+    if inspection.fit.warning:
+        # A nominal that is not the part's surface would turn sound metal into phantom defects.
+        raise RemanuError(f"{spec.scan}: {inspection.fit.warning}; nothing planned")
     check_depth_within_part(inspection, spec.part_thickness_mm, str(spec.scan))
     with _timer(timings, "layers_beads_prediction"):
         if spec.flatness_target_mm is None:
@@ -390,9 +476,11 @@ def plan(spec: JobSpec, report: Callable[[str], None] = lambda s: None) -> Plan:
                       "no collision" if simulation.collision_free else f"{len(simulation.collisions)} collision(s)")
         report(f"robot {simulation.model}: {'reachable' if simulation.reachable else 'NOT reachable'}, "
                f"{collisions}, cycle time {simulation.cycle_time_s:.0f} s")
+    with _timer(timings, "surface"):
+        surface = reconstruct_surface(inspection)
     return Plan(spec=spec, inspection=inspection, process=process, defect_plans=defect_plans,
                 program=program, simulation=simulation, placement=placement, problems=problems,
-                timings=timings)
+                timings=timings, surface=surface)
 
 
 def check_depth_within_part(inspection: Inspection, part_thickness_mm: float, source: str) -> None:
@@ -423,7 +511,7 @@ def slice_defects(inspection: Inspection, process: Process, heights: str = "even
     """[(defect, its layers), ...]: every defect sliced, layers numbered over the whole job."""
     sliced, next_layer = [], 1
     for d in inspection.defects:
-        layers = layers_mod.slice_defect(inspection.deviation, d, process.layer_height_mm,
+        layers = layers_mod.slice_defect(inspection.map_of(d), d, process.layer_height_mm,
                                          process.overbuild_mm, first_index=next_layer, heights=heights)
         next_layer += len(layers)
         sliced.append((d, layers))
@@ -437,7 +525,7 @@ def plan_defect_beads(inspection: Inspection, sliced: list, process: Process, pa
     for d, layers in sliced:
         beads = toolpath.plan_beads(layers, process, pattern=pattern, angle_deg=angle_deg, alternate=alternate)
         plans.append(DefectPlan(d, layers, beads,
-                                beads_mod.predict_deposition(inspection.deviation, d, beads, process)))
+                                beads_mod.predict_deposition(inspection.map_of(d), d, beads, process)))
     return plans
 
 
@@ -457,16 +545,16 @@ def tune_defects(inspection: Inspection, process: Process, flatness_target_mm: f
     leaves underfilled keeps the process's own layers (the underfill then stops the program)."""
     plans, next_layer = [], 1
     for d in inspection.defects:
-        tuning = toolpath.tune(inspection.deviation, d, process, flatness_target_mm, first_layer=next_layer,
+        tuning = toolpath.tune(inspection.map_of(d), d, process, flatness_target_mm, first_layer=next_layer,
                                pattern=pattern, alternate=alternate, angle_deg=angle_deg)
         if tuning.choice is None:
-            layers = layers_mod.slice_defect(inspection.deviation, d, process.layer_height_mm, process.overbuild_mm,
+            layers = layers_mod.slice_defect(inspection.map_of(d), d, process.layer_height_mm, process.overbuild_mm,
                                              first_index=next_layer)
             (planned,) = plan_defect_beads(inspection, [(d, layers)], process, pattern=pattern, alternate=alternate,
                                            angle_deg=angle_deg)
         else:
             planned = DefectPlan(d, tuning.layers, tuning.beads,
-                                 beads_mod.predict_deposition(inspection.deviation, d, tuning.beads, process))
+                                 beads_mod.predict_deposition(inspection.map_of(d), d, tuning.beads, process))
         next_layer += len(planned.layers)
         plans.append(replace(planned, tuning=tuning))
     return plans
@@ -485,7 +573,7 @@ def robot_program(inspection: Inspection, defect_plans: list, process: Process, 
 
     program_base, scan_to_program, placement = program_frames(inspection, robot, base)
     passes = [p for dp in defect_plans
-              for p in toolpath.weld_passes(dp.beads, inspection.nominal, scan_to_program, process)]
+              for p in toolpath.weld_passes(dp.beads, inspection.map_of(dp.defect).nominal, scan_to_program, process)]
     program = RobotProgram(
         name=name, tool=tool or robot.default_tool, base=program_base, passes=tuple(passes),
         home_axes_deg=tuple(float(a) for a in robot.home_axes_deg),
@@ -534,9 +622,10 @@ def work_frame(inspection: Inspection) -> Frame:
     """The part's own frame for a program without a calibrated base (scanner coordinates): a flat
     part's nominal frame; on a curved nominal, a frame on the nominal surface under the defects'
     centroid with Z along its outward normal and X along the surface's u direction."""
-    nominal = inspection.nominal
-    if nominal.kind == "plane" or not inspection.defects:
-        return nominal.part_frame
+    if inspection.nominal.kind == "plane" or not inspection.defects:
+        return inspection.nominal.part_frame
+    # The largest defect's map: the scan's, or on a nominal with no single chart its own.
+    nominal = inspection.map_of(inspection.defects[0]).nominal
     centre = np.mean([d.centroid for d in inspection.defects], axis=0)
     uv = nominal.to_surface(centre[None])[0, :2]
     on_surface = nominal.from_surface(np.array([[uv[0], uv[1], 0.0], [uv[0] + 1.0, uv[1], 0.0]]))
@@ -592,6 +681,9 @@ def write_outputs(the_plan: Plan, report=lambda s: None, extra_summary=None, wri
             files += [p.name for p in krl.write_program(the_plan.program, out)]
     elif not the_plan.program.passes:
         report("no defect to repair: no robot program written")
+    if the_plan.surface is not None:
+        the_plan.surface.export(out / "surface.ply")
+        files.append("surface.ply")
     with _timer(the_plan.timings, "report"):
         files += report_mod.write_report(the_plan, out)
     if write_document:
@@ -700,14 +792,24 @@ def compare_with_truth(inspection: Inspection, truth: list[dict]) -> list[dict]:
 
 # --- helpers ---------------------------------------------------------------------------------------
 class _timer:
+    """One stage of the pipeline: its time (s) added to ``timings[stage]``; an unexpected exception
+    escaping it raised as an :class:`InternalError` naming the stage (:func:`errors.stage_error`:
+    a RemanuError and KeyboardInterrupt pass unchanged)."""
+
     def __init__(self, timings: dict, stage: str):
         self.timings, self.stage = timings, stage
 
     def __enter__(self):
         self.t0 = time.perf_counter()
 
-    def __exit__(self, *exc):
+    def __exit__(self, exc_type, exc, tb):
         self.timings[self.stage] = self.timings.get(self.stage, 0.0) + time.perf_counter() - self.t0
+        if isinstance(exc, Exception):
+            from .errors import stage_error
+
+            reported = stage_error(self.stage, exc)
+            if reported is not exc:
+                raise reported from exc
 
 
 def write_json_atomic(path: Path, obj) -> None:

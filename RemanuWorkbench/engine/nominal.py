@@ -984,6 +984,50 @@ def fit_cone(points: np.ndarray, source: str = "scan", normals: np.ndarray | Non
     return _fit_primitive(points, "cone", source, normals)
 
 
+# --------------------------------------------------------------------------- which side is the material?
+
+@dataclass(frozen=True)
+class MaterialSide:
+    """Which side of the nominal is the material, and the evidence that decided it."""
+
+    evidence: str
+    outward: tuple | None = None        # a plane's outward normal (scanner frame), after the decision
+
+    def to_json(self) -> dict:
+        out = {"evidence": self.evidence}
+        if self.outward is not None:
+            out["outward_normal"] = [round(float(x), 6) for x in self.outward]
+        return out
+
+
+def orient_material(fitted: Nominal, scan_normals: bool, air_direction=None) -> tuple[Nominal, MaterialSide]:
+    """Decide which side of ``fitted`` is the material from what the scan tells, strongest first:
+    the scanner's own normals in the file (``scan_normals``: they point to the air, the side the
+    surface was seen from; the fit already used them); the support the part stands on
+    (``air_direction``: a unit vector from the table or fixture plate towards the part, found by
+    segmentation: a face turned towards the support is the part's underside, so a plane whose
+    outward normal points at the support is turned over); a model nominal's own outward normals;
+    else the fit's own guess (the points off the surface, then the scanner's position).
+    Returns the (possibly turned over) nominal and the evidence."""
+    if scan_normals:
+        return fitted, MaterialSide("the scan's own normals (the side each point was seen from)", _outward(fitted))
+    if getattr(fitted, "surface", None) is not None:
+        return fitted, MaterialSide("the nominal model's outward normals", None)
+    if air_direction is not None and fitted.kind == "plane":
+        air = np.asarray(air_direction, float) / np.linalg.norm(air_direction)
+        if fitted.normal @ air < 0:
+            frame = plane_frame(fitted.origin, -fitted.normal, x_hint=fitted.part_frame.rotation[:, 0])
+            fitted = PlaneNominal(part_frame=frame, rms_mm=fitted.rms_mm, inlier_fraction=fitted.inlier_fraction)
+        return fitted, MaterialSide("the support plane under the part (its air side faces away from the "
+                                    "table or fixture it stands on)", _outward(fitted))
+    return fitted, MaterialSide("the points off the surface (missing material lies below it), else the scanner's "
+                                "position: the scan has no normals and no support plane was found", _outward(fitted))
+
+
+def _outward(fitted: Nominal):
+    return tuple(fitted.normal) if fitted.kind == "plane" else None
+
+
 # --------------------------------------------------------------------------- does the fit explain the scan?
 
 EXPLAINED_SIGMAS = 4.0          # a point within this many scan-noise sigmas (or the defect threshold) is explained

@@ -42,6 +42,11 @@ def deviation_figure(the_plan, path: Path) -> None:
         ax.annotate(f"defect {d.id}\n{d.volume_mm3:.0f} mm³, {d.max_depth_mm:.2f} mm",
                     uv.mean(axis=0), ha="center", fontsize=8,
                     bbox=dict(boxstyle="round", fc="white", alpha=0.8))
+    for o in the_plan.inspection.overbuild:       # above the nominal: reported, not planned
+        uv = dmap.cell_centres(o.rows[o.core], o.cols[o.core])
+        ax.annotate(f"overbuild {o.id}\n+{o.max_depth_mm:.2f} mm, {o.volume_mm3:.0f} mm³",
+                    uv.mean(axis=0), ha="center", fontsize=8, color="darkred",
+                    bbox=dict(boxstyle="round", fc="mistyrose", alpha=0.8))
     ax.set_xlabel("u (mm, part frame)")
     ax.set_ylabel("v (mm, part frame)")
     ax.set_title("Scan deviation map")
@@ -73,6 +78,66 @@ def point_deviation_figure(the_plan, path: Path, max_points: int = 60_000) -> No
     ax.set_xlabel("mm (scan's first principal direction)")
     ax.set_ylabel("mm (second)")
     ax.set_title("Scan deviation from the nominal mesh")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def surface_figure(the_plan, path: Path, max_triangles: int = 40_000) -> None:
+    """The reconstructed scan surface in 3D, shaded and coloured by its deviation from the
+    nominal (the colours of the deviation map), seen from the air side of the nominal, 30°
+    off its normal. Drawn with 2D matplotlib (triangles projected and painted far to near):
+    Debian's mpl_toolkits beside the venv's matplotlib gives no working 3D axes."""
+    import open3d as o3d
+    from matplotlib.collections import PolyCollection
+
+    plt = _pyplot()
+    mesh = the_plan.surface
+    vertices, faces = np.asarray(mesh.vertices), np.asarray(mesh.faces)
+    if len(faces) > max_triangles:
+        simple = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(vertices), o3d.utility.Vector3iVector(faces))
+        simple = simple.simplify_quadric_decimation(max_triangles)
+        vertices, faces = np.asarray(simple.vertices), np.asarray(simple.triangles)
+    nominal = the_plan.inspection.nominal
+    deviation = nominal.signed_deviation(vertices)
+    corners = vertices[faces]
+    w = np.nanmean(deviation[faces], axis=1)
+    # Look at the largest defect along its own chart's normal; else along the plane's normal, else
+    # along the reconstructed surface's mean normal.
+    ins = the_plan.inspection
+    if ins.defects:
+        normal = ins.map_of(ins.defects[0]).part_frame.rotation[:, 2] if nominal.kind != "plane" else nominal.normal
+    elif nominal.kind == "plane":
+        normal = nominal.normal
+    else:
+        normal = np.asarray(mesh.face_normals).mean(axis=0)
+    if not np.isfinite(normal).all() or np.linalg.norm(normal) < 1e-6:
+        normal = np.array([0.0, 0.0, 1.0])
+    view = normal / np.linalg.norm(normal)
+    side = np.cross(view, [1.0, 0.0, 0.0] if abs(view[0]) < 0.9 else [0.0, 1.0, 0.0])
+    side /= np.linalg.norm(side)
+    eye = np.cos(np.radians(30)) * view + np.sin(np.radians(30)) * side       # towards the viewer
+    right = np.cross([0.0, 0.0, 1.0] if abs(eye[2]) < 0.9 else [0.0, 1.0, 0.0], eye)
+    right /= np.linalg.norm(right)
+    up = np.cross(eye, right)
+    centre = vertices.mean(axis=0)
+    xy = np.stack([(corners - centre) @ right, (corners - centre) @ up], axis=-1)
+    order = np.argsort(((corners.mean(axis=1) - centre) @ eye))              # far first
+    face_normal = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    face_normal /= np.maximum(np.linalg.norm(face_normal, axis=1, keepdims=True), 1e-12)
+    light = np.abs(face_normal @ eye)
+    # Full colour at the deepest defect or the highest overbuild (not at Poisson's trimmed rim).
+    lim = max([0.5] + [d.max_depth_mm for d in ins.defects] + [o.max_depth_mm for o in ins.overbuild])
+    colours = plt.get_cmap("RdBu")(0.5 + 0.5 * np.clip(np.nan_to_num(w) / lim, -1, 1))
+    colours[:, :3] *= (0.35 + 0.65 * light)[:, None]
+    fig, ax = plt.subplots(figsize=(8, 6))
+    ax.add_collection(PolyCollection(xy[order], facecolors=colours[order], edgecolors="none"))
+    ax.autoscale()
+    ax.set_aspect("equal")
+    ax.axis("off")
+    mappable = plt.cm.ScalarMappable(cmap="RdBu", norm=plt.Normalize(-lim, lim))
+    fig.colorbar(mappable, ax=ax, label="deviation from nominal (mm)", shrink=0.7)
+    ax.set_title(f"Scanned surface ({len(mesh.faces)} triangles, surface.ply)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -183,6 +248,9 @@ def write_report(the_plan, out: Path) -> list[str]:
     files = []
     deviation_figure(the_plan, out / "deviation_map.png")
     files.append("deviation_map.png")
+    if the_plan.surface is not None:
+        surface_figure(the_plan, out / "surface_3d.png")
+        files.append("surface_3d.png")
     for dp in the_plan.defect_plans:
         name = f"defect_{dp.defect.id}.png"
         defect_figure(dp, out / name)

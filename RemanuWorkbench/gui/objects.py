@@ -43,6 +43,15 @@ def _nominal_kinds() -> tuple[str, ...]:
     return tuple(FITTERS)
 
 
+def _segment_modes() -> tuple[str, ...]:
+    from ..engine.segment import MODES
+
+    return tuple(MODES)
+
+
+CROP = "Crop"   # property editor group of the Scan's crop box
+
+
 def _patterns() -> tuple[str, ...]:
     from ..engine.toolpath import PATTERNS
 
@@ -64,10 +73,150 @@ def _frame_of(args: dict) -> Frame:
     return Frame.from_kuka(*(args[k.lower()] for k in FRAME_KEYS))
 
 
-class Scan(StageObject):
+# --- input files, named relative to the document's folder --------------------------------------------
+def _split_reference(text: str) -> tuple[str, str]:
+    """``part.step#Face6`` -> ("part.step", "#Face6"); ``good.stl`` -> ("good.stl", "")."""
+    from ..engine.mesh_nominal import FACE_REFERENCE
+
+    match = FACE_REFERENCE.match(text)
+    return (match["path"], text[len(match["path"]):]) if match else (text, "")
+
+
+def document_folder(doc) -> str | None:
+    """The folder of a saved document (None before it is saved)."""
+    return os.path.dirname(os.path.abspath(doc.FileName)) if doc.FileName else None
+
+
+def resolve_input(doc, stored: str) -> str:
+    """The absolute file an input property names (a CAD face's ``#FaceN`` kept): a relative path
+    is taken from the document's folder (the working folder before the document is saved); one
+    that names no file there (a file of an older version, which held absolute paths, in a moved
+    job folder) becomes the file of that name beside the document, when there is one."""
+    path, face = _split_reference(stored)
+    if not path:
+        return stored
+    folder = document_folder(doc)
+    full = os.path.normpath(os.path.join(folder or os.getcwd(), path))     # an absolute path stays
+    if not os.path.isfile(full) and folder:
+        beside = os.path.join(folder, os.path.basename(path))
+        if os.path.isfile(beside):
+            full = beside
+    return full + face
+
+
+def relative_input(doc, stored: str, folder: str | None, must_exist: bool = True) -> str:
+    """``stored`` as a document in ``folder`` keeps it: relative to that folder (absolute for
+    None, a document not saved yet); unchanged when it lies on another drive or, ``must_exist``,
+    names no file (an output folder need not exist yet)."""
+    path, face = _split_reference(stored)
+    full = _split_reference(resolve_input(doc, stored))[0]
+    if not path or (must_exist and not os.path.isfile(full)):
+        return stored
+    if folder is None:
+        return full + face
+    try:
+        return os.path.relpath(full, folder) + face
+    except ValueError:           # another drive (Windows)
+        return full + face
+
+
+class FileInputs:
+    """Mixin of the stage objects that read files named by properties (``FILES``: the scan, the
+    model nominal, a process preset file). The engine gets each as an absolute path
+    (:func:`resolve_input`, so the cache key does not change when the stored form does); the
+    document stores them relative to its folder: made absolute when the document is about to
+    take another file name, relative to the folder it is saved in when it is saved
+    (:class:`_SavesRelative`), so a job folder moved or copied elsewhere still finds its files."""
+
+    FILES: tuple[str, ...] = ()
+    OUTPUT = False           # FILES are where it writes (they need not exist yet)
+
+    def __init__(self, obj, defaults: Defaults | None = None):
+        super().__init__(obj, defaults)
+        _SavesRelative.watch()
+
+    def onDocumentRestored(self, obj):
+        super().onDocumentRestored(obj)
+        _SavesRelative.watch()
+
+    def names_file(self, obj, name: str) -> bool:
+        """Whether property ``name`` holds a file name at present (a preset may be a bundled name)."""
+        return bool(getattr(obj, name, ""))
+
+    def input_file(self, obj, name: str) -> str:
+        return resolve_input(obj.Document, getattr(obj, name))
+
+    def arguments(self, obj) -> dict:
+        args = super().arguments(obj)
+        for name in self.FILES:
+            arg = self.prop(name).arg
+            if arg in args and self.names_file(obj, name):
+                args[arg] = self.input_file(obj, name)
+        return args
+
+    def store_files(self, obj, folder: str | None) -> dict:
+        """Store the files relative to ``folder`` (absolute for None) without touching the object
+        (the files stay the same); returns {property: the value before}."""
+        before = {}
+        for name in self.FILES:
+            if name in obj.PropertiesList and self.names_file(obj, name):
+                value = relative_input(obj.Document, getattr(obj, name), folder, must_exist=not self.OUTPUT)
+                if value != getattr(obj, name):
+                    before[name] = getattr(obj, name)
+                    _set_untouched(obj, name, value)
+        return before
+
+
+def _set_untouched(obj, name: str, value) -> None:
+    touched = "Touched" in obj.State
+    setattr(obj, name, value)
+    if not touched:
+        obj.purgeTouched()
+
+
+class _SavesRelative:
+    """Document observer (one per process) that keeps the input files of :class:`FileInputs`
+    objects relative to the folder their document is saved in."""
+
+    _instance = None
+
+    @classmethod
+    def watch(cls) -> None:
+        if cls._instance is None:
+            cls._instance = cls()
+            FreeCAD.addDocumentObserver(cls._instance)
+
+    def __init__(self):
+        self.copies = {}             # document name -> {object name: {property: value}} during saveCopy
+
+    @staticmethod
+    def members(doc):
+        return [o for o in doc.Objects if isinstance(getattr(o, "Proxy", None), FileInputs)]
+
+    def slotBeforeChangeDocument(self, doc, prop):
+        # Save As: the relative names still read from the old folder; make them absolute first.
+        if prop == "FileName" and not doc.Restoring:
+            for obj in self.members(doc):
+                obj.Proxy.store_files(obj, None)
+
+    def slotStartSaveDocument(self, doc, filename):
+        folder = os.path.dirname(os.path.abspath(filename))
+        stored = {obj.Name: obj.Proxy.store_files(obj, folder) for obj in self.members(doc)}
+        if folder != document_folder(doc):          # a copy saved elsewhere: put the names back after
+            self.copies[doc.Name] = stored
+
+    def slotFinishSaveDocument(self, doc, filename):
+        for name, values in self.copies.pop(doc.Name, {}).items():
+            obj = doc.getObject(name)
+            for prop, value in values.items():
+                _set_untouched(obj, prop, value)
+
+
+class Scan(FileInputs, StageObject):
     """The scan file, read (units converted to mm) and cleaned of outliers."""
 
     TYPE, NAME, ICON = "Points::FeaturePython", "Scan", "scan.svg"
+    FILES = ("File",)
     PROPERTIES = (
         Prop("App::PropertyFile", "File",
              QT_TRANSLATE_NOOP("App::Property", "Scan file: PLY, PCD, XYZ/ASC/CSV/TXT/PTS point lists, STL or OBJ "
@@ -88,52 +237,98 @@ class Scan(StageObject):
              QT_TRANSLATE_NOOP("App::Property", "Outlier removal: standard deviations above the mean that make an "
                                                 "outlier"),
              default=3.0, arg="std_ratio"),
+        Prop("App::PropertyEnumeration", "Segment",
+             QT_TRANSLATE_NOOP("App::Property", "auto: leave out the table or fixture the part stands on, clamps and "
+                                                "stray returns; none: keep every point (in the crop box)"),
+             default="auto", arg="segment", choices=_segment_modes),
+        Prop("App::PropertyBool", "UseCrop",
+             QT_TRANSLATE_NOOP("App::Property", "Keep only the points inside the box CropMin..CropMax (drawn in the "
+                                                "3D view)"),
+             default=False, section=CROP),
+        Prop("App::PropertyVectorDistance", "CropMin",
+             QT_TRANSLATE_NOOP("App::Property", "Crop box: lowest corner (scanner frame)"),
+             default=FreeCAD.Vector(), section=CROP),
+        Prop("App::PropertyVectorDistance", "CropMax",
+             QT_TRANSLATE_NOOP("App::Property", "Crop box: highest corner (scanner frame)"),
+             default=FreeCAD.Vector(), section=CROP),
         Prop("App::PropertyInteger", "PointsRead",
              QT_TRANSLATE_NOOP("App::Property", "Points in the file"), default=0, output=True),
-        Prop("App::PropertyInteger", "PointsKept", QT_TRANSLATE_NOOP("App::Property", "Points after outlier removal"),
+        Prop("App::PropertyInteger", "PointsKept",
+             QT_TRANSLATE_NOOP("App::Property", "Points of the part after outlier removal"),
              default=0, output=True),
         Prop("App::PropertyString", "UnitsNote", QT_TRANSLATE_NOOP("App::Property", "How the units were decided"),
              default="", output=True),
         Prop("App::PropertyInteger", "Markers", QT_TRANSLATE_NOOP("App::Property", "Tooling balls found and left out"),
              default=0, output=True),
+        Prop("App::PropertyStringList", "LeftOut",
+             QT_TRANSLATE_NOOP("App::Property", "Points left out of the part and why (crop box, table, clamps, "
+                                                "tooling balls, strays)"),
+             default=[], output=True),
     )
 
     def compute(self, obj, args, **inputs):
         units = None if args["units"] == "auto" else args["units"]
         return stages.read_scan(self.path(obj), units, args["nb_neighbors"], args["std_ratio"],
-                                args["marker_diameter_mm"] or None)
+                                args["marker_diameter_mm"] or None, crop=args["crop"], segment=args["segment"])
+
+    def arguments(self, obj):
+        args = super().arguments(obj)
+        args["crop"] = self.crop(obj)
+        return args
+
+    @staticmethod
+    def crop(obj):
+        """The crop box as (lower, upper) corners (mm), or None when UseCrop is off."""
+        if not getattr(obj, "UseCrop", False):
+            return None
+        return tuple(obj.CropMin), tuple(obj.CropMax)
 
     def show(self, obj, result, **inputs):
         obj.Points = shapes.point_kernel(shapes.display_points(result.scan.points))
+        parts = result.segmentation.parts if result.segmentation is not None else ()
         self.put(obj, PointsRead=int(result.points_read), PointsKept=len(result.scan),
-                 UnitsNote=result.scan.units_note, Markers=len(result.markers))
+                 UnitsNote=result.scan.units_note, Markers=len(result.markers),
+                 LeftOut=[f"{p.points} {p.why}" for p in parts])
+
+    def onChanged(self, obj, prop):
+        # Crop switched on with no box yet: start from the box round the points drawn.
+        if (prop == "UseCrop" and obj.UseCrop and "Restore" not in obj.State and hasattr(obj, "CropMax")
+                and obj.CropMin == obj.CropMax and obj.Points.CountPoints):
+            box, margin = obj.Points.BoundBox, FreeCAD.Vector(1.0, 1.0, 1.0)
+            low = FreeCAD.Vector(box.XMin, box.YMin, box.ZMin) - margin
+            obj.CropMin, obj.CropMax = low, FreeCAD.Vector(box.XMax, box.YMax, box.ZMax) + margin
 
     def fingerprint(self, obj):
         return file_stamp(self.path(obj))
 
     @staticmethod
     def path(obj) -> str:
-        """The scan file; when it has moved with the document, the file of that name beside it."""
-        path = obj.File
-        if path and not os.path.isfile(path) and obj.Document.FileName:
-            beside = os.path.join(os.path.dirname(obj.Document.FileName), os.path.basename(path))
-            if os.path.isfile(beside):
-                return beside
-        if not path:
+        """The scan file, absolute (:func:`resolve_input`)."""
+        if not obj.File:
             raise RemanuError(translate("Remanu", "no scan file given (property File)"))
-        return path
+        return resolve_input(obj.Document, obj.File)
 
 
-class Nominal(StageObject):
-    """The surface the part should have, fitted to the scan (robust plane)."""
+MODEL = "model"     # the Nominal's Kind that measures against a CAD face or a mesh file (its Model)
+
+
+class Nominal(FileInputs, StageObject):
+    """The surface the part should have: fitted to the scan (a plane, cylinder, ... ), or a model
+    of the sound part (a CAD face ``part.step#Face6`` or a mesh ``good.stl``, registered to the scan)."""
 
     TYPE, NAME, ICON = "Part::FeaturePython", "Nominal", "nominal.svg"
     INPUTS = (Input("Scan", QT_TRANSLATE_NOOP("App::Property", "The scan the nominal is fitted to")),)
+    FILES = ("Model",)
     PROPERTIES = (
         Prop("App::PropertyEnumeration", "Kind",
-             QT_TRANSLATE_NOOP("App::Property", "Nominal surface: plane, cylinder, sphere, cone, freeform or auto "
-                                                "(the simplest that fits)"),
-             default="plane", arg="kind", choices=lambda: tuple(_nominal_kinds())),
+             QT_TRANSLATE_NOOP("App::Property", "Nominal surface: plane, cylinder, sphere, cone, freeform, auto "
+                                                "(the simplest that fits) or model (the CAD face or mesh in Model)"),
+             default="plane", arg="kind", choices=lambda: (*_nominal_kinds(), MODEL)),
+        Prop("App::PropertyFile", "Model",
+             QT_TRANSLATE_NOOP("App::Property", "Kind model: the sound part, a CAD face (part.step#Face6, faces "
+                                                "numbered from 1) or a mesh (STL, PLY, OBJ, OFF); registered to the "
+                                                "scan"),
+             default="", arg="model"),
         Prop("App::PropertyLength", "Rms",
              QT_TRANSLATE_NOOP("App::Property", "RMS distance of the inliers from the fit"),
              default=0.0, output=True),
@@ -149,7 +344,21 @@ class Nominal(StageObject):
     )
 
     def compute(self, obj, args, Scan):
-        return stages.fit_nominal(Scan, args["kind"])
+        if args["kind"] == MODEL and not args["model"]:
+            raise RemanuError(translate("Remanu", "Kind is model but no model file is given (property Model)"))
+        return stages.fit_nominal(Scan, args["model"] if args["kind"] == MODEL else args["kind"])
+
+    def names_file(self, obj, name):
+        return obj.Kind == MODEL and bool(obj.Model)
+
+    def arguments(self, obj):
+        args = super().arguments(obj)
+        if args["kind"] != MODEL:
+            args["model"] = ""       # not read: changing it computes nothing again
+        return args
+
+    def fingerprint(self, obj):
+        return file_stamp(_split_reference(self.input_file(obj, "Model"))[0]) if self.names_file(obj, "Model") else None
 
     def show(self, obj, result, **inputs):
         n = result.nominal
@@ -217,6 +426,10 @@ class Defects(StageObject):
              default=0.0, output=True),
         Prop("App::PropertyStringList", "Summary", QT_TRANSLATE_NOOP("App::Property", "One line per defect"),
              default=[], output=True),
+        Prop("App::PropertyString", "FitWarning",
+             QT_TRANSLATE_NOOP("App::Property", "Empty when the nominal explains the scan; else why it does not (the "
+                                                "Layers then plan nothing)"),
+             default="", output=True),
     )
 
     def compute(self, obj, args, Deviation):
@@ -226,10 +439,15 @@ class Defects(StageObject):
         from ..engine.layers import cells_to_region
 
         ins = result.inspection
-        obj.Shape = shapes.outline_shape(ins.nominal, [
-            (cells_to_region(ins.deviation, d.rows[d.core], d.cols[d.core]), 0.0) for d in ins.defects])
+        obj.Shape = shapes.outline_shape([
+            (ins.map_of(d).nominal, cells_to_region(ins.map_of(d), d.rows[d.core], d.cols[d.core]), 0.0)
+            for d in ins.defects])
+        warning = (ins.fit.warning if ins.fit is not None else None) or ""
         self.put(obj, Count=len(ins.defects), TotalVolume=sum(d.volume_mm3 for d in ins.defects),
-                 Summary=ins.summary_lines()[3:])
+                 Summary=[line for line in ins.summary_lines() if line.startswith("  defect ")],
+                 FitWarning=warning)
+        if warning:
+            FreeCAD.Console.PrintWarning(f"Remanu: {obj.Label}: {warning}\n")
 
     def solids(self, obj) -> list:
         """The Defect objects that take their defect from this one, by id."""
@@ -280,7 +498,7 @@ class Defect(StageObject):
         if not found:
             raise RemanuError(translate("Remanu", "defect {id} is not found any more ({count} defects)")
                               .format(id=args["defect_id"], count=len(ins.defects)))
-        return found[0], defect_solid(ins.deviation, found[0])
+        return found[0], defect_solid(ins.map_of(found[0]), found[0])
 
     def show(self, obj, result, **inputs):
         d, mesh = result
@@ -290,11 +508,43 @@ class Defect(StageObject):
         obj.Label = f"Defect {d.id}"
 
 
-class Layers(StageObject):
+class Overbuild(StageObject):
+    """Material above the nominal (spatter, old deposits, bumps): regions higher than the Defects'
+    threshold, as solids standing on the nominal. Reported, never planned for deposition; the
+    finish machining takes it off."""
+
+    TYPE, NAME, ICON = "Part::FeaturePython", "Overbuild", "overbuild.svg"
+    INPUTS = (Input("Defects", QT_TRANSLATE_NOOP("App::Property", "The inspection whose material above the "
+                                                                  "nominal is shown (its threshold and least area)")),)
+    PROPERTIES = (
+        Prop("App::PropertyInteger", "Count",
+             QT_TRANSLATE_NOOP("App::Property", "Regions above the nominal"), default=0, output=True),
+        Prop("App::PropertyVolume", "TotalVolume",
+             QT_TRANSLATE_NOOP("App::Property", "Material above the nominal, all regions"), default=0.0, output=True),
+        Prop("App::PropertyLength", "MaxHeight",
+             QT_TRANSLATE_NOOP("App::Property", "Highest point above the nominal"), default=0.0, output=True),
+        Prop("App::PropertyStringList", "Summary", QT_TRANSLATE_NOOP("App::Property", "One line per region"),
+             default=[], output=True),
+    )
+
+    def compute(self, obj, args, Defects):
+        ins = Defects.inspection
+        return ins, [stages.overbuild_solid(ins, region) for region in ins.overbuild]
+
+    def show(self, obj, result, **inputs):
+        ins, solids = result
+        obj.Shape = shapes.solids_shape(solids)
+        self.put(obj, Count=len(ins.overbuild), TotalVolume=sum(r.volume_mm3 for r in ins.overbuild),
+                 MaxHeight=max((r.max_depth_mm for r in ins.overbuild), default=0.0),
+                 Summary=[line for line in ins.summary_lines() if line.startswith("  overbuild ")])
+
+
+class Layers(FileInputs, StageObject):
     """Deposition layers parallel to the nominal; drawn as each layer's outline at its top."""
 
     TYPE, NAME, ICON = "Path::FeaturePython", "Layers", "layers.svg"
     INPUTS = (Input("Defects", QT_TRANSLATE_NOOP("App::Property", "The defects to fill")),)
+    FILES = ("Preset",)
     PROPERTIES = (
         Prop("App::PropertyString", "Preset",
              QT_TRANSLATE_NOOP("App::Property", "Process preset: a bundled name or a JSON file"),
@@ -317,10 +567,21 @@ class Layers(StageObject):
     def compute(self, obj, args, Defects):
         return stages.slice_layers(Defects, **args)
 
+    def names_file(self, obj, name):
+        return preset_is_file(obj.Preset)
+
+    def fingerprint(self, obj):
+        return file_stamp(self.input_file(obj, "Preset")) if preset_is_file(obj.Preset) else None
+
     def show(self, obj, result, **inputs):
         layers = [layer for _, ls in result.sliced for layer in ls]
-        obj.Path = shapes.outline_path(result.nominal, [(L.region, L.top_mm) for L in layers])
+        obj.Path = shapes.outline_path([(L.dmap.nominal, L.region, L.top_mm) for L in layers])
         self.put(obj, LayerCount=len(layers), Heights=[float(L.height_mm) for L in layers])
+
+
+def preset_is_file(preset: str) -> bool:
+    """A process preset names a JSON file, not a bundled preset (which has no suffix)."""
+    return bool(Path(str(preset)).suffix)
 
 
 class Beads(StageObject):
@@ -382,7 +643,8 @@ class Beads(StageObject):
         from ..engine.job import bead_totals
 
         beads = [b for dp in result.defect_plans for b in dp.beads]
-        passes = toolpath.weld_passes(beads, result.nominal, Frame.identity(), result.process)
+        passes = [p for dp in result.defect_plans for p in toolpath.weld_passes(
+            dp.beads, result.inspection.map_of(dp.defect).nominal, Frame.identity(), result.process)]
         obj.Path = shapes.weld_path(passes)
         preds = [dp.prediction for dp in result.defect_plans]
         length, arc_time, deposit = bead_totals(beads, result.process)
@@ -658,12 +920,13 @@ class Simulation(StageObject):
         self._posing = False
 
 
-class Program(StageObject):
+class Program(FileInputs, StageObject):
     """The KUKA KRL program (the post's output), rendered in memory; :meth:`write` writes it. A
     plan that is not safe to run gets no program."""
 
     NAME, ICON = "Program", "program.svg"
     INPUTS = (Input("Simulation", QT_TRANSLATE_NOOP("App::Property", "The simulated plan")),)
+    FILES, OUTPUT = ("OutputFolder",), True
     PROPERTIES = (
         Prop("App::PropertyString", "ProgramName",
              QT_TRANSLATE_NOOP("App::Property", "KRL program name (the .src/.dat file names)"),
@@ -760,7 +1023,7 @@ def job_program(obj):
     return program.Proxy.robot_program(program)
 
 
-STAGES = (Scan, Nominal, Deviation, Defects, Defect, Layers, Beads, Tool, CellFrame, Simulation, Program)
+STAGES = (Scan, Nominal, Deviation, Defects, Defect, Overbuild, Layers, Beads, Tool, CellFrame, Simulation, Program)
 
 
 # --- the job -----------------------------------------------------------------------------------------
@@ -839,15 +1102,24 @@ def build_job(doc, spec, plan=None, defaults: Defaults | None = None):
     """The whole job of ``spec`` (an engine JobSpec) as objects in ``doc``; with ``plan`` (that
     spec's computed plan) every object takes its result from the plan instead of computing it.
     Recompute the document afterwards."""
-    defaults = defaults or Defaults.from_preferences(preset=str(spec.process), robot=spec.robot,
-                                                     output_folder=str(spec.out))
+    from ..engine.mesh_nominal import is_mesh_or_cad_reference
+
+    preset = str(Path(spec.process).resolve()) if preset_is_file(spec.process) else str(spec.process)
+    defaults = defaults or Defaults.from_preferences(preset=preset, robot=spec.robot, output_folder=str(spec.out))
     job = RepairJob.create(doc, label=f"Repair {Path(spec.scan).stem}")
     threshold = {} if spec.threshold_mm is None else {"Threshold": spec.threshold_mm}
+    crop = {} if spec.crop is None else {"CropMin": FreeCAD.Vector(*spec.crop[0]),
+                                         "CropMax": FreeCAD.Vector(*spec.crop[1]), "UseCrop": True}
     scan = Scan.create(job, defaults, File=str(Path(spec.scan).resolve()), Units=spec.units or "auto",
-                       MarkerDiameter=spec.marker_diameter_mm or 0.0)
-    nominal = Nominal.create(job, defaults, Kind=spec.nominal)
+                       MarkerDiameter=spec.marker_diameter_mm or 0.0, Segment=spec.segment, **crop)
+    if is_mesh_or_cad_reference(spec.nominal):
+        path, face = _split_reference(str(spec.nominal))
+        nominal = Nominal.create(job, defaults, Kind=MODEL, Model=str(Path(path).resolve()) + face)
+    else:
+        nominal = Nominal.create(job, defaults, Kind=spec.nominal)
     deviation = Deviation.create(job, defaults)
     defects = Defects.create(job, defaults, **threshold)
+    Overbuild.create(job, defaults)
     layers = Layers.create(job, defaults)
     beads = Beads.create(job, defaults, Pattern=spec.pattern, Alternate=spec.alternate,
                          AutoAngle=spec.raster_angle_deg is None, RasterAngle=spec.raster_angle_deg or 0.0)

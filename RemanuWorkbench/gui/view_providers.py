@@ -22,6 +22,7 @@ LOOKS = {
     "Deviation": {"PointSize": 2.0},
     "Defects": {"LineColor": (0.1, 0.1, 0.1), "LineWidth": 2.0},
     "Defect": {"ShapeColor": (0.95, 0.55, 0.1), "Transparency": 60, "DisplayMode": "Shaded"},
+    "Overbuild": {"ShapeColor": (0.85, 0.2, 0.15), "Transparency": 40, "DisplayMode": "Shaded"},
     "Layers": {"LineWidth": 1.0},
 }
 
