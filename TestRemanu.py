@@ -14,7 +14,12 @@ import unittest
 import FreeCAD
 
 
+BUMP = (-45.0, -30.0, 6.0, 0.8)     # a spherical cap on the plate: centre x, y, radius, height (mm)
+
+
 def _plate_scan(folder):
+    """A plate with two grooves (a ball groove along y = 10, a pocket round (40, -30)) and a bump
+    (:data:`BUMP`, material above the nominal), scanned with noise and outliers; plate frame, mm."""
     import numpy as np
 
     from RemanuWorkbench.engine import cloud
@@ -23,6 +28,11 @@ def _plate_scan(folder):
     grooves = (BallGroove((-30.0, 10.0), (20.0, 10.0), radius=9.0, depth=2.0),
                FlatPocket((40.0, -30.0), (25.0, 15.0), corner_radius=3.0, depth=1.5))
     pts, _ = scan_plate(grooves, (160.0, 120.0), 150_000, 0.03, 0.002, np.random.default_rng(11))
+    x, y, a, h = BUMP
+    sphere = (a * a + h * h) / (2 * h)
+    r = np.hypot(pts[:, 0] - x, pts[:, 1] - y)
+    on_cap = r < a
+    pts[on_cap, 2] += np.sqrt(sphere ** 2 - r[on_cap] ** 2) - (sphere - h)
     path = os.path.join(folder, "plate.ply")
     cloud.write_ply(path, pts)
     return path
@@ -231,6 +241,15 @@ class RepairJobCase(PlanChecks, unittest.TestCase):
         self.assertAlmostEqual(doc.getObject("Nominal").Rms.Value, self.plan.inspection.nominal.rms_mm, places=9)
         deviation = doc.getObject("Deviation")
         self.assertEqual(len(deviation.Colors), deviation.Points.CountPoints)
+        self.assertEqual(doc.getObject("Defects").FitWarning, "")
+        overbuild = doc.getObject("Overbuild")
+        self.assertEqual(overbuild.Count, len(self.plan.inspection.overbuild))
+        self.assertAlmostEqual(overbuild.TotalVolume.Value, sum(o.volume_mm3 for o in self.plan.inspection.overbuild),
+                               places=6)
+        surface = doc.getObject("Surface")        # the scan as a mesh, as the plan made it (Poisson runs in threads:
+        self.assertAlmostEqual(surface.Triangles / len(self.plan.surface.faces), 1.0, delta=1e-3)   # to a few)
+        self.assertEqual(surface.Mesh.CountFacets, surface.Triangles)
+        self.assertAlmostEqual(surface.Area.Value / self.plan.surface.area, 1.0, delta=1e-3)
         # A bead path carries the torch orientation: A, B, C of the engine's weld pass poses.
         first_weld = next(c for c in doc.getObject("Beads").Path.Commands if c.Name == "G1")
         self.assertEqual(sorted(first_weld.Parameters), ["A", "B", "C", "F", "X", "Y", "Z"])
@@ -266,8 +285,8 @@ class RepairJobCase(PlanChecks, unittest.TestCase):
         doc = self.new_job(plan=self.plan)
         self.assertMatchesPlan(doc, self.plan)
         computed = {o.Name for o in doc.Objects if getattr(o.Proxy, "computations", 0)}
-        # Only what the plan does not hold: the defect solids and the rendered program.
-        self.assertEqual(computed, {f"Defect{d.id}" for d in self.plan.inspection.defects} | {"Program"})
+        # Only what the plan does not hold: the defect and overbuild solids and the rendered program.
+        self.assertEqual(computed, {f"Defect{d.id}" for d in self.plan.inspection.defects} | {"Overbuild", "Program"})
 
     def test_write_repair_document_and_reopen(self):
         from RemanuWorkbench.cad.document import write_repair_document
@@ -288,6 +307,8 @@ class RepairJobCase(PlanChecks, unittest.TestCase):
         doc = self.new_job(plan=self.plan)
         beads = doc.getObject("Beads")
         beads.removeProperty("OverlapRatio")
+        for name in ("Segment", "UseCrop", "CropMin", "CropMax", "LeftOut"):   # a Scan from before the crop box
+            doc.getObject("Scan").removeProperty(name)
         nominal = doc.getObject("Nominal")                        # a Nominal from before model nominals
         nominal.removeProperty("Model")
         nominal.Kind = ["plane", "cylinder", "sphere", "cone", "freeform", "auto"]
@@ -299,6 +320,9 @@ class RepairJobCase(PlanChecks, unittest.TestCase):
         nominal = doc.getObject("Nominal")
         self.assertEqual((nominal.Kind, nominal.Model), ("plane", ""))
         self.assertEqual(nominal.getEnumerationsOfProperty("Kind")[-1], "model")
+        scan = doc.getObject("Scan")
+        self.assertEqual((scan.Segment, scan.UseCrop, scan.CropMin, list(scan.LeftOut)),
+                         ("auto", False, FreeCAD.Vector(), []))
         sim = doc.getObject("Simulation")
         self.assertEqual((sim.Step, list(sim.LinkPlacements)), (0, []))
         sim.Step = 3                                                 # poses the robot (the plan computed first)
@@ -377,6 +401,70 @@ class RepairJobCase(PlanChecks, unittest.TestCase):
         nominal.Kind = "model"
         doc.recompute()
         self.assertIn("no model file is given (property Model)", nominal.Status)
+
+    def test_overbuild_is_shown_not_planned(self):
+        import numpy as np
+
+        x, y, a, h = BUMP
+        (region,) = self.plan.inspection.overbuild
+        sphere = (a * a + h * h) / (2 * h)
+        self.assertAlmostEqual(region.volume_mm3, math.pi * h * h * (3 * sphere - h) / 3, delta=5.0)
+        doc = self.new_job(plan=self.plan)
+        overbuild = doc.getObject("Overbuild")
+        self.assertEqual((overbuild.Count, overbuild.Status), (1, ""))
+        self.assertAlmostEqual(overbuild.TotalVolume.Value, region.volume_mm3, places=9)
+        self.assertAlmostEqual(overbuild.MaxHeight.Value, region.max_depth_mm, places=9)
+        self.assertEqual(len(overbuild.Summary), 1)
+        solid = overbuild.Shape
+        self.assertTrue(solid.isValid())
+        self.assertAlmostEqual(solid.Volume / region.volume_mm3, 1.0, delta=0.1)
+        box = solid.BoundBox                                 # standing on the nominal (z = 0), round the bump
+        self.assertGreater(box.ZMin, -0.1)
+        self.assertAlmostEqual(box.ZMax, h, delta=0.15)
+        self.assertLess(math.hypot(box.Center.x - x, box.Center.y - y), 1.0)
+        # never planned: no weld pass comes near it
+        weld = np.array([tuple(c.Placement.Base) for c in doc.getObject("Beads").Path.Commands if c.Name == "G1"])
+        self.assertGreater(np.hypot(weld[:, 0] - x, weld[:, 1] - y).min(), a + 5.0)
+
+    def test_crop_box_leaves_one_groove(self):
+        """A crop box typed into the Scan that cuts off the pocket (and the bump) leaves one defect,
+        the groove, as the engine finds it with the same box."""
+        from RemanuWorkbench.engine.job import JobSpec, inspect
+        from RemanuWorkbench.gui.objects import build_job
+
+        crop = ((-81.0, -15.0, -10.0), (81.0, 61.0, 10.0))
+        doc = self.new_job(plan=self.plan)
+        scan, deviation = doc.getObject("Scan"), doc.getObject("Deviation")
+        drawn = deviation.Points.CountPoints
+        scan.CropMin, scan.CropMax = FreeCAD.Vector(*crop[0]), FreeCAD.Vector(*crop[1])
+        scan.UseCrop = True
+        doc.recompute()
+        defects = doc.getObject("Defects")
+        defects.Proxy.sync(defects)            # the solid of the defect no longer found goes (the GUI does it)
+        self.assertEqual([o.Name for o in defects.Proxy.solids(defects)], ["Defect1"])
+        doc.recompute()
+        self.assertEqual([o.Name for o in doc.Objects if "Invalid" in o.State], [])
+        expected = inspect(JobSpec(scan=self.scan, crop=crop))
+        self.assertEqual(len(expected.defects), 1)
+        self.assertEqual(defects.Count, 1)
+        self.assertAlmostEqual(defects.TotalVolume.Value, expected.defects[0].volume_mm3, places=6)
+        self.assertAlmostEqual(expected.defects[0].volume_mm3, self.plan.inspection.defects[0].volume_mm3,
+                               delta=0.05 * self.plan.inspection.defects[0].volume_mm3)   # the groove
+        self.assertEqual(doc.getObject("Overbuild").Count, 0)
+        self.assertEqual(scan.PointsKept, len(expected.cloud))
+        self.assertTrue(any("outside the crop box" in line for line in scan.LeftOut), scan.LeftOut)
+        self.assertLess(deviation.Points.CountPoints, drawn)            # the colours are the cropped scan's
+        self.assertEqual(len(deviation.Colors), deviation.Points.CountPoints)
+        self.assertGreater(deviation.Points.BoundBox.YMin, crop[0][1] - 1e-9)
+
+        # A job's crop box becomes the Scan's.
+        other = FreeCAD.newDocument("RemanuCrop")
+        self.addCleanup(lambda: FreeCAD.closeDocument(other.Name))
+        build_job(other, JobSpec(scan=self.scan, crop=crop, segment="none"))
+        scan = other.getObject("Scan")
+        self.assertEqual((scan.UseCrop, tuple(scan.CropMin), tuple(scan.CropMax), scan.Segment),
+                         (True, crop[0], crop[1], "none"))
+        self.assertEqual(scan.Proxy.arguments(scan)["crop"], crop)
 
     def test_bead_patterns_are_the_planners(self):
         from dataclasses import replace
@@ -501,8 +589,8 @@ class ModelNominalCase(PlanChecks, unittest.TestCase):
         doc.recompute()
         self.assertEqual({o.Name: o.Status for o in doc.Objects if "Invalid" in o.State}, {})
         self.assertEqual({o.Name for o in doc.Objects if getattr(o.Proxy, "computations", 0)},
-                         {"Scan", "Nominal", "Deviation", "Defects", "Defect1", "Layers", "Beads", "Simulation",
-                          "Program"})
+                         {"Scan", "Nominal", "Deviation", "Surface", "Defects", "Defect1", "Overbuild", "Layers",
+                          "Beads", "Simulation", "Program"})
         self.assertMatchesPlan(doc, self.plan)
         self.assertAlmostEqual(nominal.Rms.Value, ins.nominal.rms_mm, places=9)
         self.assertGreater(len(nominal.Shape.Edges), 100)          # the mesh drawn as sections

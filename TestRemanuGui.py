@@ -274,6 +274,53 @@ class RemanuGuiCase(unittest.TestCase):
         self.assertEqual(simulation.Status, "")
         self.assertEqual(len(simulation.Axes), 6)
         self.assertViewFollows(simulation)
+        self.check_crop_box(doc)
+
+    def check_crop_box(self, doc):
+        """The Scan's crop box: typed in, drawn as a wireframe while UseCrop is on (also with the
+        points hidden behind the Deviation's colours); a box that cuts off one groove leaves one
+        defect, and the colours follow (crop.png)."""
+        import numpy as np
+
+        from RemanuWorkbench.cad import shapes
+
+        scan, deviation, defects = (doc.getObject(n) for n in ("Scan", "Deviation", "Defects"))
+        view = scan.ViewObject.Proxy
+        self.assertEqual(type(view).__name__, "ScanView")
+        self.assertEqual(view.box.whichChild.getValue(), -1)
+        centroids = np.array([d.centroid for d in defects.Proxy.result(defects).inspection.defects])
+        self.assertEqual(len(centroids), 2)
+        scan.UseCrop = True                              # the box starts round the points drawn
+        points = scan.Points.BoundBox
+        self.assertAlmostEqual(scan.CropMin.x, points.XMin - 1.0, places=6)
+        self.assertAlmostEqual(scan.CropMax.z, points.ZMax + 1.0, places=6)
+        self.assertEqual(view.box.whichChild.getValue(), 0)
+        # the box cut half way between the two grooves, along the axis that parts them most
+        axis = int(np.argmax(np.abs(centroids[0] - centroids[1])))
+        cut = float(centroids[:, axis].mean())
+        low, high = list(scan.CropMin), list(scan.CropMax)
+        if centroids[0, axis] < cut:
+            high[axis] = cut
+        else:
+            low[axis] = cut
+        scan.CropMin, scan.CropMax = FreeCAD.Vector(*low), FreeCAD.Vector(*high)
+        drawn = [tuple(p) for p in view.box_coords.point.getValues()]
+        np.testing.assert_allclose(drawn, shapes.box_corners(tuple(low), tuple(high)), atol=1e-4)
+        kept = scan.PointsKept
+        for name in ("Scan", "Nominal", "Deviation", "Defects"):
+            doc.getObject(name).recompute()
+        settle()
+        self.assertEqual(defects.Count, 1)
+        self.assertLess(scan.PointsKept, kept)
+        self.assertEqual(len(deviation.Colors), deviation.Points.CountPoints)   # the colours: the points in the box
+        drawn_box = deviation.Points.BoundBox
+        self.assertLessEqual((drawn_box.XMax, drawn_box.YMax, drawn_box.ZMax)[axis], high[axis] + 1e-6)
+        self.assertGreaterEqual((drawn_box.XMin, drawn_box.YMin, drawn_box.ZMin)[axis], low[axis] - 1e-6)
+        scan.ViewObject.Visibility = False               # the Deviation shows the points; the box stays
+        self.assertEqual(view.box.whichChild.getValue(), 0)
+        self.save_view("crop.png", {"Deviation", "Defects"}, tilt_deg=20.0, zoom=1.0)
+        scan.UseCrop = False
+        self.assertEqual(view.box.whichChild.getValue(), -1)
 
     def assertViewFollows(self, simulation):
         """The robot drawn is the robot posed: each link's Coin transform is its link placement."""

@@ -304,9 +304,7 @@ def main(argv=None) -> int:
         return int(exc.code or 0)
     debug = getattr(args, "debug", False)
     try:
-        with warnings.catch_warnings(), _library_logs(debug):
-            if not debug:
-                warnings.simplefilter("ignore")  # library notices are not the user's to act on
+        with _library_notices(shown=debug):
             return int(args.func(args) or 0)
     except KeyboardInterrupt:
         print("remanu: interrupted", file=sys.stderr)
@@ -322,14 +320,18 @@ def main(argv=None) -> int:
 
 
 @contextlib.contextmanager
-def _library_logs(shown: bool):
-    """Libraries' log records (trimesh logs what it works around, with tracebacks) shown or not."""
-    if not shown:
-        logging.disable(logging.CRITICAL)
-    try:
-        yield
-    finally:
-        logging.disable(logging.NOTSET)
+def _library_notices(shown: bool):
+    """Libraries' warnings and log records (trimesh logs what it works around, with tracebacks):
+    not the user's to act on, so hidden unless ``shown``."""
+    with warnings.catch_warnings():
+        if not shown:
+            warnings.simplefilter("ignore")
+            logging.disable(logging.CRITICAL)
+        try:
+            yield
+        finally:
+            if not shown:
+                logging.disable(logging.NOTSET)
 
 
 def _command(args) -> str:

@@ -4,6 +4,7 @@ the scan (plane on a shaft, cylinder on a plate, plane on a blade); overbuild re
 planned. Truth: the generated parts' exact geometry (tests/freeform_parts.py, sample.py)."""
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -183,3 +184,39 @@ def test_spatter_above_the_plate_is_overbuild_not_a_defect(tmp_path):
     report = ins.to_json()["overbuild"][0]
     assert set(report) == {"id", "volume_mm3", "max_height_mm", "area_mm2", "centroid", "bbox_min", "bbox_max"}
     assert report["bbox_max"][2] >= height - 0.05
+
+
+# --------------------------------------------------------------------------- a real blade (tests/data)
+
+REAL_BLADE = Path(__file__).parent / "data" / "meshes" / "turbine_blade_100k.ply"
+FLANK = np.array([5.28, -0.55, 139.45])         # a point on its pressure flank, found flat within 4 mm
+FLANK_NORMAL = np.array([-0.48, -0.88, 0.03])
+
+
+@pytest.mark.parametrize("depth", [0.5, 0.0])
+def test_dent_on_a_real_scanned_turbine_blade(tmp_path, depth):
+    """The real laser-scanned blade (closed, 100 k triangles, mm; SOURCES.md) as the nominal,
+    a scan of part of it (three views) with a 0.5 mm dent 3 mm across pressed into its flank,
+    in another pose. Truth: the dent's paraboloid volume π·h·r²/2 and depth; none when undented."""
+    from RemanuWorkbench.engine.cloud import read_mesh
+
+    mesh = read_mesh(REAL_BLADE)
+    assert mesh.is_watertight and len(mesh.faces) >= 100_000
+    eyes = [FLANK + 150 * FLANK_NORMAL, FLANK - 150 * FLANK_NORMAL + [0, 0, 30], mesh.bounds.mean(axis=0) + [150, -60, 10]]
+    scan, pose, volume, centre = dented_scan(mesh, FLANK + 2 * FLANK_NORMAL, radius=3.0, depth=depth, eyes=eyes,
+                                             spacing=0.1, noise=0.01)
+    write_ply(tmp_path / "scan.ply", scan)
+    ins = _inspect(tmp_path / "scan.ply", REAL_BLADE)
+    assert ins.nominal.atlas
+    error = np.linalg.norm(ins.nominal.registration.nominal_to_scan.apply(mesh.vertices) - pose.apply(mesh.vertices), axis=1)
+    assert error.max() < 0.01
+    if depth == 0:
+        assert ins.defects == [] and ins.overbuild == []
+        return
+    assert len(ins.defects) == 1
+    (d,) = ins.defects
+    print(f"real blade dent: depth {d.max_depth_mm:.4f} mm (true {depth}), volume {d.volume_mm3:.3f} mm3 "
+          f"(true {volume:.3f}), {ins.timings}")
+    assert abs(d.max_depth_mm - depth) < 0.05
+    assert d.volume_mm3 == pytest.approx(volume, rel=0.10)
+    assert np.linalg.norm(d.centroid - centre) < 0.5

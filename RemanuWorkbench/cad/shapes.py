@@ -44,6 +44,17 @@ def deviation_colors(deviation_mm: np.ndarray, limit_mm: float, band_mm: float) 
     return [tuple(c) for c in rgb.tolist()]
 
 
+#: The 12 edges of a box as pairs of corner indices (:func:`box_corners`), -1 ending each polyline.
+BOX_EDGES = (0, 1, 3, 2, 0, -1, 4, 5, 7, 6, 4, -1, 0, 4, -1, 1, 5, -1, 2, 6, -1, 3, 7, -1)
+
+
+def box_corners(lower, upper) -> list[tuple]:
+    """The 8 corners of the axis-aligned box ``lower``..``upper`` (mm), corner k taking x, y, z
+    from ``upper`` where bit 0, 1, 2 of k is set."""
+    lo, hi = np.minimum(lower, upper), np.maximum(lower, upper)
+    return [tuple(float(v) for v in np.where([(k >> axis) & 1 for axis in range(3)], hi, lo)) for k in range(8)]
+
+
 def _vector(p) -> FreeCAD.Vector:
     return FreeCAD.Vector(*(float(x) for x in p))
 

@@ -25,8 +25,9 @@ from ..engine import defect as defect_mod
 from ..engine import nominal as nominal_mod
 from ..engine.errors import RemanuError
 from ..engine.frames import Frame
-from ..engine.job import (Inspection, JobSpec, Plan, check_fit, plan_defect_beads, program_frames, remove_markers,
-                          slice_defects, surface_points)
+from ..engine.job import (Inspection, JobSpec, Plan, check_fit, near_the_model, plan_defect_beads, program_frames,
+                          remove_markers, slice_defects, surface_points)
+from ..engine.mesh_nominal import is_mesh_or_cad_reference
 from ..engine.process import Process, load_process
 
 if TYPE_CHECKING:   # the robot stage is imported when a plan reaches it (it loads the collision library)
@@ -66,20 +67,22 @@ def with_values(process: Process, **values) -> Process:
 
 # --- scan -> nominal -> deviation -> defects (job.inspect, one call each) ---------------------------
 def read_scan(path, units: str | None = None, nb_neighbors: int = 16, std_ratio: float = 3.0,
-              marker_diameter_mm: float | None = None, crop=None, segment: str = "auto") -> Stage:
+              marker_diameter_mm: float | None = None, crop=None, segment: str = "auto",
+              by_model: bool = False) -> Stage:
     """The scan read, the part separated and cleaned, as ``job.inspect`` does it: with
     ``marker_diameter_mm``, the cell's tooling balls found and their points left out first; then
     the points outside the ``crop`` box ((lower, upper) corners, scan frame, mm; None: no box)
     and, with ``segment`` "auto", the table, fixtures, clamps and strays
-    (:func:`segment.separate_part`); then the outliers."""
+    (:func:`segment.separate_part`; ``by_model``: not here, the nominal is a model, which
+    segments the scan itself in :func:`fit_nominal`); then the outliers."""
     from ..engine import segment as segment_mod
 
     crop = None if crop is None else segment_mod.parse_crop(crop, "crop box")
     raw = cloud_mod.read_cloud(path, units=units)
     scan, markers = remove_markers(raw, marker_diameter_mm) if marker_diameter_mm else (raw, [])
     balls = len(raw) - len(scan)
-    scan, segmentation = segment_mod.separate_part(scan, crop=crop, auto=segment_mod.check_mode(segment) == "auto",
-                                                   source=str(path))
+    auto = segment_mod.check_mode(segment) == "auto" and not by_model
+    scan, segmentation = segment_mod.separate_part(scan, crop=crop, auto=auto, source=str(path))
     if balls:
         segmentation = segmentation.with_dropped_first(
             [segment_mod.DroppedPart(balls, f"tooling balls ({len(markers)} markers)")])
@@ -96,7 +99,12 @@ def fit_nominal(stage: Stage, kind: str = "plane") -> Stage:
                                       normals=stage.scan.normals)
     nominal, material = nominal_mod.orient_material(nominal, stage.scan.normals is not None,
                                                     air_direction=getattr(stage.segmentation, "up", None))
-    return replace(stage, nominal=nominal, material=material, spec=replace(stage.spec, nominal=kind))
+    scan, segmentation = stage.scan, stage.segmentation
+    if is_mesh_or_cad_reference(kind) and stage.spec.segment == "auto":
+        # a registered model segments the scan: what lies far from it is not the part
+        scan, segmentation = near_the_model(scan, nominal, segmentation)
+    return replace(stage, scan=scan, segmentation=segmentation, nominal=nominal, material=material,
+                   spec=replace(stage.spec, nominal=kind))
 
 
 def map_deviation(stage: Stage, cell_mm: float) -> Stage:
@@ -119,6 +127,17 @@ def find_defects(stage: Stage, threshold_mm: float, min_area_mm2: float, rim_mm:
                             markers=list(stage.markers), overbuild=overbuild, fit=fit, material=stage.material,
                             segmentation=stage.segmentation)
     return replace(stage, inspection=inspection, spec=replace(stage.spec, threshold_mm=threshold_mm))
+
+
+def reconstruct_surface(stage: Stage, voxel_mm: float | None = None, depth: int = 8):
+    """The cleaned scan as a surface mesh (trimesh, scanner frame, mm), as ``job.plan`` makes it
+    (:func:`job.reconstruct_surface`: it reads the scan, the nominal and the map's cell only, so
+    the stage after the deviation map is enough; the defects found do not change it)."""
+    from ..engine.job import reconstruct_surface as reconstruct
+
+    inspection = Inspection(source=str(stage.spec.scan), cloud=stage.scan, nominal=stage.nominal,
+                            deviation=stage.deviation, defects=[], points_read=stage.points_read)
+    return reconstruct(inspection, voxel_mm=voxel_mm or None, depth=depth)
 
 
 @dataclass(frozen=True)
@@ -267,7 +286,8 @@ def render_post(plan: Plan) -> dict[str, str]:
 # --- a computed plan as stages ------------------------------------------------------------------------
 def from_plan(plan: Plan) -> dict[str, Stage]:
     """The :class:`Stage` after each document stage of a plan computed by ``job.plan``: keys
-    "scan", "nominal", "deviation", "defects", "layers", "beads", "simulation"."""
+    "scan", "nominal", "deviation", "defects", "layers", "beads", "simulation"; and "surface",
+    the reconstructed scan surface (None when the plan has none)."""
     ins = plan.inspection
     spec = plan.spec
     scan = Stage(spec=JobSpec(scan=Path(spec.scan), units=spec.units, marker_diameter_mm=spec.marker_diameter_mm,
@@ -283,4 +303,4 @@ def from_plan(plan: Plan) -> dict[str, Stage]:
     beads = replace(layers, defect_plans=tuple(plan.defect_plans))
     simulation = replace(beads, plan=plan, spec=plan.spec)
     return {"scan": scan, "nominal": nominal, "deviation": deviation, "defects": defects,
-            "layers": layers, "beads": beads, "simulation": simulation}
+            "layers": layers, "beads": beads, "simulation": simulation, "surface": plan.surface}

@@ -32,9 +32,9 @@ UNIT_SCALE = {"mm": 1.0, "m": 1000.0, "cm": 10.0, "in": 25.4}
 TEXT_SUFFIXES = {".xyz", ".asc", ".csv", ".txt", ".pts"}
 MESH_SUFFIXES = {".stl", ".obj", ".off"}
 SCAN_FORMATS = "PLY, PCD, XYZ/ASC/CSV/TXT, PTS, E57, STL or OBJ"
-# Beyond this (in the file's unit: 10 000 km in mm) a coordinate is a corrupted number, not a
-# measurement, and would only overflow the deviation map's grid downstream.
-MAX_COORDINATE = 1e10
+# A part in a cell spans metres: a coordinate beyond 10 km is a corrupted number, not a measurement
+# (and would only overflow the grids of the later stages).
+MAX_COORDINATE_MM = 1e7
 
 
 
@@ -109,9 +109,7 @@ def read_cloud(path, units: str | None = None, mesh_sample_points: int | None = 
             points, normals = np.asarray(mesh.vertices, float), np.asarray(mesh.vertex_normals, float)
     else:
         raise InputFileError(path, f"unknown scan format {suffix or '(no extension)'}; use {SCAN_FORMATS}")
-    _check_points(path, points)
-    units, note = _decide_units(points, units or file_units)
-    points = np.ascontiguousarray(points, dtype=np.float64) * UNIT_SCALE[units]
+    points, note = _in_mm(path, points, units or file_units)
     if normals is not None:
         normals = _unit_or_none(normals)
     return Cloud(points=points, normals=normals, source=str(path), units_note=note, colors=colors)
@@ -146,9 +144,8 @@ def read_mesh(path, units: str | None = None):
         raise InputFileError(path, "the mesh has no faces (empty, truncated or not a mesh)")
     if faces.min() < 0 or faces.max() >= len(vertices):
         raise InputFileError(path, "faces refer to vertices that are not in the file")
-    _check_points(path, vertices)
-    units, _ = _decide_units(vertices, units)
-    mesh = trimesh.Trimesh(vertices * UNIT_SCALE[units], faces, process=True)
+    vertices, _ = _in_mm(path, vertices, units)
+    mesh = trimesh.Trimesh(vertices, faces, process=True)
     mesh.remove_unreferenced_vertices()
     if len(mesh.faces) == 0:
         raise InputFileError(path, "the mesh has only degenerate faces")
@@ -169,24 +166,33 @@ def write_ply(path, points: np.ndarray, binary: bool = True, normals: np.ndarray
     PlyData([PlyElement.describe(vertex, "vertex")], text=not binary, byte_order=byte_order).write(str(path))
 
 
-def _check_points(path, points: np.ndarray) -> None:
-    """Refuse what cannot be a scan: no points, not three coordinates each, non-finite or absurd
-    coordinates, or points that all coincide (a single point included)."""
+def _in_mm(path, points: np.ndarray, units: str | None) -> tuple[np.ndarray, str]:
+    """The points read from ``path`` as an (n, 3) float64 array in mm and the note on how their
+    unit was decided (``units``: see :func:`_decide_units`), once it is sure they can be a scan:
+    some points, three coordinates each, all finite and within ``MAX_COORDINATE_MM``, not all
+    in one place."""
     if len(points) == 0:
         raise InputFileError(path, "the file holds no points")
     if points.ndim != 2 or points.shape[1] != 3:
         raise InputFileError(path, f"the points have {points.shape[1] if points.ndim == 2 else 1} "
                                    "coordinates each, not 3 (x, y, z)")
-    for bad, what in ((~np.isfinite(points).all(axis=1), "non-finite coordinates (NaN or infinity)"),
-                      ((np.abs(np.nan_to_num(points)) > MAX_COORDINATE).any(axis=1),
-                       f"coordinates beyond {MAX_COORDINATE:.0e} (corrupted numbers)")):
-        if bad.any():
-            first = int(np.flatnonzero(bad)[0])
-            raise InputFileError(path, f"{int(bad.sum())} points have {what}, the first is point {first + 1}")
+    _refuse_points(path, ~np.isfinite(points).all(axis=1), "non-finite coordinates (NaN or infinity)")
     if len(points) == 1:
         raise InputFileError(path, "the file holds a single point")
     if not np.ptp(points, axis=0).any():
         raise InputFileError(path, f"all {len(points)} points coincide")
+    units, note = _decide_units(points, units)
+    points = np.ascontiguousarray(points, dtype=np.float64) * UNIT_SCALE[units]
+    _refuse_points(path, (np.abs(points) > MAX_COORDINATE_MM).any(axis=1),
+                   f"coordinates beyond {MAX_COORDINATE_MM / 1e6:g} km (corrupted numbers)")
+    return points, note
+
+
+def _refuse_points(path, bad: np.ndarray, what: str) -> None:
+    """An :class:`InputFileError` when any point is ``bad`` ((n,) bool), counting them."""
+    if bad.any():
+        first = int(np.flatnonzero(bad)[0])
+        raise InputFileError(path, f"{int(bad.sum())} points have {what}, the first is point {first + 1}")
 
 
 def _decide_units(points: np.ndarray, units: str | None) -> tuple[str, str]:

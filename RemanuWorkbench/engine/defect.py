@@ -219,6 +219,11 @@ def deviation_map(points: np.ndarray, nominal, cell_mm: float = 1.0,
         cols = np.minimum(((u - u0) / cell).astype(np.int64), int(np.ceil((u.max() - u0) / cell)))
         nx = cols.max() + 1
     v0 = np.floor(v.min() / cell) * cell
+    if (np.ptp(v) / cell + 1) * nx > MAX_MAP_CELLS:
+        from .errors import DegenerateInputError
+
+        raise DegenerateInputError(f"the scan spans {np.ptp(u):.0f} x {np.ptp(v):.0f} mm on the nominal: over "
+                                   f"{MAX_MAP_CELLS:,} cells of {cell:g} mm (wrong units? crop it with --crop)")
     rows = np.minimum(((v - v0) / cell).astype(np.int64), int(np.ceil((v.max() - v0) / cell)))
     ny = rows.max() + 1
     flat = rows * nx + cols
@@ -419,6 +424,7 @@ def _regions(dmap: DeviationMap, threshold_mm: float, min_area_mm2: float, rim_m
     return [replace(d, id=i + 1) for i, d in enumerate(defects)]
 
 
+MAX_MAP_CELLS = 50_000_000  # a 7 x 7 m surface at 1 mm: more is a unit or crop mistake, not a part
 CHART_MARGIN_MM = 15.0      # sound surface kept round a defect in its chart (rim, bevel, beads' run-on)
 
 

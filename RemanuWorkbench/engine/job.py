@@ -25,10 +25,11 @@ from . import beads as beads_mod
 from . import cloud as cloud_mod
 from . import defect as defect_mod
 from . import layers as layers_mod
+from . import mesh_nominal
 from . import nominal as nominal_mod
 from . import segment as segment_mod
 from . import toolpath
-from .errors import InputFileError, RemanuError
+from .errors import DegenerateInputError, InputFileError, RemanuError
 from .frames import Frame, parse_kuka_frame, plane_frame
 from .process import Process, load_process
 from .program import RobotProgram, WeldIO
@@ -382,18 +383,28 @@ def inspect(spec: JobSpec, process: Process | None = None, timings: dict | None 
         # The part alone: the crop box, then (unless --segment none) table, fixtures, clamps and
         # strays left out; the tooling balls, already out, are listed first.
         balls = points_read - len(scan)
-        scan, segmentation = segment_mod.separate_part(scan, crop=spec.crop, auto=spec.segment == "auto",
+        # A model nominal (mesh, CAD) segments better itself: the registration is trimmed (clutter
+        # does not pull it) and then what lies far from the registered model is left out. Before
+        # it, a part's own features (a blade's platform) could pass for a support plane.
+        by_model = mesh_nominal.is_mesh_or_cad_reference(spec.nominal)
+        scan, segmentation = segment_mod.separate_part(scan, crop=spec.crop,
+                                                       auto=spec.segment == "auto" and not by_model,
                                                        source=str(spec.scan))
         if balls:
             segmentation = segmentation.with_dropped_first(
                 [segment_mod.DroppedPart(balls, f"tooling balls ({len(markers)} markers)")])
     with _timer(timings, "clean"):
         cleaned = cloud_mod.remove_statistical_outliers(scan)
+    if len(cleaned) < nominal_mod.MIN_POINTS <= len(scan):
+        raise DegenerateInputError(f"{spec.scan}: outlier removal left {len(cleaned)} of its {len(scan)} points "
+                                   "(many points coincide, or the scan is mostly isolated returns)")
     with _timer(timings, "nominal"):
         nominal = nominal_mod.fit_nominal(cleaned.points, spec.nominal, source=str(spec.scan),
                                           normals=cleaned.normals)
         nominal, material = nominal_mod.orient_material(nominal, cleaned.normals is not None,
                                                         air_direction=getattr(segmentation, "up", None))
+        if by_model and spec.segment == "auto":
+            cleaned, segmentation = near_the_model(cleaned, nominal, segmentation)
     with _timer(timings, "defects"):
         points, normals = surface_points(nominal, cleaned.points, cleaned.normals)
         dmap = defect_mod.deviation_map(points, nominal, cell_mm=process.map_cell_mm, normals=normals)
@@ -407,6 +418,23 @@ def inspect(spec: JobSpec, process: Process | None = None, timings: dict | None 
     return Inspection(source=str(spec.scan), cloud=cleaned, nominal=nominal, deviation=dmap,
                       defects=defects, points_read=points_read, timings=timings, markers=markers,
                       overbuild=overbuild, fit=fit, material=material, segmentation=segmentation)
+
+
+MODEL_REACH_MM = 10.0       # scan points farther than this from a registered model are not the part
+
+
+def near_the_model(cleaned: cloud_mod.Cloud, nominal, segmentation, reach_mm: float = MODEL_REACH_MM):
+    """The scan points within ``reach_mm`` of a registered model nominal (mesh or CAD face: a
+    defect is shallower than that, a table, clamp or stray return is farther), and the
+    segmentation report with the rest listed as left out."""
+    foot, _, _ = nominal.surface.closest(cleaned.points)
+    near = np.linalg.norm(cleaned.points - foot, axis=1) <= reach_mm
+    if near.all():
+        return cleaned, segmentation
+    dropped = segment_mod.DroppedPart(int((~near).sum()), f"farther than {reach_mm:g} mm from the registered "
+                                                          "nominal model (table, fixtures, stray returns)")
+    report = segment_mod.Segmentation(int(near.sum()), tuple(segmentation.parts) + (dropped,))
+    return cleaned.subset(near), report
 
 
 def reconstruct_surface(inspection: Inspection, voxel_mm: float | None = None, depth: int = 8):

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputFileError, RemanuError
+from .errors import DegenerateInputError, InputFileError, RemanuError
 from .frames import Frame, plane_frame
 from .nominal import Nominal
 from .surface import MeshSurface
@@ -280,14 +280,31 @@ class MeshNominal(Nominal):
         field over the plane of that normal (a defect patch is small and flattens well; the
         whole part does not). Returns (the chart, a plain mesh nominal with (u, v) in that
         plane; (m,) bool, which of this mesh's triangles it holds)."""
-        from scipy.sparse import coo_matrix
-        from scipy.sparse.csgraph import connected_components
-
         surface = self.surface
         seeds = np.unique(np.asarray(seed_triangles, np.int64))
         normal = (surface.face_normals[seeds] * surface.face_areas[seeds, None]).sum(axis=0)
         normal /= max(np.linalg.norm(normal), 1e-300)
         centroids = surface.vertices[surface.triangles].mean(axis=1)
+        reach = float(np.linalg.norm(centroids[seeds] - centre, axis=1).max())
+        # Another sheet facing the same way (a blade's platform under its flank) can lie under
+        # the patch in its plane: then the chart overlaps itself; a smaller one does not.
+        while True:
+            chart, inside = self._chart(seeds, centroids, centre, normal, radius_mm, max_turn_deg)
+            try:
+                chart._uv_finder()
+                return chart, inside
+            except RuntimeError:
+                radius_mm *= 0.75
+                if radius_mm < reach:
+                    raise DegenerateInputError(
+                        f"{self.source}: the nominal folds over within the defect at {np.round(centre, 1).tolist()} "
+                        "(it turns too far to be flattened into one chart)") from None
+
+    def _chart(self, seeds, centroids, centre, normal, radius_mm, max_turn_deg):
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+
+        surface = self.surface
         near = ((np.linalg.norm(centroids - centre, axis=1) <= radius_mm)
                 & (surface.face_normals @ normal > np.cos(np.radians(max_turn_deg))))
         near[seeds] &= surface.face_normals[seeds] @ normal > 0

@@ -269,11 +269,14 @@ class Scan(FileInputs, StageObject):
     def compute(self, obj, args, **inputs):
         units = None if args["units"] == "auto" else args["units"]
         return stages.read_scan(self.path(obj), units, args["nb_neighbors"], args["std_ratio"],
-                                args["marker_diameter_mm"] or None, crop=args["crop"], segment=args["segment"])
+                                args["marker_diameter_mm"] or None, crop=args["crop"], segment=args["segment"],
+                                by_model=args["by_model"])
 
     def arguments(self, obj):
         args = super().arguments(obj)
         args["crop"] = self.crop(obj)
+        # a model nominal segments the scan itself (as job.inspect does): none here then
+        args["by_model"] = any(isinstance(getattr(o, "Proxy", None), Nominal) and o.Kind == MODEL for o in obj.InList)
         return args
 
     @staticmethod
@@ -359,6 +362,11 @@ class Nominal(FileInputs, StageObject):
 
     def fingerprint(self, obj):
         return file_stamp(_split_reference(self.input_file(obj, "Model"))[0]) if self.names_file(obj, "Model") else None
+
+    def onChanged(self, obj, prop):
+        # the scan is segmented by the model or on its own (Scan.arguments): it computes again
+        if prop == "Kind" and "Restore" not in obj.State and getattr(obj, "Scan", None) is not None:
+            obj.Scan.touch()
 
     def show(self, obj, result, **inputs):
         n = result.nominal
@@ -459,9 +467,9 @@ class Defects(StageObject):
         Call outside a recompute (it adds and removes objects)."""
         count = len(self.result(obj).inspection.defects)
         solids = self.solids(obj)
-        for extra in [o for o in solids if o.DefectId > count]:
-            obj.Document.removeObject(extra.Name)
-        have = {o.DefectId for o in solids}
+        have = {o.DefectId for o in solids if o.DefectId <= count}
+        for extra in [o.Name for o in solids if o.DefectId > count]:
+            obj.Document.removeObject(extra)
         job = find_job(obj)
         for defect_id in range(1, count + 1):
             if defect_id not in have:
@@ -537,6 +545,35 @@ class Overbuild(StageObject):
         self.put(obj, Count=len(ins.overbuild), TotalVolume=sum(r.volume_mm3 for r in ins.overbuild),
                  MaxHeight=max((r.max_depth_mm for r in ins.overbuild), default=0.0),
                  Summary=[line for line in ins.summary_lines() if line.startswith("  overbuild ")])
+
+
+class Surface(StageObject):
+    """The scan reconstructed as a surface mesh (screened Poisson, trimmed where it would invent
+    surface), as ``remanu plan`` makes it for the report and ``surface.ply``."""
+
+    TYPE, NAME, ICON = "Mesh::FeaturePython", "Surface", "scan.svg"
+    INPUTS = (Input("Deviation", QT_TRANSLATE_NOOP("App::Property", "The deviation map whose scan (and cell) is "
+                                                                    "meshed")),)
+    PROPERTIES = (
+        Prop("App::PropertyLength", "VoxelSize",
+             QT_TRANSLATE_NOOP("App::Property", "The scan is thinned to one point per voxel of this edge first (0: "
+                                                "the deviation map's cell)"),
+             default=0.0, arg="voxel_mm"),
+        Prop("App::PropertyInteger", "Depth",
+             QT_TRANSLATE_NOOP("App::Property", "Poisson octree depth: finer detail, more triangles and time"),
+             default=8, arg="depth"),
+        Prop("App::PropertyInteger", "Triangles",
+             QT_TRANSLATE_NOOP("App::Property", "Triangles of the mesh"), default=0, output=True),
+        Prop("App::PropertyArea", "Area", QT_TRANSLATE_NOOP("App::Property", "Area of the mesh"),
+             default=0.0, output=True),
+    )
+
+    def compute(self, obj, args, Deviation):
+        return stages.reconstruct_surface(Deviation, **args)
+
+    def show(self, obj, result, **inputs):
+        obj.Mesh = shapes.mesh_kernel(result)
+        self.put(obj, Triangles=len(result.faces), Area=float(result.area))
 
 
 class Layers(FileInputs, StageObject):
@@ -1023,7 +1060,8 @@ def job_program(obj):
     return program.Proxy.robot_program(program)
 
 
-STAGES = (Scan, Nominal, Deviation, Defects, Defect, Overbuild, Layers, Beads, Tool, CellFrame, Simulation, Program)
+STAGES = (Scan, Nominal, Deviation, Surface, Defects, Defect, Overbuild, Layers, Beads, Tool, CellFrame, Simulation,
+          Program)
 
 
 # --- the job -----------------------------------------------------------------------------------------
@@ -1118,6 +1156,7 @@ def build_job(doc, spec, plan=None, defaults: Defaults | None = None):
     else:
         nominal = Nominal.create(job, defaults, Kind=spec.nominal)
     deviation = Deviation.create(job, defaults)
+    surface = Surface.create(job, defaults)
     defects = Defects.create(job, defaults, **threshold)
     Overbuild.create(job, defaults)
     layers = Layers.create(job, defaults)
@@ -1135,5 +1174,7 @@ def build_job(doc, spec, plan=None, defaults: Defaults | None = None):
         for obj, frame in ((tool, spec.tool), (base, spec.base)):
             if obj is not None:
                 obj.Proxy.seed(obj, (frame, None))
+        if seeded["surface"] is not None:
+            surface.Proxy.seed(surface, seeded["surface"])
     defects.Proxy.sync(defects)
     return job

@@ -406,9 +406,12 @@ class LayersPanel(TaskPanel):
     def take_preset(self, name: str):
         """The preset's values in every widget whose property defaults to one (not yet stored)."""
         from ..engine.process import load_process
+        from .objects import preset_is_file, resolve_input
 
+        # a preset file is named relative to the document's folder, as the Layers object reads it
+        path = resolve_input(self.objects["Layers"].Document, name) if preset_is_file(name) else name
         try:
-            defaults = Defaults(process=load_process(name), preset=name, robot="", output_folder="")
+            defaults = Defaults(process=load_process(path), preset=name, robot="", output_folder="")
         except RemanuError as exc:
             self.message("prediction", str(exc), error=True)
             return

@@ -23,6 +23,8 @@ LOOKS = {
     "Defects": {"LineColor": (0.1, 0.1, 0.1), "LineWidth": 2.0},
     "Defect": {"ShapeColor": (0.95, 0.55, 0.1), "Transparency": 60, "DisplayMode": "Shaded"},
     "Overbuild": {"ShapeColor": (0.85, 0.2, 0.15), "Transparency": 40, "DisplayMode": "Shaded"},
+    # the scanned surface would cover the Deviation's coloured points: shown on demand
+    "Surface": {"ShapeColor": (0.7, 0.72, 0.75), "DisplayMode": "Shaded", "Visibility": False},
     "Layers": {"LineWidth": 1.0},
 }
 
@@ -256,6 +258,51 @@ class RobotView(OwnDisplayView):
         return True
 
 
+class ScanView(ViewProvider):
+    """The scan's points (the Points view's own display modes) and, while UseCrop is on, its crop
+    box as a dashed wireframe: drawn in every display mode, also while the points are hidden (the
+    Deviation shows them coloured), so the box stays in sight while it is typed in."""
+
+    BOX_COLOR = (0.95, 0.45, 0.05)
+
+    def attach(self, vobj):
+        from pivy import coin
+
+        from ..cad import shapes
+
+        self.ViewObject = vobj
+        self.box = coin.SoSwitch()
+        separator, style, color = coin.SoSeparator(), coin.SoDrawStyle(), coin.SoBaseColor()
+        self.box_coords, lines = coin.SoCoordinate3(), coin.SoIndexedLineSet()
+        style.lineWidth = 2.0
+        style.linePattern = 0xF0F0
+        color.rgb = self.BOX_COLOR
+        lines.coordIndex.setValues(0, len(shapes.BOX_EDGES), shapes.BOX_EDGES)
+        for node in (style, color, self.box_coords, lines):
+            separator.addChild(node)
+        self.box.addChild(separator)
+        vobj.RootNode.addChild(self.box)
+        self.draw_box(vobj.Object)
+
+    def updateData(self, obj, prop):
+        if prop in ("UseCrop", "CropMin", "CropMax"):
+            self.draw_box(obj)
+        else:
+            super().updateData(obj, prop)
+
+    def draw_box(self, obj) -> None:
+        from ..cad import shapes
+
+        if not hasattr(self, "box"):
+            return
+        if not getattr(obj, "UseCrop", False) or "CropMax" not in obj.PropertiesList:
+            self.box.whichChild = -1
+            return
+        corners = shapes.box_corners(tuple(obj.CropMin), tuple(obj.CropMax))
+        self.box_coords.point.setValues(0, len(corners), corners)
+        self.box.whichChild = 0
+
+
 def _mesh_node(mesh, color):
     """A Mesh.Mesh as a Coin shape (smooth shaded, both sides lit)."""
     from pivy import coin
@@ -275,7 +322,7 @@ def _mesh_node(mesh, color):
     return separator
 
 
-VIEWS = {"Beads": TorchPathView, "Simulation": RobotView}
+VIEWS = {"Beads": TorchPathView, "Simulation": RobotView, "Scan": ScanView}
 
 _pending_sync: set[str] = set()
 

@@ -40,11 +40,6 @@
     </message>
     <message>
         <location filename="../../RemanuWorkbench/gui/objects.py" line="71"/>
-        <source>Points after outlier removal</source>
-        <translation type="unfinished"></translation>
-    </message>
-    <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="71"/>
         <source>How the units were decided</source>
         <translation type="unfinished"></translation>
     </message>
@@ -56,11 +51,6 @@
     <message>
         <location filename="../../RemanuWorkbench/gui/objects.py" line="131"/>
         <source>The scan the nominal is fitted to</source>
-        <translation type="unfinished"></translation>
-    </message>
-    <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="132"/>
-        <source>Nominal surface: plane, cylinder, sphere, cone, freeform or auto (the simplest that fits)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
@@ -563,6 +553,101 @@
         <source>Seconds the arc-ok input is waited for before the arc goes off and the program halts at the bead&apos;s start (0: no limit)</source>
         <translation type="unfinished"></translation>
     </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="241"/>
+        <source>auto: leave out the table or fixture the part stands on, clamps and stray returns; none: keep every point (in the crop box)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="245"/>
+        <source>Keep only the points inside the box CropMin..CropMax (drawn in the 3D view)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="249"/>
+        <source>Crop box: lowest corner (scanner frame)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="252"/>
+        <source>Crop box: highest corner (scanner frame)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="257"/>
+        <source>Points of the part after outlier removal</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="264"/>
+        <source>Points left out of the part and why (crop box, table, clamps, tooling balls, strays)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="324"/>
+        <source>Nominal surface: plane, cylinder, sphere, cone, freeform, auto (the simplest that fits) or model (the CAD face or mesh in Model)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="328"/>
+        <source>Kind model: the sound part, a CAD face (part.step#Face6, faces numbered from 1) or a mesh (STL, PLY, OBJ, OFF); registered to the scan</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="430"/>
+        <source>Empty when the nominal explains the scan; else why it does not (the Layers then plan nothing)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="517"/>
+        <source>The inspection whose material above the nominal is shown (its threshold and least area)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="521"/>
+        <source>Regions above the nominal</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="523"/>
+        <source>Material above the nominal, all regions</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
+        <source>Highest point above the nominal</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="526"/>
+        <source>One line per region</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="547"/>
+        <source>The deviation map whose scan (and cell) is meshed</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="551"/>
+        <source>The scan is thinned to one point per voxel of this edge first (0: the deviation map&apos;s cell)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="555"/>
+        <source>Poisson octree depth: finer detail, more triangles and time</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="558"/>
+        <source>Triangles of the mesh</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="559"/>
+        <source>Area of the mesh</source>
+        <translation type="unfinished"></translation>
+    </message>
 </context>
 <context>
     <name>QObject</name>
@@ -778,6 +863,11 @@ predicted flatness {flatness:.3f} mm; lowest point {lowest:.3f} mm above the nom
     <message>
         <location filename="../../RemanuWorkbench/gui/view_providers.py" line="243"/>
         <source>Remanu: {label}: the robot cannot be drawn: {error}</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="348"/>
+        <source>Kind is model but no model file is given (property Model)</source>
         <translation type="unfinished"></translation>
     </message>
 </context>
