@@ -408,6 +408,8 @@ def _regions(dmap: DeviationMap, threshold_mm: float, min_area_mm2: float, rim_m
         d = depth[rows, cols]
         uv = dmap.cell_centres(rows, dmap.contiguous_cols(cols))
         volume = float(np.sum(dmap.cell_mm ** 2 * _column_volume(nominal, uv, dmap.raw[rows, cols])))
+        if volume <= 0:     # no material missing in net: a ripple of a warped plate, not a defect
+            continue
         area = float(cell_area[rows, cols][d > max(3 * noise, 0.25 * threshold_mm)].sum())
         core = reach[rows, cols] <= bevel_mm
         deepest = np.argmax(np.where(core, d, -np.inf))

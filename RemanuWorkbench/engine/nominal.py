@@ -493,10 +493,19 @@ def fit_auto(points: np.ndarray, source: str = "scan", normals: np.ndarray | Non
     if not ranked:
         raise DegenerateInputError(f"{source}: no plane, sphere, cylinder, cone or free-form surface "
                                    "fits the points")
+    sample = np.asarray(points, float)[:: max(1, len(points) // AUTO_POINTS)]
+    extent = float(np.linalg.norm(np.ptp(sample, axis=0)))
+    band = explained_band_mm(sample)
     best, best_scale = ranked[0]
     for fitted, scale in ranked[1:]:
-        if scale < (1.0 - improvement) * best_scale:
-            best, best_scale = fitted, scale
+        if scale >= (1.0 - improvement) * best_scale:
+            continue
+        explained = best.kind != "freeform" and explained_share(best, sample, band) >= MIN_EXPLAINED_SHARE
+        if best.kind == "plane" and explained and getattr(fitted, "radius_mm", 0.0) > AUTO_FLAT_RADIUS_RATIO * extent:
+            continue            # a plate bent by welding heat is a plate: its nominal is the plane
+        if fitted.kind == "freeform" and explained:
+            continue            # the free-form surface only where no primitive explains the part
+        best, best_scale = fitted, scale
     if len(points) <= AUTO_POINTS:
         return best
     return FITTERS[best.kind](points, source=source, normals=normals)
@@ -1032,6 +1041,8 @@ def _outward(fitted: Nominal):
 
 EXPLAINED_SIGMAS = 4.0          # a point within this many scan-noise sigmas (or the defect threshold) is explained
 MIN_EXPLAINED_SHARE = 0.5       # a nominal must explain at least this share of the scanned surface
+EXPLAINED_EXTENT_SHARE = 0.005  # ... within 0.5 % of the scan's extent (or 4 noise sigmas, or the threshold)
+AUTO_FLAT_RADIUS_RATIO = 10.0   # auto keeps a plane that explains the scan over a curve of radius > 10 extents
 NOISE_NEIGHBOURS = 16
 
 
@@ -1052,11 +1063,28 @@ def scan_noise_mm(points: np.ndarray, sample: int = 3000, seed: int = 0) -> floa
     return float(np.median(np.sqrt(np.clip(smallest, 0.0, None))))
 
 
+def explained_band_mm(points: np.ndarray, noise_mm: float | None = None) -> float:
+    """How near the nominal a scan point must lie to be explained by it (mm): ``EXPLAINED_SIGMAS``
+    times the scan's own noise, and at least ``EXPLAINED_EXTENT_SHARE`` of the scan's extent (a
+    form tolerance: a real plate is warped by welding heat by a few tenths over 100 mm, and is
+    still a plate; a plane on a shaft leaves most of it millimetres away)."""
+    points = np.asarray(points, float)
+    noise = scan_noise_mm(points) if noise_mm is None else noise_mm
+    return max(EXPLAINED_SIGMAS * noise, EXPLAINED_EXTENT_SHARE * float(np.linalg.norm(np.ptp(points, axis=0))))
+
+
+def explained_share(fitted: Nominal, points: np.ndarray, band_mm: float) -> float:
+    """Share of ``points`` (those on the nominal) within ``band_mm`` of ``fitted``."""
+    w = fitted.signed_deviation(points)
+    w = w[np.isfinite(w)]
+    return float(np.mean(np.abs(w) < band_mm)) if len(w) else 0.0
+
+
 @dataclass(frozen=True)
 class FitCheck:
     """How well a nominal explains the scanned surface: ``explained_share`` of the surface
-    points within ``band_mm`` of it (``EXPLAINED_SIGMAS`` times ``scan_noise_mm``, at least the
-    defect threshold); ``warning`` (None when the share is at least ``MIN_EXPLAINED_SHARE``):
+    points within ``band_mm`` of it (:func:`explained_band_mm`, at least the defect threshold);
+    ``warning`` (None when the share is at least ``MIN_EXPLAINED_SHARE``):
     the nominal leaves much of the sound surface far from it (a plane forced on a shaft), so
     what it calls defects would be phantoms."""
 
@@ -1076,7 +1104,7 @@ def check_fit(nominal: Nominal, points: np.ndarray, deviation: np.ndarray, thres
     surface (a worn band a third of a shaft, grooves a few percent of a plate); a wrong kind of
     surface leaves most of it outside the band (a plane on a shaft: 20-40 % inside)."""
     noise = scan_noise_mm(points)
-    band = max(EXPLAINED_SIGMAS * noise, threshold_mm)
+    band = max(explained_band_mm(points, noise), threshold_mm)
     w = np.asarray(deviation, float)
     w = w[np.isfinite(w)]
     share = float(np.mean(np.abs(w) < band)) if len(w) else 0.0

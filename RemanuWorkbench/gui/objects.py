@@ -1,10 +1,12 @@
 """The Remanu document objects: a RepairJob group and one object per pipeline stage.
 
-Scan -> Nominal -> Deviation -> Defects (-> Defect solids) -> Layers -> Beads -> Simulation (<- Tool,
-Base) -> Program. Each links its input with a PropertyLink, so FreeCAD recomputes what depends
-on a changed parameter and nothing else; each maps its properties to one call of
+Scan -> Nominal -> Deviation (-> Surface) -> Defects (-> Defect solids, Overbuild) -> Layers -> Beads ->
+Simulation (<- Tool, Base) -> Program. Each links its input with a PropertyLink, so FreeCAD recomputes
+what depends on a changed parameter and nothing else; each maps its properties to one call of
 :mod:`..cad.stages` (the engine's pipeline cut at these boundaries) and shows the result through
-:mod:`..cad.shapes`. Coordinates are the scanner's (the scan file's frame), mm.
+:mod:`..cad.shapes`. Coordinates are the scanner's (the scan file's frame), mm. The files a job
+reads (scan, model nominal, preset file) and its output folder are kept relative to the
+document's folder (:class:`FileInputs`).
 
 The proxy classes' module path is stored in saved documents: keep this module where it is.
 """
@@ -363,9 +365,16 @@ class Nominal(FileInputs, StageObject):
     def fingerprint(self, obj):
         return file_stamp(_split_reference(self.input_file(obj, "Model"))[0]) if self.names_file(obj, "Model") else None
 
+    def onBeforeChange(self, obj, prop):
+        if prop == "Kind":
+            self._kind_before = obj.Kind
+
     def onChanged(self, obj, prop):
-        # the scan is segmented by the model or on its own (Scan.arguments): it computes again
-        if prop == "Kind" and "Restore" not in obj.State and getattr(obj, "Scan", None) is not None:
+        # To or from a model: the scan is segmented by the model or on its own (Scan.arguments),
+        # so it computes again.
+        if prop != "Kind" or "Restore" in obj.State or getattr(obj, "Scan", None) is None:
+            return
+        if (getattr(self, "_kind_before", None) == MODEL) != (obj.Kind == MODEL):
             obj.Scan.touch()
 
     def show(self, obj, result, **inputs):
