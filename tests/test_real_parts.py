@@ -82,3 +82,19 @@ def test_real_groove_depth_against_a_hand_fit(capsys):
     deepest = max(report["defects"], key=lambda d: d["max_depth_mm"])
     assert abs(deepest["max_depth_mm"] - 12.35) < 0.3
     assert deepest["bbox_max"][1] - deepest["bbox_min"][1] > 45.0
+
+
+def test_deposition_cell_scan_without_crop_gives_what_the_cropped_scan_gives(capsys):
+    """The same scan with its 44 stray returns (about 9 cm below the plate, z = -24.7 mm)
+    cropped off by hand and automatic segmentation off: the defaults find the same nominal and
+    the same overbuild. (A box cut down to the substrate alone leaves no evidence of the material
+    side in this file, which has no normals and no scanner position: see the closing note.)"""
+    auto = _inspect_json(capsys, WALLS)
+    cropped = _inspect_json(capsys, WALLS, "--crop=-1e4,-1e4,50,1e4,1e4,150")
+    assert len(auto["overbuild"]) == len(cropped["overbuild"]) >= 1
+    a, c = auto["overbuild"][0], cropped["overbuild"][0]
+    assert a["volume_mm3"] == pytest.approx(c["volume_mm3"], rel=0.05)
+    assert abs(a["max_height_mm"] - c["max_height_mm"]) < 0.3
+    na = np.array(auto["nominal"]["material_side"]["outward_normal"])
+    assert na @ np.array(cropped["nominal"]["params"]["normal"]) > np.cos(np.radians(0.5))
+    assert auto["defects"] == cropped["defects"] == []

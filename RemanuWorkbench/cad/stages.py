@@ -8,7 +8,8 @@ stage, so that a job built as objects gives the numbers ``plan`` gives (TestRema
 plan without computing again.
 
 Nothing here imports FreeCAD. Every stage calls the engine's own pieces of ``job.plan``
-(``remove_markers``, ``slice_defects``, ``plan_defect_beads``, ``robot_program``), and
+(``read_part``, ``fit_part_nominal``, ``map_part``, ``findings``, ``slice_defects``,
+``plan_defect_beads``, ``robot_program``), and
 :func:`robot_motion` the robot simulation's own motion sampling, for the robot shown in the document.
 """
 from __future__ import annotations
@@ -25,9 +26,8 @@ from ..engine import defect as defect_mod
 from ..engine import nominal as nominal_mod
 from ..engine.errors import RemanuError
 from ..engine.frames import Frame
-from ..engine.job import (Inspection, JobSpec, Plan, check_fit, near_the_model, plan_defect_beads, program_frames,
-                          remove_markers, slice_defects, surface_points)
-from ..engine.mesh_nominal import is_mesh_or_cad_reference
+from ..engine.job import (Inspection, JobSpec, Plan, findings, fit_part_nominal, map_part, plan_defect_beads,
+                          program_frames, read_part, slice_defects)
 from ..engine.process import Process, load_process
 
 if TYPE_CHECKING:   # the robot stage is imported when a plan reaches it (it loads the collision library)
@@ -69,59 +69,34 @@ def with_values(process: Process, **values) -> Process:
 def read_scan(path, units: str | None = None, nb_neighbors: int = 16, std_ratio: float = 3.0,
               marker_diameter_mm: float | None = None, crop=None, segment: str = "auto",
               by_model: bool = False) -> Stage:
-    """The scan read, the part separated and cleaned, as ``job.inspect`` does it: with
-    ``marker_diameter_mm``, the cell's tooling balls found and their points left out first; then
-    the points outside the ``crop`` box ((lower, upper) corners, scan frame, mm; None: no box)
-    and, with ``segment`` "auto", the table, fixtures, clamps and strays
-    (:func:`segment.separate_part`; ``by_model``: not here, the nominal is a model, which
-    segments the scan itself in :func:`fit_nominal`); then the outliers."""
+    """The scan read, the part separated and cleaned (:func:`job.read_part`; ``crop``: the
+    (lower, upper) corners of a box, scan frame, mm, or None)."""
     from ..engine import segment as segment_mod
 
     crop = None if crop is None else segment_mod.parse_crop(crop, "crop box")
-    raw = cloud_mod.read_cloud(path, units=units)
-    scan, markers = remove_markers(raw, marker_diameter_mm) if marker_diameter_mm else (raw, [])
-    balls = len(raw) - len(scan)
-    auto = segment_mod.check_mode(segment) == "auto" and not by_model
-    scan, segmentation = segment_mod.separate_part(scan, crop=crop, auto=auto, source=str(path))
-    if balls:
-        segmentation = segmentation.with_dropped_first(
-            [segment_mod.DroppedPart(balls, f"tooling balls ({len(markers)} markers)")])
-    cleaned = cloud_mod.remove_statistical_outliers(scan, nb_neighbors=nb_neighbors, std_ratio=std_ratio)
+    cleaned, points_read, markers, segmentation = read_part(
+        path, units=units, marker_diameter_mm=marker_diameter_mm, crop=crop,
+        segment=segment_mod.check_mode(segment), by_model=by_model, nb_neighbors=nb_neighbors, std_ratio=std_ratio)
     return Stage(spec=JobSpec(scan=Path(path), units=units, marker_diameter_mm=marker_diameter_mm or None,
                               crop=crop, segment=segment),
-                 scan=cleaned, points_read=len(raw), markers=tuple(markers), segmentation=segmentation)
+                 scan=cleaned, points_read=points_read, markers=tuple(markers), segmentation=segmentation)
 
 
 def fit_nominal(stage: Stage, kind: str = "plane") -> Stage:
     """The nominal ``kind`` (an analytic kind, or a CAD face / mesh file) fitted or registered to
-    the scan, its material side decided as ``job.inspect`` decides it."""
-    nominal = nominal_mod.fit_nominal(stage.scan.points, kind, source=str(stage.spec.scan),
-                                      normals=stage.scan.normals)
-    nominal, material = nominal_mod.orient_material(nominal, stage.scan.normals is not None,
-                                                    air_direction=getattr(stage.segmentation, "up", None))
-    scan, segmentation = stage.scan, stage.segmentation
-    if is_mesh_or_cad_reference(kind) and stage.spec.segment == "auto":
-        # a registered model segments the scan: what lies far from it is not the part
-        scan, segmentation = near_the_model(scan, nominal, segmentation)
+    the scan (:func:`job.fit_part_nominal`)."""
+    nominal, material, scan, segmentation = fit_part_nominal(stage.scan, kind, stage.segmentation,
+                                                             segment=stage.spec.segment, source=str(stage.spec.scan))
     return replace(stage, scan=scan, segmentation=segmentation, nominal=nominal, material=material,
                    spec=replace(stage.spec, nominal=kind))
 
 
 def map_deviation(stage: Stage, cell_mm: float) -> Stage:
-    points, normals = surface_points(stage.nominal, stage.scan.points, stage.scan.normals)
-    return replace(stage, deviation=defect_mod.deviation_map(points, stage.nominal, cell_mm=cell_mm, normals=normals))
+    return replace(stage, deviation=map_part(stage.nominal, stage.scan, cell_mm))
 
 
 def find_defects(stage: Stage, threshold_mm: float, min_area_mm2: float, rim_mm: float = 3.0) -> Stage:
-    if threshold_mm <= 0:
-        raise RemanuError(f"the defect threshold must be positive, got {threshold_mm}")
-    defects = defect_mod.find_defects(stage.deviation, threshold_mm=threshold_mm,
-                                      min_area_mm2=min_area_mm2, rim_mm=rim_mm)
-    # as job.inspect: material above the nominal (reported, never planned) and whether the nominal
-    # explains the scan at all
-    overbuild = defect_mod.find_overbuild(stage.deviation, threshold_mm=threshold_mm, min_area_mm2=min_area_mm2)
-    points, normals = surface_points(stage.nominal, stage.scan.points, stage.scan.normals)
-    fit = check_fit(stage.nominal, stage.deviation, points, normals, threshold_mm)
+    defects, overbuild, fit = findings(stage.deviation, stage.nominal, stage.scan, threshold_mm, min_area_mm2, rim_mm)
     inspection = Inspection(source=str(stage.spec.scan), cloud=stage.scan, nominal=stage.nominal,
                             deviation=stage.deviation, defects=defects, points_read=stage.points_read,
                             markers=list(stage.markers), overbuild=overbuild, fit=fit, material=stage.material,

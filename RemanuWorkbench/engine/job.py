@@ -369,55 +369,90 @@ class Plan:
 
 # --- stages ----------------------------------------------------------------------------------------
 def inspect(spec: JobSpec, process: Process | None = None, timings: dict | None = None) -> Inspection:
-    """Read, clean, fit the nominal and find the defects of ``spec.scan``."""
+    """Read, separate and clean, fit the nominal and find the defects of ``spec.scan``: the four
+    steps below, each also a stage of the FreeCAD document (cad/stages.py calls the same)."""
     process = process or load_process(spec.process)
     timings = {} if timings is None else timings
+    threshold = process.defect_threshold_mm if spec.threshold_mm is None else spec.threshold_mm
+    if threshold <= 0:
+        raise RemanuError(f"--threshold must be positive, got {threshold}")
+    cleaned, points_read, markers, segmentation = read_part(
+        spec.scan, units=spec.units, marker_diameter_mm=spec.marker_diameter_mm, crop=spec.crop,
+        segment=spec.segment, by_model=mesh_nominal.is_mesh_or_cad_reference(spec.nominal), timings=timings)
+    with _timer(timings, "nominal"):
+        nominal, material, cleaned, segmentation = fit_part_nominal(cleaned, spec.nominal, segmentation,
+                                                                    segment=spec.segment, source=str(spec.scan))
+    with _timer(timings, "defects"):
+        dmap = map_part(nominal, cleaned, process.map_cell_mm)
+        defects, overbuild, fit = findings(dmap, nominal, cleaned, threshold, process.min_defect_area_mm2)
+    return Inspection(source=str(spec.scan), cloud=cleaned, nominal=nominal, deviation=dmap,
+                      defects=defects, points_read=points_read, timings=timings, markers=markers,
+                      overbuild=overbuild, fit=fit, material=material, segmentation=segmentation)
+
+
+def read_part(path, units: str | None = None, marker_diameter_mm: float | None = None, crop=None,
+              segment: str = "auto", by_model: bool = False, nb_neighbors: int = 16, std_ratio: float = 3.0,
+              timings: dict | None = None):
+    """The scan read and the part's points separated and cleaned: (cleaned cloud, points read,
+    markers, segmentation report). With ``marker_diameter_mm`` the cell's tooling balls are found
+    and left out first; then the points outside ``crop`` ((lower, upper), scan frame, mm) and,
+    with ``segment`` "auto", the table, fixtures, clamps and strays (:func:`segment.separate_part`;
+    not for a model nominal, ``by_model``: its registration is trimmed, so clutter does not pull
+    it, and :func:`fit_part_nominal` then leaves out what lies far from the model; before it, a
+    part's own features, such as a blade's platform, could pass for a support plane); then the
+    statistical outliers (``nb_neighbors``, ``std_ratio``)."""
+    timings = {} if timings is None else timings
     with _timer(timings, "read"):
-        scan = cloud_mod.read_cloud(spec.scan, units=spec.units)
+        scan = cloud_mod.read_cloud(path, units=units)
     points_read = len(scan)
     markers = []
-    if spec.marker_diameter_mm:
+    if marker_diameter_mm:
         with _timer(timings, "markers"):
-            scan, markers = remove_markers(scan, spec.marker_diameter_mm)
+            scan, markers = remove_markers(scan, marker_diameter_mm)
     with _timer(timings, "segment"):
-        # The part alone: the crop box, then (unless --segment none) table, fixtures, clamps and
-        # strays left out; the tooling balls, already out, are listed first.
         balls = points_read - len(scan)
-        # A model nominal (mesh, CAD) segments better itself: the registration is trimmed (clutter
-        # does not pull it) and then what lies far from the registered model is left out. Before
-        # it, a part's own features (a blade's platform) could pass for a support plane.
-        by_model = mesh_nominal.is_mesh_or_cad_reference(spec.nominal)
-        scan, segmentation = segment_mod.separate_part(scan, crop=spec.crop,
-                                                       auto=spec.segment == "auto" and not by_model,
-                                                       source=str(spec.scan))
+        scan, segmentation = segment_mod.separate_part(scan, crop=crop, auto=segment == "auto" and not by_model,
+                                                       source=str(path))
         if balls:
             segmentation = segmentation.with_dropped_first(
                 [segment_mod.DroppedPart(balls, f"tooling balls ({len(markers)} markers)")])
     with _timer(timings, "clean"):
-        cleaned = cloud_mod.remove_statistical_outliers(scan)
+        cleaned = cloud_mod.remove_statistical_outliers(scan, nb_neighbors=nb_neighbors, std_ratio=std_ratio)
     if len(cleaned) < nominal_mod.MIN_POINTS <= len(scan):
-        raise DegenerateInputError(f"{spec.scan}: outlier removal left {len(cleaned)} of its {len(scan)} points "
+        raise DegenerateInputError(f"{path}: outlier removal left {len(cleaned)} of its {len(scan)} points "
                                    "(many points coincide, or the scan is mostly isolated returns)")
-    with _timer(timings, "nominal"):
-        nominal = nominal_mod.fit_nominal(cleaned.points, spec.nominal, source=str(spec.scan),
-                                          normals=cleaned.normals)
-        nominal, material = nominal_mod.orient_material(nominal, cleaned.normals is not None,
-                                                        air_direction=getattr(segmentation, "up", None))
-        if by_model and spec.segment == "auto":
-            cleaned, segmentation = near_the_model(cleaned, nominal, segmentation)
-    with _timer(timings, "defects"):
-        points, normals = surface_points(nominal, cleaned.points, cleaned.normals)
-        dmap = defect_mod.deviation_map(points, nominal, cell_mm=process.map_cell_mm, normals=normals)
-        threshold = process.defect_threshold_mm if spec.threshold_mm is None else spec.threshold_mm
-        if threshold <= 0:
-            raise RemanuError(f"--threshold must be positive, got {threshold}")
-        defects = defect_mod.find_defects(dmap, threshold_mm=threshold,
-                                          min_area_mm2=process.min_defect_area_mm2)
-        overbuild = defect_mod.find_overbuild(dmap, threshold_mm=threshold, min_area_mm2=process.min_defect_area_mm2)
-        fit = check_fit(nominal, dmap, points, normals, threshold)
-    return Inspection(source=str(spec.scan), cloud=cleaned, nominal=nominal, deviation=dmap,
-                      defects=defects, points_read=points_read, timings=timings, markers=markers,
-                      overbuild=overbuild, fit=fit, material=material, segmentation=segmentation)
+    return cleaned, points_read, markers, segmentation
+
+
+def fit_part_nominal(cleaned: cloud_mod.Cloud, kind: str, segmentation=None, segment: str = "auto",
+                     source: str = "scan"):
+    """The nominal ``kind`` fitted (or a model registered) to the part's points, its material
+    side decided by the scene (:func:`nominal.orient_material`), and for a model nominal the
+    points far from it left out: (nominal, material side, cloud, segmentation report)."""
+    nominal = nominal_mod.fit_nominal(cleaned.points, kind, source=source, normals=cleaned.normals)
+    nominal, material = nominal_mod.orient_material(nominal, cleaned.normals is not None,
+                                                    air_direction=getattr(segmentation, "up", None))
+    if mesh_nominal.is_mesh_or_cad_reference(kind) and segment == "auto":
+        cleaned, segmentation = near_the_model(cleaned, nominal, segmentation)
+    return nominal, material, cleaned, segmentation
+
+
+def map_part(nominal, cleaned: cloud_mod.Cloud, cell_mm: float):
+    """The deviation map of the part's points over ``nominal`` (:func:`defect.deviation_map`)."""
+    points, normals = surface_points(nominal, cleaned.points, cleaned.normals)
+    return defect_mod.deviation_map(points, nominal, cell_mm=cell_mm, normals=normals)
+
+
+def findings(dmap, nominal, cleaned: cloud_mod.Cloud, threshold_mm: float, min_area_mm2: float,
+             rim_mm: float = 3.0):
+    """What the map shows: (defects, overbuild regions, the fit check), all at ``threshold_mm``
+    and ``min_area_mm2`` (``rim_mm``: the defects' volume rim)."""
+    if threshold_mm <= 0:
+        raise RemanuError(f"the defect threshold must be positive, got {threshold_mm}")
+    defects = defect_mod.find_defects(dmap, threshold_mm=threshold_mm, min_area_mm2=min_area_mm2, rim_mm=rim_mm)
+    overbuild = defect_mod.find_overbuild(dmap, threshold_mm=threshold_mm, min_area_mm2=min_area_mm2)
+    points, normals = surface_points(nominal, cleaned.points, cleaned.normals)
+    return defects, overbuild, check_fit(nominal, dmap, points, normals, threshold_mm)
 
 
 MODEL_REACH_MM = 10.0       # scan points farther than this from a registered model are not the part

@@ -483,26 +483,27 @@ def rank_nominals(points: np.ndarray, source: str = "scan", normals: np.ndarray 
 
 def fit_auto(points: np.ndarray, source: str = "scan", normals: np.ndarray | None = None,
              improvement: float = AUTO_IMPROVEMENT) -> Nominal:
-    """The simplest nominal that fits: each kind of :data:`AUTO_KINDS` (fewest parameters first)
-    replaces the one kept so far only if it lowers the robust residual spread by more than
-    ``improvement`` (a fraction), as :func:`rank_nominals` measures it; the kind kept is then
-    fitted to all the points. So a plate stays a plane (a cylinder of huge radius fits it no
-    better), a shaft becomes a cylinder, not a cone of zero angle, and the free-form surface is
-    taken only where no primitive comes near it."""
+    """The simplest nominal that fits: a plane that explains the scan (:func:`explained_share` at
+    least :data:`MIN_EXPLAINED_SHARE` within :func:`explained_band_mm`) is kept; else each kind of
+    :data:`AUTO_KINDS` (fewest parameters first) replaces the one kept so far only if it lowers
+    the robust residual spread by more than ``improvement`` (a fraction), as
+    :func:`rank_nominals` measures it, the free-form surface only where no primitive explains
+    the scan; the kind kept is then fitted to all the points. So a plate stays a plane (also one
+    bowed by welding heat, which a cylinder of 1.5 m radius or a flat cone fits a little better),
+    a shaft becomes a cylinder, not a cone of zero angle."""
     ranked = rank_nominals(points, source=source, normals=normals)
     if not ranked:
         raise DegenerateInputError(f"{source}: no plane, sphere, cylinder, cone or free-form surface "
                                    "fits the points")
     sample = np.asarray(points, float)[:: max(1, len(points) // AUTO_POINTS)]
-    extent = float(np.linalg.norm(np.ptp(sample, axis=0)))
     band = explained_band_mm(sample)
     best, best_scale = ranked[0]
     for fitted, scale in ranked[1:]:
+        explained = best.kind != "freeform" and explained_share(best, sample, band) >= MIN_EXPLAINED_SHARE
+        if best.kind == "plane" and explained:
+            break               # a plate bent by welding heat, or cut off by a crop, is a plate
         if scale >= (1.0 - improvement) * best_scale:
             continue
-        explained = best.kind != "freeform" and explained_share(best, sample, band) >= MIN_EXPLAINED_SHARE
-        if best.kind == "plane" and explained and getattr(fitted, "radius_mm", 0.0) > AUTO_FLAT_RADIUS_RATIO * extent:
-            continue            # a plate bent by welding heat is a plate: its nominal is the plane
         if fitted.kind == "freeform" and explained:
             continue            # the free-form surface only where no primitive explains the part
         best, best_scale = fitted, scale
@@ -539,6 +540,7 @@ def fit_plane(points: np.ndarray, source: str = "scan", normals: np.ndarray | No
     voxel = diag / 400.0
     coarse = voxel_down_sample(points, voxel) if len(points) > 50000 else points
     threshold = ransac_threshold_mm or max(0.05, voxel * 0.5)
+    open3d_quiet().utility.random.seed(RANSAC_SEED)         # the same plane every run
     model, _ = to_open3d(coarse).segment_plane(distance_threshold=threshold, ransac_n=3,
                                                num_iterations=2000, probability=0.99999)
     normal = np.asarray(model[:3], float)
@@ -558,12 +560,34 @@ def fit_plane(points: np.ndarray, source: str = "scan", normals: np.ndarray | No
     d = (points - origin) @ normal
     rms = float(np.sqrt(np.mean(d[inliers] ** 2)))
     scan_dot = normals[inliers] @ normal if normals is not None and len(normals) == len(d) else None
-    normal = normal * _material_side(d, inliers, band, np.array([(np.zeros(3) - origin) @ normal]),
-                                     scan_dot)
+    # Points off the plane beside its face (the part's own edges, the table it stands on) hang on
+    # the material side; over the face they may be missing material or deposits standing on it
+    # (welded walls, spatter), so they decide only when those beside do not.
+    beside = _beside_face(points, inliers, origin, normal)
+    if scan_dot is None and np.sum(beside & ~inliers & (np.abs(d) > 2 * band)) > 0.001 * len(d):
+        sense = _material_side(d[beside], inliers[beside], band, np.array([(np.zeros(3) - origin) @ normal]))
+    else:
+        sense = _material_side(d, inliers, band, np.array([(np.zeros(3) - origin) @ normal]), scan_dot)
+    normal = normal * sense
     # Part frame: origin at the inliers' centroid, X along the surface's long extent.
     _, axes = _principal_axes(points[inliers])
     frame = plane_frame(origin, normal, x_hint=axes[0])
     return PlaneNominal(part_frame=frame, rms_mm=rms, inlier_fraction=float(inliers.mean()))
+
+
+def _beside_face(points: np.ndarray, inliers: np.ndarray, origin: np.ndarray, normal: np.ndarray,
+                 sample: int = 20000) -> np.ndarray:
+    """(n,) bool: the points whose foot on the plane lies outside the convex outline of its
+    inliers (the face), in the plane's own coordinates."""
+    from scipy.spatial import Delaunay, QhullError
+
+    frame = plane_frame(origin, normal)
+    flat = frame.inverse().apply(points)[:, :2]
+    face = flat[inliers][:: max(1, int(inliers.sum()) // sample)]
+    try:
+        return Delaunay(face).find_simplex(flat) < 0
+    except QhullError:          # a face with no area in the plane: nothing is beside it
+        return np.zeros(len(points), bool)
 
 
 def _principal_axes(points: np.ndarray):
@@ -1042,7 +1066,6 @@ def _outward(fitted: Nominal):
 EXPLAINED_SIGMAS = 4.0          # a point within this many scan-noise sigmas (or the defect threshold) is explained
 MIN_EXPLAINED_SHARE = 0.5       # a nominal must explain at least this share of the scanned surface
 EXPLAINED_EXTENT_SHARE = 0.005  # ... within 0.5 % of the scan's extent (or 4 noise sigmas, or the threshold)
-AUTO_FLAT_RADIUS_RATIO = 10.0   # auto keeps a plane that explains the scan over a curve of radius > 10 extents
 NOISE_NEIGHBOURS = 16
 
 

@@ -215,7 +215,8 @@ class _SavesRelative:
 
 
 class Scan(FileInputs, StageObject):
-    """The scan file, read (units converted to mm) and cleaned of outliers."""
+    """The scan file, read (units converted to mm), the part separated (the crop box when UseCrop
+    is on, then table, fixtures, clamps and strays unless Segment is none) and cleaned of outliers."""
 
     TYPE, NAME, ICON = "Points::FeaturePython", "Scan", "scan.svg"
     FILES = ("File",)
