@@ -23,11 +23,17 @@ from RemanuWorkbench.engine.cloud import read_mesh, write_ply  # noqa: E402
 DATA = HERE.parent / "tests" / "data"
 
 
+def _largest(items, shown=3):
+    """The first ``shown`` of ``items`` (largest first) and how many more, or "none"."""
+    more = f" and {len(items) - shown} more" if len(items) > shown else ""
+    return (", ".join(items[:shown]) + more) or "none"
+
+
 def line(name, ins, seconds):
     seg = ins.segmentation
-    dropped = "" if seg is None or not seg.parts else "; left out " + ", ".join(f"{p.points} {p.why}" for p in seg.parts)
-    defects = ", ".join(f"{d.volume_mm3:.1f} mm3 {d.max_depth_mm:.3f} mm deep" for d in ins.defects) or "none"
-    over = ", ".join(f"{o.volume_mm3:.1f} mm3 {o.max_depth_mm:.2f} mm high" for o in ins.overbuild) or "none"
+    dropped = "" if seg is None or not seg.parts else "; left out " + _largest([f"{p.points} {p.why}" for p in seg.parts])
+    defects = _largest([f"{d.volume_mm3:.1f} mm3 {d.max_depth_mm:.3f} mm deep" for d in ins.defects])
+    over = _largest([f"{o.volume_mm3:.1f} mm3 {o.max_depth_mm:.2f} mm high" for o in ins.overbuild])
     warning = f" WARNING: {ins.fit.warning}" if ins.fit.warning else ""
     print(f"{name}: {ins.points_read} points, {len(ins.cloud)} kept; nominal {ins.nominal.kind} "
           f"(explains {100 * ins.fit.explained_share:.0f} %); defects: {defects}; overbuild: {over}{dropped}; "

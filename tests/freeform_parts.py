@@ -8,9 +8,10 @@ from RemanuWorkbench.engine.frames import Frame
 from RemanuWorkbench.engine.surface import MeshSurface, virtual_scan
 
 
-def airfoil(stations: int, thickness=0.10, camber=0.05) -> np.ndarray:
-    """(2 * stations - 2, 2) a NACA 4-digit section of unit chord (round leading edge, closed
-    trailing edge), counter-clockwise from the trailing edge."""
+def airfoil(stations: int, thickness=0.10, camber=0.05):
+    """A NACA 4-digit section of unit chord (round leading edge, closed trailing edge): its
+    outline (2 * stations - 2, 2), counter-clockwise from the trailing edge, and the chord
+    stations x (stations,) with the half-thickness there."""
     beta = np.linspace(0.0, np.pi, stations)
     x = (1 - np.cos(beta)) / 2
     half = 5 * thickness * (0.2969 * np.sqrt(x) - 0.1260 * x - 0.3516 * x ** 2 + 0.2843 * x ** 3 - 0.1036 * x ** 4)
@@ -20,7 +21,7 @@ def airfoil(stations: int, thickness=0.10, camber=0.05) -> np.ndarray:
     theta = np.arctan(slope)
     upper = np.column_stack([x - half * np.sin(theta), mean + half * np.cos(theta)])
     lower = np.column_stack([x + half * np.sin(theta), mean - half * np.cos(theta)])
-    return np.vstack([upper[::-1], lower[1:-1]])
+    return np.vstack([upper[::-1], lower[1:-1]]), x, half
 
 
 def turbine_blade(span=120.0, root_chord=70.0, tip_chord=50.0, twist_deg=35.0, stations=220, sections=240,
@@ -30,7 +31,7 @@ def turbine_blade(span=120.0, root_chord=70.0, tip_chord=50.0, twist_deg=35.0, s
     import shapely
     import trimesh
 
-    section = airfoil(stations)
+    section, _, _ = airfoil(stations)
     n = len(section)
     z = np.linspace(0.0, span, sections)
     t = z / span

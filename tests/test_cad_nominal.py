@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from freeform_parts import airfoil
 from RemanuWorkbench.cad import brep_ocp
 from RemanuWorkbench.engine import defect, mesh_nominal
 from RemanuWorkbench.engine.cloud import Cloud, estimate_normals
@@ -188,16 +189,8 @@ def _blade(chord=60.0, span=80.0, thickness=0.04, camber=0.06, stations=240):
     closed mesh; and the half-thickness at a chord fraction."""
     import trimesh
 
-    beta = np.linspace(0.0, np.pi, stations)
-    x = (1 - np.cos(beta)) / 2
-    half = 5 * thickness * (0.2969 * np.sqrt(x) - 0.1260 * x - 0.3516 * x ** 2 + 0.2843 * x ** 3 - 0.1036 * x ** 4)
-    p = 0.4
-    mean = np.where(x < p, camber / p ** 2 * (2 * p * x - x ** 2), camber / (1 - p) ** 2 * (1 - 2 * p + 2 * p * x - x ** 2))
-    slope = np.where(x < p, 2 * camber / p ** 2 * (p - x), 2 * camber / (1 - p) ** 2 * (p - x))
-    theta = np.arctan(slope)
-    upper = np.column_stack([x - half * np.sin(theta), mean + half * np.cos(theta)]) * chord
-    lower = np.column_stack([x + half * np.sin(theta), mean - half * np.cos(theta)]) * chord
-    outline = np.vstack([upper[::-1], lower[1:-1]])                   # counter-clockwise
+    section, x, half = airfoil(stations, thickness, camber)
+    outline = section * chord                                         # counter-clockwise
     n = len(outline)
     bottom = np.column_stack([outline, np.zeros(n)])
     top = np.column_stack([outline, np.full(n, span)])

@@ -221,8 +221,6 @@ def test_degenerate_clouds_are_bad_input_for_every_nominal(tmp_path, capsys, kin
         assert status == 2 and len(err.strip().splitlines()) == 1 and str(path) in err, (name, err)
 
 
-@pytest.mark.xfail(strict=True, reason="segment.label_part / _belongs_to_part index a third principal axis that "
-                                       "a scene of a few distinct points does not have (IndexError: exit 1)")
 @pytest.mark.parametrize("spots", [2, 10])
 def test_clusters_of_repeated_points_are_bad_input(tmp_path, capsys, spots):
     centres = np.column_stack([np.random.default_rng(5).uniform(0, 50, (spots, 2)), np.zeros(spots)])

@@ -483,14 +483,15 @@ def rank_nominals(points: np.ndarray, source: str = "scan", normals: np.ndarray 
 
 def fit_auto(points: np.ndarray, source: str = "scan", normals: np.ndarray | None = None,
              improvement: float = AUTO_IMPROVEMENT) -> Nominal:
-    """The simplest nominal that fits: a plane that explains the scan (:func:`explained_share` at
-    least :data:`MIN_EXPLAINED_SHARE` within :func:`explained_band_mm`) is kept; else each kind of
-    :data:`AUTO_KINDS` (fewest parameters first) replaces the one kept so far only if it lowers
-    the robust residual spread by more than ``improvement`` (a fraction), as
-    :func:`rank_nominals` measures it, the free-form surface only where no primitive explains
-    the scan; the kind kept is then fitted to all the points. So a plate stays a plane (also one
-    bowed by welding heat, which a cylinder of 1.5 m radius or a flat cone fits a little better),
-    a shaft becomes a cylinder, not a cone of zero angle."""
+    """The simplest nominal that fits: each kind of :data:`AUTO_KINDS` (fewest parameters first)
+    replaces the one kept so far only if it lowers the robust residual spread by more than
+    ``improvement`` (a fraction), as :func:`rank_nominals` measures it, and, when the kept one
+    is a plane that explains the scan (:func:`explained_share` at least
+    :data:`MIN_EXPLAINED_SHARE` within :func:`explained_band_mm`), explains at least
+    :data:`AUTO_SHARE_GAIN` more of it;
+    the kind kept is then fitted to all the points. So a plate stays a plane (also one bowed by
+    welding heat, which a cylinder of 1.5 m radius or a flat cone fits a little better), a shaft
+    becomes a cylinder, not a cone of zero angle, a wavy sheet a free-form surface."""
     ranked = rank_nominals(points, source=source, normals=normals)
     if not ranked:
         raise DegenerateInputError(f"{source}: no plane, sphere, cylinder, cone or free-form surface "
@@ -498,15 +499,13 @@ def fit_auto(points: np.ndarray, source: str = "scan", normals: np.ndarray | Non
     sample = np.asarray(points, float)[:: max(1, len(points) // AUTO_POINTS)]
     band = explained_band_mm(sample)
     best, best_scale = ranked[0]
+    best_share = explained_share(best, sample, band)
     for fitted, scale in ranked[1:]:
-        explained = best.kind != "freeform" and explained_share(best, sample, band) >= MIN_EXPLAINED_SHARE
-        if best.kind == "plane" and explained:
-            break               # a plate bent by welding heat, or cut off by a crop, is a plate
-        if scale >= (1.0 - improvement) * best_scale:
-            continue
-        if fitted.kind == "freeform" and explained:
-            continue            # the free-form surface only where no primitive explains the part
-        best, best_scale = fitted, scale
+        share = explained_share(fitted, sample, band)
+        if best.kind == "plane" and best_share >= MIN_EXPLAINED_SHARE and share < best_share + AUTO_SHARE_GAIN:
+            continue            # a plane explains the scan about as well: a heat-bowed plate is a plate
+        if scale < (1.0 - improvement) * best_scale:
+            best, best_scale, best_share = fitted, scale, share
     if len(points) <= AUTO_POINTS:
         return best
     return FITTERS[best.kind](points, source=source, normals=normals)
@@ -1066,6 +1065,7 @@ def _outward(fitted: Nominal):
 EXPLAINED_SIGMAS = 4.0          # a point within this many scan-noise sigmas (or the defect threshold) is explained
 MIN_EXPLAINED_SHARE = 0.5       # a nominal must explain at least this share of the scanned surface
 EXPLAINED_EXTENT_SHARE = 0.005  # ... within 0.5 % of the scan's extent (or 4 noise sigmas, or the threshold)
+AUTO_SHARE_GAIN = 0.2           # auto takes a curved kind over a plane that explains the scan only for this much more
 NOISE_NEIGHBOURS = 16
 
 

@@ -209,7 +209,7 @@ def label_part(points: np.ndarray, voxel_size: float | None = None, max_voxels: 
         is under it, its normal the part's ``up``; one along it stands behind it, a wall."""
         up = None
         if supports and part is not None and part.sum() >= 3:
-            facing = np.linalg.svd(centres[part] - centres[part].mean(axis=0), full_matrices=False)[2][2]
+            facing = _principal_axes(centres[part])[2]
             under = [s for s in supports if abs(float(s[1] @ facing)) >= np.cos(np.radians(30.0))]
             for _, _, patch in supports:
                 if not any(patch is s[2] for s in under):
@@ -264,7 +264,7 @@ def label_part(points: np.ndarray, voxel_size: float | None = None, max_voxels: 
         _, view, patch = max(supports, key=lambda s: s[0])
         middle = 0.5 * (centres[patch].min(axis=0) + centres[patch].max(axis=0))
     else:          # else in the middle of the scene, along its thinnest direction
-        view = np.linalg.svd(scene - scene.mean(axis=0), full_matrices=False)[2][2]
+        view = _principal_axes(scene)[2]
     part = _aimed_at(centres, objects, size, active, middle, view, tolerance)
     in_part = _with_pieces(centres, objects, active, small, part, threshold, tolerance)
     in_part |= active & (size[objects] > size[part])   # a larger cluster stays: the aim may be off
@@ -282,6 +282,13 @@ def label_part(points: np.ndarray, voxel_size: float | None = None, max_voxels: 
 
 
 # --- steps -----------------------------------------------------------------------------------------
+def _principal_axes(points: np.ndarray) -> np.ndarray:
+    """(3, 3) rows: the points' principal directions, widest first, thinnest last; always three,
+    also for a scene of one or two distinct points (their scatter matrix is then singular)."""
+    centred = np.asarray(points, float) - np.mean(points, axis=0)
+    _, vectors = np.linalg.eigh(centred.T @ centred)
+    return vectors[:, ::-1].T
+
 def _voxel_size(points: np.ndarray, max_voxels: int, seed: int, k: int = 8) -> float:
     """The point spacing (mm): 1/sqrt(density) from the median distance to the ``k``-th nearest
     neighbour in a sample (scaled to the whole cloud as on a surface; the ``k``-th rather than
@@ -452,7 +459,7 @@ def _with_pieces(centres, labels, objects, small, part, threshold, tolerance) ->
 
     def local_frame():
         middle = centres[in_part].mean(axis=0)
-        axes = np.linalg.svd(centres[in_part] - middle, full_matrices=False)[2]
+        axes = _principal_axes(centres[in_part])
         return middle, axes, (centres[in_part] - middle) @ axes.T
 
     middle, axes, own = local_frame()
@@ -490,6 +497,6 @@ def _with_pieces(centres, labels, objects, small, part, threshold, tolerance) ->
 def _extent_text(points: np.ndarray) -> str:
     """An object's size along its principal axes, largest first: "60 x 40 x 35 mm"."""
     centred = points - points.mean(axis=0)
-    axes = np.linalg.svd(centred, full_matrices=False)[2] if len(points) > 2 else np.eye(3)
+    axes = _principal_axes(points)
     extent = np.sort(np.ptp(centred @ axes.T, axis=0))[::-1]
     return " x ".join(f"{e:.0f}" for e in extent) + " mm"
