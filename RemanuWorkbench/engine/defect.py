@@ -140,7 +140,7 @@ class Defect:
                "max_depth_mm": round(self.max_depth_mm, 4), "area_mm2": round(self.area_mm2, 3),
                "centroid": r(self.centroid), "bbox_min": r(self.bbox_min), "bbox_max": r(self.bbox_max)}
         if self.chart is not None:      # measured in a local chart of its own: say where it lies
-            out["frame"] = [[round(float(x), 6) for x in row] for row in self.chart.part_frame.matrix]
+            out["frame"] = self.chart.part_frame.matrix.round(6).tolist()
         return out
 
 

@@ -214,10 +214,23 @@ class Inspection:
                 nominal["warning"] = self.fit.warning
         if self.material is not None:
             nominal["material_side"] = self.material.to_json()
+        if self.nominal.kind == "plane":
+            nominal["frame"] = _matrix_json(self.nominal.part_frame)
         return {"points": int(self.points_read), "nominal": nominal,
-                "defects": [d.to_json() for d in self.defects],
+                "defects": [self._defect_json(d) for d in self.defects],
                 "overbuild": [defect_mod.overbuild_json(o) for o in self.overbuild],
                 **({} if self.segmentation is None else {"segmentation": self.segmentation.to_json()})}
+
+    def _defect_json(self, defect) -> dict:
+        """A defect in the JSON; on a curved nominal with its local frame (INTERFACE.md): its own
+        chart's, or the nominal's tangent frame at its centroid (Z out of the material, X along u)."""
+        out = defect.to_json()
+        if "frame" not in out and self.nominal.kind != "plane":
+            nominal = self.nominal
+            uv = nominal.to_surface(defect.centroid[None])[0, :2]
+            on = nominal.from_surface(np.array([[uv[0], uv[1], 0.0], [uv[0] + 1.0, uv[1], 0.0]]))
+            out["frame"] = _matrix_json(plane_frame(on[0], nominal.normal_at(uv[None])[0], x_hint=on[1] - on[0]))
+        return out
 
     def map_of(self, defect) -> defect_mod.DeviationMap:
         """The deviation map ``defect`` is measured, sliced and planned in (its own local chart
@@ -239,6 +252,11 @@ class Inspection:
                          f"max height {o.max_depth_mm:.3f} mm, area {o.area_mm2:.1f} mm2, "
                          f"centroid {np.round(o.centroid, 2).tolist()}")
         return lines
+
+
+def _matrix_json(frame: Frame) -> list:
+    """A 4x4 frame as a row-major list of lists (INTERFACE.md's "frame")."""
+    return [[round(float(x), 6) for x in row] for row in frame.matrix]
 
 
 def bead_totals(beads, process: Process) -> tuple[float, float, float]:
