@@ -112,34 +112,16 @@ def _calibrated(args, result, kind: str, **summary_options) -> int:
 
 def _cmd_markers(args) -> int:
     from .engine import calibration
+    from .engine.segment import parse_crop
 
-    if args.crop is None:
-        markers = calibration.find_markers_in_file(Path(args.scan), diameter_mm=args.diameter,
-                                                   units=args.units)
-    else:
-        markers = _markers_inside(Path(args.scan), args.diameter, args.units, args.crop)
+    markers = calibration.find_markers_in_file(Path(args.scan), diameter_mm=args.diameter, units=args.units,
+                                               crop=None if args.crop is None else parse_crop(args.crop, "--crop"))
     if args.json:
         _print_json(calibration.markers_to_json(markers))
     else:
         for line in calibration.markers_summary_lines(markers):
             print(line)
     return 0
-
-
-def _markers_inside(path: Path, diameter_mm: float, units, crop: str):
-    """The tooling balls among the scan's points inside the ``--crop`` box."""
-    from .engine.cloud import read_cloud
-    from .engine.errors import DegenerateInputError
-    from .engine.markers import find_markers
-    from .engine.segment import parse_crop, separate_part
-
-    box = parse_crop(crop, "--crop")
-    inside, _ = separate_part(read_cloud(path, units=units), crop=box, auto=False, source=str(path))
-    markers = find_markers(inside.points, diameter_mm)
-    if not markers:
-        raise DegenerateInputError(f"{path}: no tooling ball of diameter {diameter_mm:g} mm found among the "
-                                   f"{len(inside)} points inside the --crop box; check --diameter, --units and --crop")
-    return markers
 
 
 # --- controller files ----------------------------------------------------------------------------

@@ -137,3 +137,15 @@ def test_cli_markers_with_no_ball_exits_2_with_one_line(tmp_path, capsys):
     assert "no tooling ball of diameter 12.7 mm" in captured.err and "--diameter" in captured.err
     with pytest.raises(DegenerateInputError):
         calibration.find_markers_in_file(scan, diameter_mm=12.7)
+
+
+def test_cli_markers_inside_a_crop_box(tmp_path, capsys):
+    """--crop keeps the balls inside the box (here the two at x > 0) and names the box when it
+    holds none."""
+    scan = _write_xyz(tmp_path / "scan.xyz", cluttered_plate(np.random.default_rng(5), ball_points=1000, spacing=0.8))
+    assert main(["markers", str(scan), "--diameter", str(DIAMETER), "--crop", "0,-60,-20,60,60,60", "--json"]) == 0
+    centres = np.array([m["centre"] for m in json.loads(capsys.readouterr().out)["markers"]])
+    assert len(centres) == 2 and np.all(centres[:, 0] > 0)
+    assert main(["markers", str(scan), "--diameter", str(DIAMETER), "--crop=-60,-60,40,60,60,60"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--crop" in err[0]

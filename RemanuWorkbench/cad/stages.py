@@ -24,10 +24,9 @@ import numpy as np
 from ..engine import cloud as cloud_mod
 from ..engine import defect as defect_mod
 from ..engine import nominal as nominal_mod
-from ..engine.errors import RemanuError
 from ..engine.frames import Frame
-from ..engine.job import (Inspection, JobSpec, Plan, findings, fit_part_nominal, map_part, plan_defect_beads,
-                          program_frames, read_part, slice_defects)
+from ..engine.job import (Inspection, JobSpec, Plan, check_nominal_explains, findings, fit_part_nominal, map_part,
+                          plan_defect_beads, program_frames, read_part, slice_defects)
 from ..engine.process import Process, load_process
 
 if TYPE_CHECKING:   # the robot stage is imported when a plan reaches it (it loads the collision library)
@@ -106,13 +105,11 @@ def find_defects(stage: Stage, threshold_mm: float, min_area_mm2: float, rim_mm:
 
 def reconstruct_surface(stage: Stage, voxel_mm: float | None = None, depth: int = 8):
     """The cleaned scan as a surface mesh (trimesh, scanner frame, mm), as ``job.plan`` makes it
-    (:func:`job.reconstruct_surface`: it reads the scan, the nominal and the map's cell only, so
-    the stage after the deviation map is enough; the defects found do not change it)."""
+    (:func:`job.reconstruct_surface`: from the scan, the nominal and the map's cell only, so the
+    stage after the deviation map is enough; the defects found do not change it)."""
     from ..engine.job import reconstruct_surface as reconstruct
 
-    inspection = Inspection(source=str(stage.spec.scan), cloud=stage.scan, nominal=stage.nominal,
-                            deviation=stage.deviation, defects=[], points_read=stage.points_read)
-    return reconstruct(inspection, voxel_mm=voxel_mm or None, depth=depth)
+    return reconstruct(stage.scan, stage.nominal, stage.deviation.cell_mm, voxel_mm=voxel_mm or None, depth=depth)
 
 
 @dataclass(frozen=True)
@@ -139,10 +136,7 @@ def overbuild_solid(inspection: Inspection, region):
 def slice_layers(stage: Stage, preset: str, heights: str = "even", **process_values) -> Stage:
     """The layers of every defect with the process ``preset`` (a bundled name or a JSON file),
     ``process_values`` overriding its fields (layer_height_mm, overbuild_mm, ...)."""
-    fit = stage.inspection.fit
-    if fit is not None and fit.warning:
-        # as job.plan: a nominal that is not the part's surface turns sound metal into phantom defects
-        raise RemanuError(f"{fit.warning}; nothing planned")
+    check_nominal_explains(stage.inspection, str(stage.spec.scan))
     process = with_values(load_process(preset), **process_values)
     sliced = slice_defects(stage.inspection, process, heights=heights)
     return replace(stage, process=process, sliced=tuple(sliced), spec=replace(stage.spec, process=str(preset)))

@@ -136,12 +136,9 @@ class Defect:
 
     def to_json(self) -> dict:
         r = lambda v: [round(float(x), 4) for x in v]
-        out = {"id": self.id, "volume_mm3": round(self.volume_mm3, 3),
-               "max_depth_mm": round(self.max_depth_mm, 4), "area_mm2": round(self.area_mm2, 3),
-               "centroid": r(self.centroid), "bbox_min": r(self.bbox_min), "bbox_max": r(self.bbox_max)}
-        if self.chart is not None:      # measured in a local chart of its own: say where it lies
-            out["frame"] = self.chart.part_frame.matrix.round(6).tolist()
-        return out
+        return {"id": self.id, "volume_mm3": round(self.volume_mm3, 3),
+                "max_depth_mm": round(self.max_depth_mm, 4), "area_mm2": round(self.area_mm2, 3),
+                "centroid": r(self.centroid), "bbox_min": r(self.bbox_min), "bbox_max": r(self.bbox_max)}
 
 
 def map_of(dmap, defect: Defect) -> DeviationMap:
@@ -363,7 +360,6 @@ def overbuild_json(region: Defect) -> dict:
     """An overbuild region in summary.json and ``inspect --json`` (INTERFACE.md)."""
     out = region.to_json()
     out["max_height_mm"] = out.pop("max_depth_mm")
-    out.pop("frame", None)
     return out
 
 

@@ -225,11 +225,10 @@ class Inspection:
         """A defect in the JSON; on a curved nominal with its local frame (INTERFACE.md): its own
         chart's, or the nominal's tangent frame at its centroid (Z out of the material, X along u)."""
         out = defect.to_json()
-        if "frame" not in out and self.nominal.kind != "plane":
-            nominal = self.nominal
-            uv = nominal.to_surface(defect.centroid[None])[0, :2]
-            on = nominal.from_surface(np.array([[uv[0], uv[1], 0.0], [uv[0] + 1.0, uv[1], 0.0]]))
-            out["frame"] = _matrix_json(plane_frame(on[0], nominal.normal_at(uv[None])[0], x_hint=on[1] - on[0]))
+        if defect.chart is not None:
+            out["frame"] = _matrix_json(defect.chart.part_frame)
+        elif self.nominal.kind != "plane":
+            out["frame"] = _matrix_json(tangent_frame(self.nominal, defect.centroid))
         return out
 
     def map_of(self, defect) -> defect_mod.DeviationMap:
@@ -469,8 +468,7 @@ def findings(dmap, nominal, cleaned: cloud_mod.Cloud, threshold_mm: float, min_a
         raise RemanuError(f"the defect threshold must be positive, got {threshold_mm}")
     defects = defect_mod.find_defects(dmap, threshold_mm=threshold_mm, min_area_mm2=min_area_mm2, rim_mm=rim_mm)
     overbuild = defect_mod.find_overbuild(dmap, threshold_mm=threshold_mm, min_area_mm2=min_area_mm2)
-    points, normals = surface_points(nominal, cleaned.points, cleaned.normals)
-    return defects, overbuild, check_fit(nominal, dmap, points, normals, threshold_mm)
+    return defects, overbuild, check_fit(nominal, dmap, cleaned, threshold_mm)
 
 
 MODEL_REACH_MM = 10.0       # scan points farther than this from a registered model are not the part
@@ -490,17 +488,16 @@ def near_the_model(cleaned: cloud_mod.Cloud, nominal, segmentation, reach_mm: fl
     return cleaned.subset(near), report
 
 
-def reconstruct_surface(inspection: Inspection, voxel_mm: float | None = None, depth: int = 8):
+def reconstruct_surface(cleaned: cloud_mod.Cloud, nominal, cell_mm: float, voxel_mm: float | None = None,
+                        depth: int = 8):
     """The cleaned scan as a surface mesh (``trimesh.Trimesh``, scanner frame, mm): screened
     Poisson trimmed where it invents surface (:func:`surface.poisson_mesh`) on the scan thinned
-    to ``voxel_mm`` (default the deviation map's cell: the resolution the defects are measured
-    at), its normals estimated from the points and turned to the nominal's outward
-    side (a consistent orientation without a slow propagation over the whole scan)."""
+    to ``voxel_mm`` (default ``cell_mm``, the deviation map's cell: the resolution the defects
+    are measured at), its normals estimated from the points and turned to the ``nominal``'s
+    outward side (a consistent orientation without a slow propagation over the whole scan)."""
     from . import surface as surface_mod
 
-    cell = getattr(inspection.deviation, "cell_mm", 1.0)
-    points = cloud_mod.voxel_down_sample(inspection.cloud.points, voxel_mm or cell)
-    nominal = inspection.nominal
+    points = cloud_mod.voxel_down_sample(cleaned.points, voxel_mm or cell_mm)
     if hasattr(nominal, "surface"):            # a mesh nominal: its normal at each point's foot
         _, triangle, weights = nominal.surface.closest(points)
         outward = nominal.surface.normals_at(triangle, weights)
@@ -510,15 +507,17 @@ def reconstruct_surface(inspection: Inspection, voxel_mm: float | None = None, d
     return surface_mod.poisson_mesh(cloud_mod.estimate_normals(hinted, recompute=True), depth=depth)
 
 
-def check_fit(nominal, dmap, points: np.ndarray, normals: np.ndarray | None, threshold_mm: float,
+def check_fit(nominal, dmap, cleaned: cloud_mod.Cloud, threshold_mm: float,
               sample: int = 50_000) -> nominal_mod.FitCheck:
-    """:func:`nominal.check_fit` over at most ``sample`` of the surface points (their deviation:
-    the map's own per point, or the nominal's)."""
-    step = max(1, len(points) // sample)
+    """:func:`nominal.check_fit` over at most ``sample`` of the part's surface points and their
+    deviation: those an :class:`defect.AtlasMap` holds already, else :func:`surface_points`
+    measured against the nominal."""
     if isinstance(dmap, defect_mod.AtlasMap):
-        deviation = dmap.w[::step]
-    else:
-        deviation = nominal.signed_deviation(points[::step], None if normals is None else normals[::step])
+        step = max(1, len(dmap.points) // sample)
+        return nominal_mod.check_fit(nominal, dmap.points[::step], dmap.w[::step], threshold_mm)
+    points, normals = surface_points(nominal, cleaned.points, cleaned.normals)
+    step = max(1, len(points) // sample)
+    deviation = nominal.signed_deviation(points[::step], None if normals is None else normals[::step])
     return nominal_mod.check_fit(nominal, points[::step], deviation, threshold_mm)
 
 
@@ -532,9 +531,7 @@ def plan(spec: JobSpec, report: Callable[[str], None] = lambda s: None) -> Plan:
     inspection = inspect(spec, process, timings)
     for line in inspection.summary_lines():
         report(line)
-    if inspection.fit.warning:
-        # A nominal that is not the part's surface would turn sound metal into phantom defects.
-        raise RemanuError(f"{spec.scan}: {inspection.fit.warning}; nothing planned")
+    check_nominal_explains(inspection, str(spec.scan))
     check_depth_within_part(inspection, spec.part_thickness_mm, str(spec.scan))
     with _timer(timings, "layers_beads_prediction"):
         if spec.flatness_target_mm is None:
@@ -558,10 +555,17 @@ def plan(spec: JobSpec, report: Callable[[str], None] = lambda s: None) -> Plan:
         report(f"robot {simulation.model}: {'reachable' if simulation.reachable else 'NOT reachable'}, "
                f"{collisions}, cycle time {simulation.cycle_time_s:.0f} s")
     with _timer(timings, "surface"):
-        surface = reconstruct_surface(inspection)
+        surface = reconstruct_surface(inspection.cloud, inspection.nominal, inspection.deviation.cell_mm)
     return Plan(spec=spec, inspection=inspection, process=process, defect_plans=defect_plans,
                 program=program, simulation=simulation, placement=placement, problems=problems,
                 timings=timings, surface=surface)
+
+
+def check_nominal_explains(inspection: Inspection, source: str) -> None:
+    """Refuse to plan against a nominal that is not the part's surface (its fit check warned):
+    it would turn sound metal into phantom defects."""
+    if inspection.fit is not None and inspection.fit.warning:
+        raise RemanuError(f"{source}: {inspection.fit.warning}; nothing planned")
 
 
 def check_depth_within_part(inspection: Inspection, part_thickness_mm: float, source: str) -> None:
@@ -707,11 +711,15 @@ def work_frame(inspection: Inspection) -> Frame:
         return inspection.nominal.part_frame
     # The largest defect's map: the scan's, or on a nominal with no single chart its own.
     nominal = inspection.map_of(inspection.defects[0]).nominal
-    centre = np.mean([d.centroid for d in inspection.defects], axis=0)
-    uv = nominal.to_surface(centre[None])[0, :2]
+    return tangent_frame(nominal, np.mean([d.centroid for d in inspection.defects], axis=0))
+
+
+def tangent_frame(nominal, point: np.ndarray) -> Frame:
+    """The frame on ``nominal`` under ``point`` (scanner frame): origin on the surface, Z its
+    outward normal there, X along the surface's u direction."""
+    uv = nominal.to_surface(np.asarray(point, float)[None])[0, :2]
     on_surface = nominal.from_surface(np.array([[uv[0], uv[1], 0.0], [uv[0] + 1.0, uv[1], 0.0]]))
-    normal = nominal.normal_at(uv[None])[0]
-    return plane_frame(on_surface[0], normal, x_hint=on_surface[1] - on_surface[0])
+    return plane_frame(on_surface[0], nominal.normal_at(uv[None])[0], x_hint=on_surface[1] - on_surface[0])
 
 
 def cell_environment(inspection: Inspection, part_in_base: Frame, part_thickness_mm: float) -> tuple:

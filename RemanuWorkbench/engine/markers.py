@@ -246,11 +246,12 @@ def _is_marker_list(path: Path) -> bool:
 
 def find_markers_in_file(path, diameter_mm: float, units: str | None = None,
                          criteria: BallCriteria = BallCriteria(),
-                         id_prefix: str = "M") -> list[Marker]:
+                         id_prefix: str = "M", crop=None) -> list[Marker]:
     """Markers of a scan file: a scanner's marker list (CSV ``id,x,y,z``) as it is, or the
     tooling balls of ``diameter_mm`` found in any point cloud :func:`.cloud.read_cloud` reads
-    (``units`` the file's length unit; centres in mm). Raises :class:`DegenerateInputError` when
-    a cloud holds no ball of that diameter."""
+    (``units`` the file's length unit; centres in mm), among its points inside ``crop`` when
+    given ((lower, upper) corners, scan frame, mm). Raises :class:`DegenerateInputError` when a
+    cloud (or the box) holds no ball of that diameter."""
     from .cloud import UNIT_SCALE, read_cloud
 
     path = Path(path)
@@ -261,6 +262,10 @@ def find_markers_in_file(path, diameter_mm: float, units: str | None = None,
         return [Marker(id=marker_id, centre=centre * scale)
                 for marker_id, centre in read_markers_csv(path).items()]
     cloud = read_cloud(path, units=units)
+    if crop is not None:
+        from .segment import separate_part
+
+        cloud, _ = separate_part(cloud, crop=crop, auto=False, source=str(path))
     accepted, rejected = _search(cloud.points, diameter_mm, criteria)
     if not accepted:
         extent = np.ptp(cloud.points, axis=0)
@@ -271,9 +276,9 @@ def find_markers_in_file(path, diameter_mm: float, units: str | None = None,
             closest = f"; the closest candidate, at ({where}), was rejected: {problem}"
         raise DegenerateInputError(
             f"{path}: no tooling ball of diameter {diameter_mm:g} mm found among "
-            f"{len(cloud.points)} points spanning {extent[0]:.1f} x {extent[1]:.1f} x "
-            f"{extent[2]:.1f} mm{closest}; "
-            "check --diameter and --units")
+            f"{len(cloud.points)} points{' inside the --crop box' if crop is not None else ''} spanning "
+            f"{extent[0]:.1f} x {extent[1]:.1f} x {extent[2]:.1f} mm{closest}; "
+            f"check --diameter{', --units and --crop' if crop is not None else ' and --units'}")
     return _numbered(accepted, diameter_mm, id_prefix)
 
 

@@ -562,11 +562,12 @@ def fit_plane(points: np.ndarray, source: str = "scan", normals: np.ndarray | No
     # Points off the plane beside its face (the part's own edges, the table it stands on) hang on
     # the material side; over the face they may be missing material or deposits standing on it
     # (welded walls, spatter), so they decide only when those beside do not.
-    beside = _beside_face(points, inliers, origin, normal)
-    if scan_dot is None and np.sum(beside & ~inliers & (np.abs(d) > 2 * band)) > 0.001 * len(d):
-        sense = _material_side(d[beside], inliers[beside], band, np.array([(np.zeros(3) - origin) @ normal]))
+    towards_viewer = np.array([(np.zeros(3) - origin) @ normal])
+    beside = None if scan_dot is not None else _beside_face(points, inliers, origin, normal)
+    if beside is not None and np.sum(beside & ~inliers & (np.abs(d) > 2 * band)) > 0.001 * len(d):
+        sense = _material_side(d[beside], inliers[beside], band, towards_viewer)
     else:
-        sense = _material_side(d, inliers, band, np.array([(np.zeros(3) - origin) @ normal]), scan_dot)
+        sense = _material_side(d, inliers, band, towards_viewer, scan_dot)
     normal = normal * sense
     # Part frame: origin at the inliers' centroid, X along the surface's long extent.
     _, axes = _principal_axes(points[inliers])

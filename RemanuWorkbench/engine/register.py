@@ -99,8 +99,9 @@ def register(scan_points: np.ndarray, nominal, initial: Frame | None = None, sca
         # candidate puts nearly every point on the surface.
         probe = fine_points[:COARSE_POINTS]
         best = None
-        for attempt in range(GLOBAL_ATTEMPTS):
-            for candidate in global_candidates(scan_points, surface, voxel_mm, scan_normals, seed + attempt):
+        for candidates in global_candidates(scan_points, surface, voxel_mm, scan_normals,
+                                            seeds=range(seed, seed + GLOBAL_ATTEMPTS)):
+            for candidate in candidates:
                 fit = _trimmed_icp(probe, surface, candidate[1], start_band, k_sigma, near_mm, max_rounds=30)
                 score = float(np.mean(fit[6] < near_mm / 5))
                 if best is None or score > best[0]:
@@ -121,29 +122,33 @@ def register(scan_points: np.ndarray, nominal, initial: Frame | None = None, sca
                         near_points=n_near, band_mm=band, near_mm=near_mm, coarse=name, rounds=rounds)
 
 
-def global_candidates(scan_points, surface: MeshSurface, voxel_mm: float, scan_normals=None, seed: int = 0):
-    """Coarse scanner -> part poses from FPFH + RANSAC (Open3D), both ways round:
-    [("fpfh-ransac", Frame), ("fpfh-ransac-reverse", Frame)]."""
+def global_candidates(scan_points, surface: MeshSurface, voxel_mm: float, scan_normals=None, seeds=(0,)):
+    """Coarse scanner -> part poses from FPFH + RANSAC (Open3D), both ways round: for each of
+    ``seeds`` (the nominal's sampling and RANSAC's), one list [("fpfh-ransac", Frame),
+    ("fpfh-ransac-reverse", Frame)], made when asked for (a generator); the scan's features
+    are computed once for all of them."""
     o3d = open3d_quiet()
 
     reg = o3d.pipelines.registration
+    search = o3d.geometry.KDTreeSearchParamHybrid(radius=5 * voxel_mm, max_nn=100)
     scan = _features_cloud(scan_points, scan_normals, voxel_mm)
-    nominal_points, nominal_normals = surface.sample(voxel_mm / 4.0, seed)
-    part = _features_cloud(nominal_points, nominal_normals, voxel_mm)
-    features = {id(c): reg.compute_fpfh_feature(c, o3d.geometry.KDTreeSearchParamHybrid(radius=5 * voxel_mm, max_nn=100))
-                for c in (scan, part)}
-    out = []
-    for name, a, b in (("fpfh-ransac", scan, part), ("fpfh-ransac-reverse", part, scan)):
-        o3d.utility.random.seed(seed)
-        result = reg.registration_ransac_based_on_feature_matching(
-            a, b, features[id(a)], features[id(b)], True, 1.5 * voxel_mm,
-            reg.TransformationEstimationPointToPoint(False), 3,
-            [reg.CorrespondenceCheckerBasedOnEdgeLength(0.9),
-             reg.CorrespondenceCheckerBasedOnDistance(1.5 * voxel_mm)],
-            reg.RANSACConvergenceCriteria(200_000, 0.9995))
-        frame = Frame(np.asarray(result.transformation))
-        out.append((name, frame if a is scan else frame.inverse()))
-    return out
+    scan_features = reg.compute_fpfh_feature(scan, search)
+    for seed in seeds:
+        nominal_points, nominal_normals = surface.sample(voxel_mm / 4.0, seed)
+        part = _features_cloud(nominal_points, nominal_normals, voxel_mm)
+        features = {id(scan): scan_features, id(part): reg.compute_fpfh_feature(part, search)}
+        out = []
+        for name, a, b in (("fpfh-ransac", scan, part), ("fpfh-ransac-reverse", part, scan)):
+            o3d.utility.random.seed(seed)
+            result = reg.registration_ransac_based_on_feature_matching(
+                a, b, features[id(a)], features[id(b)], True, 1.5 * voxel_mm,
+                reg.TransformationEstimationPointToPoint(False), 3,
+                [reg.CorrespondenceCheckerBasedOnEdgeLength(0.9),
+                 reg.CorrespondenceCheckerBasedOnDistance(1.5 * voxel_mm)],
+                reg.RANSACConvergenceCriteria(200_000, 0.9995))
+            frame = Frame(np.asarray(result.transformation))
+            out.append((name, frame if a is scan else frame.inverse()))
+        yield out
 
 
 def _features_cloud(points, normals, voxel_mm):

@@ -105,8 +105,8 @@ def surface_figure(the_plan, path: Path, max_triangles: int = 40_000) -> None:
     # Look at the largest defect along its own chart's normal; else along the plane's normal, else
     # along the reconstructed surface's mean normal.
     ins = the_plan.inspection
-    if ins.defects:
-        normal = ins.map_of(ins.defects[0]).part_frame.rotation[:, 2] if nominal.kind != "plane" else nominal.normal
+    if ins.defects:         # a plane's map is over the plane: its Z is the plane's normal
+        normal = ins.map_of(ins.defects[0]).part_frame.rotation[:, 2]
     elif nominal.kind == "plane":
         normal = nominal.normal
     else:
