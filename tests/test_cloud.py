@@ -238,16 +238,14 @@ def test_every_reader_rejects_malformed_files_in_one_line(tmp_path, make, proble
     assert str(path) in message and problem in message and "\n" not in message
 
 
-def test_large_binary_ply_is_read_with_numpy(tmp_path):
-    import time
-
+def test_large_binary_ply_is_read_exactly_from_the_mapped_file(tmp_path):
+    # (How fast: benches/bench_scale.py, stage "read".)
     big = np.random.default_rng(4).uniform(-100, 100, (2_000_000, 3))
     p = tmp_path / "big.ply"
     cloud.write_ply(p, big)
-    t0 = time.perf_counter()
     got = cloud.read_cloud(p)
-    assert time.perf_counter() - t0 < 2.0
-    assert np.allclose(got.points, big, atol=1e-4)
+    assert got.points.flags.c_contiguous and got.points.dtype == np.float64
+    assert np.array_equal(got.points, big.astype(np.float32).astype(np.float64))
 
 
 # --- clean-up ------------------------------------------------------------------------------------

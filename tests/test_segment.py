@@ -298,11 +298,12 @@ def _distance_to(mesh, points):
 
 
 # --- speed -----------------------------------------------------------------------------------------
-def test_a_million_points_take_about_a_second():
+def test_a_million_points_are_separated_on_a_bounded_number_of_voxels():
+    # What keeps segmentation's time flat at any scan size: it works on at most about
+    # max_voxels voxels, whatever the number of points (its time: benches/bench_scale.py).
     points = sample.make_sample(with_cell=True).points
-    segment.label_part(points[:1000])   # imports, once
-    t0 = time.perf_counter()
-    segment.label_part(points)
-    seconds = time.perf_counter() - t0
-    print(f"{len(points)} points segmented in {seconds:.2f} s")
-    assert seconds < 2.5   # about 1 s on one free core; the margin is for a shared machine
+    found = segment.label_part(points, max_voxels=60_000)
+    occupied = len(np.unique(np.floor((points - points.min(axis=0)) / found.voxel_size), axis=0))
+    assert occupied <= 1.5 * 60_000
+    assert np.mean(found.labels == -1) > 0.95        # the plate is kept, its tooling balls are not
+    assert any(why.startswith("separate object") for why in found.reasons)

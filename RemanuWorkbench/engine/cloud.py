@@ -59,16 +59,27 @@ class Cloud:
     source: str = ""
     units_note: str = ""
     colors: np.ndarray | None = None
+    counts: np.ndarray | None = None
 
     def __len__(self):
         return len(self.points)
+
+    @property
+    def points_measured(self) -> int:
+        """How many measured points the cloud stands for: its own count, or for a cloud reduced
+        to a grid (:func:`reduce_to_grid`) the points its cells averaged."""
+        return len(self.points) if self.counts is None else int(self.counts.sum())
+
+    def measured(self, mask) -> int:
+        """How many measured points the points of boolean ``mask`` stand for."""
+        return int(np.count_nonzero(mask)) if self.counts is None else int(self.counts[mask].sum())
 
     def subset(self, mask_or_index) -> "Cloud":
         def pick(a):
             return None if a is None else a[mask_or_index]
 
         return replace(self, points=self.points[mask_or_index], normals=pick(self.normals),
-                       colors=pick(self.colors))
+                       colors=pick(self.colors), counts=pick(self.counts))
 
 
 # --- reading ---------------------------------------------------------------------------------------
@@ -176,15 +187,22 @@ def _in_mm(path, points: np.ndarray, units: str | None) -> tuple[np.ndarray, str
     if points.ndim != 2 or points.shape[1] != 3:
         raise InputFileError(path, f"the points have {points.shape[1] if points.ndim == 2 else 1} "
                                    "coordinates each, not 3 (x, y, z)")
-    _refuse_points(path, ~np.isfinite(points).all(axis=1), "non-finite coordinates (NaN or infinity)")
+    # One pass for the bounds; the point-by-point checks only when the bounds show a bad point.
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    if not (np.isfinite(lo).all() and np.isfinite(hi).all()):
+        _refuse_points(path, ~np.isfinite(points).all(axis=1), "non-finite coordinates (NaN or infinity)")
     if len(points) == 1:
         raise InputFileError(path, "the file holds a single point")
-    if not np.ptp(points, axis=0).any():
+    if not (hi > lo).any():
         raise InputFileError(path, f"all {len(points)} points coincide")
-    units, note = _decide_units(points, units)
-    points = np.ascontiguousarray(points, dtype=np.float64) * UNIT_SCALE[units]
-    _refuse_points(path, (np.abs(points) > MAX_COORDINATE_MM).any(axis=1),
-                   f"coordinates beyond {MAX_COORDINATE_MM / 1e6:g} km (corrupted numbers)")
+    units, note = _decide_units(float((hi - lo).max()), units)
+    scale = UNIT_SCALE[units]
+    points = np.ascontiguousarray(points, dtype=np.float64)
+    if scale != 1.0:
+        points = points * scale
+    if np.maximum(np.abs(lo), np.abs(hi)).max() * scale > MAX_COORDINATE_MM:
+        _refuse_points(path, (np.abs(points) > MAX_COORDINATE_MM).any(axis=1),
+                       f"coordinates beyond {MAX_COORDINATE_MM / 1e6:g} km (corrupted numbers)")
     return points, note
 
 
@@ -195,10 +213,10 @@ def _refuse_points(path, bad: np.ndarray, what: str) -> None:
         raise InputFileError(path, f"{int(bad.sum())} points have {what}, the first is point {first + 1}")
 
 
-def _decide_units(points: np.ndarray, units: str | None) -> tuple[str, str]:
+def _decide_units(extent: float, units: str | None) -> tuple[str, str]:
+    """The unit of points whose largest extent is ``extent`` (in the file's numbers)."""
     if units is not None:
         return units, ""
-    extent = float(np.ptp(points, axis=0).max())
     if extent < 2.0:
         return "m", f"extent {extent:.3g} is implausible in mm: read as metres"
     return "mm", ""
@@ -311,21 +329,37 @@ def _read_ply(path: Path, header: _PlyHeader):
     else:
         _check_ply_size(path, header)
         dtype = np.dtype([(name, order + kind) for name, kind in props])
-        data = np.fromfile(path, dtype=dtype, count=count, offset=header.length_bytes)
+        data = _mapped(path, dtype, count, header.length_bytes)
         columns = {name: data[name] for name in names}
-    points = np.column_stack([columns[k] for k in "xyz"]).astype(np.float64)
+    points = _stacked(columns, "xyz")
     normals = None
     if {"nx", "ny", "nz"} <= set(names):
-        normals = np.column_stack([columns[k] for k in ("nx", "ny", "nz")]).astype(np.float64)
+        normals = _stacked(columns, ("nx", "ny", "nz"))
     colors = None
     for rgb in (("red", "green", "blue"), ("r", "g", "b"), ("diffuse_red", "diffuse_green", "diffuse_blue")):
         if set(rgb) <= set(names):
             kind = dict(props)[rgb[0]]
-            colors = np.column_stack([columns[k] for k in rgb]).astype(np.float64)
+            colors = _stacked(columns, rgb)
             if kind.startswith(("u", "i")):
                 colors /= float(np.iinfo(np.dtype(kind)).max)
             break
     return points, normals, colors
+
+
+def _stacked(columns: dict, keys) -> np.ndarray:
+    """(n, len(keys)) float64 of the named columns, each converted straight into its place."""
+    keys = list(keys)
+    out = np.empty((len(columns[keys[0]]), len(keys)), np.float64)
+    for i, key in enumerate(keys):
+        out[:, i] = columns[key]
+    return out
+
+
+def _mapped(path: Path, dtype: np.dtype, count: int, offset: int) -> np.ndarray:
+    """``count`` records of ``dtype`` at ``offset`` of the file, memory-mapped (read-only): the
+    columns are read from the page cache as they are copied out, never the whole file into a
+    second buffer first (a 20 M point scan is 240 MB of records)."""
+    return np.memmap(path, dtype=dtype, mode="r", offset=offset, shape=(count,))
 
 
 def _ply_ascii_columns(path: Path, header: _PlyHeader, count: int, names: list[str]) -> dict:
@@ -375,14 +409,14 @@ def _read_pcd(path: Path):
         need = header_len + n_points * dtype.itemsize
         if size < need:
             raise InputFileError(path, f"PCD data is truncated: {size} bytes, the header announces {need}")
-        data = np.fromfile(path, dtype=dtype, count=n_points, offset=header_len)
+        data = _mapped(path, dtype, n_points, header_len)
         columns = {n: data[n] for n in names}
     else:
         columns = _read_pcd_compressed(path, header_len, n_points * dtype.itemsize, n_points, size)
-    points = np.column_stack([columns[k] for k in "xyz"]).astype(np.float64)
+    points = _stacked(columns, "xyz")
     normals = colors = None
     if {"normal_x", "normal_y", "normal_z"} <= set(columns):
-        normals = np.column_stack([columns[k] for k in ("normal_x", "normal_y", "normal_z")]).astype(np.float64)
+        normals = _stacked(columns, ("normal_x", "normal_y", "normal_z"))
     for packed in ("rgb", "rgba"):
         if packed in columns:
             raw = np.ascontiguousarray(columns[packed])
@@ -649,6 +683,59 @@ def remove_radius_outliers(cloud: Cloud, radius_mm: float, min_neighbors: int = 
     isolated returns (spatter, dust, multipath) that are not part of any surface."""
     _, index = to_open3d(cloud.points).remove_radius_outlier(int(min_neighbors) + 1, float(radius_mm))
     return cloud.subset(np.asarray(index, dtype=np.int64))
+
+
+@dataclass(frozen=True, eq=False)
+class VoxelGrid:
+    """The occupied cells of a cubic grid over (n, 3) points: ``centres`` (m, 3) the centroids of
+    their points, ``counts`` (m,) how many points each holds, ``cell_of`` (n,) each point's cell."""
+
+    centres: np.ndarray
+    counts: np.ndarray
+    cell_of: np.ndarray
+
+    def mean_of(self, values: np.ndarray) -> np.ndarray:
+        """(m, k) per-cell means of per-point (n, k) ``values``."""
+        return np.column_stack([np.bincount(self.cell_of, weights=values[:, k], minlength=len(self.counts))
+                                for k in range(values.shape[1])]) / self.counts[:, None]
+
+
+def voxel_grid(points: np.ndarray, size: float) -> VoxelGrid:
+    """The :class:`VoxelGrid` of edge ``size`` (mm) over ``points``, cells counted from their
+    lower corner. One integer key per point and one sort (numpy: about 3× Open3D's hash-map
+    voxel_down_sample here, and it gives each point's cell, which that does not)."""
+    points = np.asarray(points, np.float64)
+    cell = np.floor((points - points.min(axis=0)) / size).astype(np.int64)
+    span = cell.max(axis=0) + 1
+    if float(span[0]) * float(span[1]) * float(span[2]) < 2.0 ** 62:
+        key = (cell[:, 0] * span[1] + cell[:, 1]) * span[2] + cell[:, 2]
+        _, cell_of, counts = np.unique(key, return_inverse=True, return_counts=True)
+    else:                       # a scene kilometres across (a stray return far off): rows as keys
+        _, cell_of, counts = np.unique(cell, axis=0, return_inverse=True, return_counts=True)
+    del cell
+    grid = VoxelGrid(np.empty((len(counts), 3)), counts, cell_of.ravel())
+    return replace(grid, centres=grid.mean_of(points))
+
+
+def reduce_to_grid(cloud: Cloud, size_mm: float, min_gain: float = 0.1) -> Cloud:
+    """The cloud at the resolution the results need: one point per occupied cell of a
+    ``size_mm`` grid, at the centroid of the points in it, with their mean normal (made unit
+    again) and colour, and ``counts`` the points it stands for. A point moves by less than the
+    cell's diagonal, and a stray return far from the surface stays alone in its cell, so
+    outlier removal after the reduction finds it as before. A cloud no denser than the grid
+    (the reduction would merge fewer than ``min_gain`` of its points) is returned as it is."""
+    if size_mm is None or size_mm <= 0 or len(cloud) < 2:
+        return cloud
+    grid = voxel_grid(cloud.points, size_mm)
+    if len(grid.counts) > (1.0 - min_gain) * len(cloud):
+        return cloud
+    normals = colors = None
+    if cloud.normals is not None:
+        normals = _unit_or_none(grid.mean_of(cloud.normals))
+    if cloud.colors is not None:
+        colors = grid.mean_of(cloud.colors)
+    counts = grid.counts if cloud.counts is None else np.bincount(grid.cell_of, weights=cloud.counts).astype(np.int64)
+    return replace(cloud, points=grid.centres, normals=normals, colors=colors, counts=counts)
 
 
 def voxel_down_sample(points: np.ndarray, voxel_size: float) -> np.ndarray:

@@ -27,6 +27,7 @@ from . import defect as defect_mod
 from . import layers as layers_mod
 from . import mesh_nominal
 from . import nominal as nominal_mod
+from . import progress
 from . import segment as segment_mod
 from . import toolpath
 from .errors import DegenerateInputError, InputFileError, RemanuError
@@ -238,7 +239,9 @@ class Inspection:
 
     def summary_lines(self) -> list[str]:
         n = self.nominal
-        lines = [f"{self.source}: {self.points_read} points, {len(self.cloud)} after clean-up",
+        kept = (f"{len(self.cloud)} after clean-up" if self.cloud.counts is None else
+                f"{len(self.cloud)} grid points after clean-up (standing for {self.cloud.points_measured})")
+        lines = [f"{self.source}: {self.points_read} points, {kept}",
                  f"nominal {n.describe()}",
                  f"{len(self.defects)} defect(s)"]
         if self.segmentation is not None:
@@ -385,6 +388,12 @@ class Plan:
 
 
 # --- stages ----------------------------------------------------------------------------------------
+#: A scan is reduced to a grid of this share of the deviation map's cell (GRID_MM at the default
+#: 1 mm cell): a defect's depth and edges are measured per cell, and a cell then still averages
+#: about 16 grid points (the reduction's effect on volume and depth: tests/test_scale.py).
+GRID_SHARE = 0.25
+GRID_MM = GRID_SHARE * 1.0
+
 def inspect(spec: JobSpec, process: Process | None = None, timings: dict | None = None) -> Inspection:
     """Read, separate and clean, fit the nominal and find the defects of ``spec.scan``: the four
     steps below, each also a stage of the FreeCAD document (cad/stages.py calls the same)."""
@@ -395,7 +404,8 @@ def inspect(spec: JobSpec, process: Process | None = None, timings: dict | None 
         raise RemanuError(f"--threshold must be positive, got {threshold}")
     cleaned, points_read, markers, segmentation = read_part(
         spec.scan, units=spec.units, marker_diameter_mm=spec.marker_diameter_mm, crop=spec.crop,
-        segment=spec.segment, by_model=mesh_nominal.is_mesh_or_cad_reference(spec.nominal), timings=timings)
+        segment=spec.segment, by_model=mesh_nominal.is_mesh_or_cad_reference(spec.nominal),
+        resolution_mm=GRID_SHARE * process.map_cell_mm, timings=timings)
     with _timer(timings, "nominal"):
         nominal, material, cleaned, segmentation = fit_part_nominal(cleaned, spec.nominal, segmentation,
                                                                     segment=spec.segment, source=str(spec.scan))
@@ -409,7 +419,7 @@ def inspect(spec: JobSpec, process: Process | None = None, timings: dict | None 
 
 def read_part(path, units: str | None = None, marker_diameter_mm: float | None = None, crop=None,
               segment: str = "auto", by_model: bool = False, nb_neighbors: int = 16, std_ratio: float = 3.0,
-              timings: dict | None = None):
+              resolution_mm: float | None = GRID_MM, timings: dict | None = None):
     """The scan read and the part's points separated and cleaned: (cleaned cloud, points read,
     markers, segmentation report). With ``marker_diameter_mm`` the cell's tooling balls are found
     and left out first; then the points outside ``crop`` ((lower, upper), scan frame, mm) and,
@@ -417,7 +427,10 @@ def read_part(path, units: str | None = None, marker_diameter_mm: float | None =
     not for a model nominal, ``by_model``: its registration is trimmed, so clutter does not pull
     it, and :func:`fit_part_nominal` then leaves out what lies far from the model; before it, a
     part's own features, such as a blade's platform, could pass for a support plane); then the
-    statistical outliers (``nb_neighbors``, ``std_ratio``)."""
+    statistical outliers (``nb_neighbors``, ``std_ratio``). Between the crop and the rest, a
+    scan denser than ``resolution_mm`` is reduced to a grid of that edge
+    (:func:`cloud.reduce_to_grid`): every later stage works at the resolution its results need,
+    and none touches the full cloud again."""
     timings = {} if timings is None else timings
     with _timer(timings, "read"):
         scan = cloud_mod.read_cloud(path, units=units)
@@ -426,13 +439,16 @@ def read_part(path, units: str | None = None, marker_diameter_mm: float | None =
     if marker_diameter_mm:
         with _timer(timings, "markers"):
             scan, markers = remove_markers(scan, marker_diameter_mm)
+    balls = points_read - len(scan)
     with _timer(timings, "segment"):
-        balls = points_read - len(scan)
-        scan, segmentation = segment_mod.separate_part(scan, crop=crop, auto=segment == "auto" and not by_model,
+        scan, cropped = segment_mod.separate_part(scan, crop=crop, auto=False, source=str(path))
+    with _timer(timings, "reduce"):
+        scan = cloud_mod.reduce_to_grid(scan, resolution_mm)
+    with _timer(timings, "segment"):
+        scan, segmentation = segment_mod.separate_part(scan, auto=segment == "auto" and not by_model,
                                                        source=str(path))
-        if balls:
-            segmentation = segmentation.with_dropped_first(
-                [segment_mod.DroppedPart(balls, f"tooling balls ({len(markers)} markers)")])
+        dropped = ([segment_mod.DroppedPart(balls, f"tooling balls ({len(markers)} markers)")] if balls else [])
+        segmentation = segmentation.with_dropped_first(dropped + list(cropped.parts))
     with _timer(timings, "clean"):
         cleaned = cloud_mod.remove_statistical_outliers(scan, nb_neighbors=nb_neighbors, std_ratio=std_ratio)
     if len(cleaned) < nominal_mod.MIN_POINTS <= len(scan):
@@ -482,9 +498,9 @@ def near_the_model(cleaned: cloud_mod.Cloud, nominal, segmentation, reach_mm: fl
     near = np.linalg.norm(cleaned.points - foot, axis=1) <= reach_mm
     if near.all():
         return cleaned, segmentation
-    dropped = segment_mod.DroppedPart(int((~near).sum()), f"farther than {reach_mm:g} mm from the registered "
-                                                          "nominal model (table, fixtures, stray returns)")
-    report = segment_mod.Segmentation(int(near.sum()), tuple(segmentation.parts) + (dropped,))
+    dropped = segment_mod.DroppedPart(cleaned.measured(~near), f"farther than {reach_mm:g} mm from the registered "
+                                                               "nominal model (table, fixtures, stray returns)")
+    report = segment_mod.Segmentation(cleaned.measured(near), tuple(segmentation.parts) + (dropped,))
     return cleaned.subset(near), report
 
 
@@ -889,10 +905,13 @@ class _timer:
         self.timings, self.stage = timings, stage
 
     def __enter__(self):
+        progress.started(self.stage)
         self.t0 = time.perf_counter()
 
     def __exit__(self, exc_type, exc, tb):
-        self.timings[self.stage] = self.timings.get(self.stage, 0.0) + time.perf_counter() - self.t0
+        seconds = time.perf_counter() - self.t0
+        self.timings[self.stage] = self.timings.get(self.stage, 0.0) + seconds
+        progress.finished(self.stage, seconds)
         if isinstance(exc, Exception):
             from .errors import stage_error
 

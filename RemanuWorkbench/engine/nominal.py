@@ -74,6 +74,7 @@ LSQ_EVALUATIONS = 100           # residual evaluations per least-squares pass, a
 AUTO_KINDS = ("plane", "sphere", "cylinder", "cone", "freeform")     # by number of parameters
 AUTO_IMPROVEMENT = 0.2
 AUTO_POINTS = 50000             # points (at most) the kinds are told apart on
+PLANE_POINTS = 200_000          # points (at most) a plane is refined and its material side decided on
 BACK_FACE_COS = -0.5            # a scan normal turned more than 120 deg away: the wall's far face
 MODEL_SUFFIXES = {".step", ".stp", ".iges", ".igs", ".brep", ".stl", ".ply", ".obj", ".off"}
 
@@ -537,7 +538,11 @@ def fit_plane(points: np.ndarray, source: str = "scan", normals: np.ndarray | No
     # RANSAC on a thinned copy: the plane is found from a few thousand points as well as from a million.
     diag = float(np.linalg.norm(extent))
     voxel = diag / 400.0
-    coarse = voxel_down_sample(points, voxel) if len(points) > 50000 else points
+    # The refinement and the side of the material on at most PLANE_POINTS of them (three
+    # parameters and a few shares: as well decided as on all); the residuals on all.
+    step = max(1, len(points) // PLANE_POINTS)
+    work = points[::step]
+    coarse = voxel_down_sample(work, voxel) if len(work) > 50000 else work
     threshold = ransac_threshold_mm or max(0.05, voxel * 0.5)
     open3d_quiet().utility.random.seed(RANSAC_SEED)         # the same plane every run
     model, _ = to_open3d(coarse).segment_plane(distance_threshold=threshold, ransac_n=3,
@@ -546,48 +551,53 @@ def fit_plane(points: np.ndarray, source: str = "scan", normals: np.ndarray | No
     normal /= np.linalg.norm(normal)
     origin = -model[3] * normal
     band = 3.0 * threshold
-    inliers = np.abs((points - origin) @ normal) < band
+    inliers = np.abs((work - origin) @ normal) < band
     for _ in range(iterations):
-        if inliers.sum() < MIN_PLANE_POINTS:
+        if inliers.sum() < min(MIN_PLANE_POINTS, len(work)):
             raise DegenerateInputError(f"{source}: no plane fits enough of the points")
-        centroid, axes = _principal_axes(points[inliers])
+        centroid, axes = _principal_axes(work[inliers])
         normal = axes[2] if axes[2] @ normal >= 0 else -axes[2]
-        d = (points - centroid) @ normal
+        d = (work - centroid) @ normal
         band = _inlier_band(d, inliers)
         inliers = np.abs(d) < band
         origin = centroid
-    d = (points - origin) @ normal
-    rms = float(np.sqrt(np.mean(d[inliers] ** 2)))
-    scan_dot = normals[inliers] @ normal if normals is not None and len(normals) == len(d) else None
+    d_all = (points - origin) @ normal
+    all_inliers = np.abs(d_all) < band
+    rms = float(np.sqrt(np.mean(d_all[all_inliers] ** 2)))
+    scan_dot = (normals[::step][inliers] @ normal if normals is not None and len(normals) == len(points)
+                else None)
     # Points off the plane beside its face (the part's own edges, the table it stands on) hang on
     # the material side; over the face they may be missing material or deposits standing on it
     # (welded walls, spatter), so they decide only when those beside do not.
     towards_viewer = np.array([(np.zeros(3) - origin) @ normal])
-    beside = None if scan_dot is not None else _beside_face(points, inliers, origin, normal)
+    beside = None if scan_dot is not None else _beside_face(work, inliers, origin, normal)
     if beside is not None and np.sum(beside & ~inliers & (np.abs(d) > 2 * band)) > 0.001 * len(d):
         sense = _material_side(d[beside], inliers[beside], band, towards_viewer)
     else:
         sense = _material_side(d, inliers, band, towards_viewer, scan_dot)
     normal = normal * sense
     # Part frame: origin at the inliers' centroid, X along the surface's long extent.
-    _, axes = _principal_axes(points[inliers])
+    _, axes = _principal_axes(work[inliers])
     frame = plane_frame(origin, normal, x_hint=axes[0])
-    return PlaneNominal(part_frame=frame, rms_mm=rms, inlier_fraction=float(inliers.mean()))
+    return PlaneNominal(part_frame=frame, rms_mm=rms, inlier_fraction=float(all_inliers.mean()))
 
 
 def _beside_face(points: np.ndarray, inliers: np.ndarray, origin: np.ndarray, normal: np.ndarray,
                  sample: int = 20000) -> np.ndarray:
     """(n,) bool: the points whose foot on the plane lies outside the convex outline of its
     inliers (the face), in the plane's own coordinates."""
-    from scipy.spatial import Delaunay, QhullError
+    from scipy.spatial import ConvexHull, QhullError
 
     frame = plane_frame(origin, normal)
     flat = frame.inverse().apply(points)[:, :2]
     face = flat[inliers][:: max(1, int(inliers.sum()) // sample)]
     try:
-        return Delaunay(face).find_simplex(flat) < 0
+        hull = ConvexHull(face)
     except QhullError:          # a face with no area in the plane: nothing is beside it
         return np.zeros(len(points), bool)
+    # Outside the outline: in front of one of its edges' lines (Qhull's outward half-planes;
+    # a few dozen edges, so far cheaper than locating every point in a triangulation).
+    return np.any(flat @ hull.equations[:, :2].T + hull.equations[:, 2] > 1e-9, axis=1)
 
 
 def _principal_axes(points: np.ndarray):

@@ -136,15 +136,17 @@ def separate_part(cloud: Cloud, crop=None, auto: bool = True, source: str = "sca
             raise DegenerateInputError(f"{source}: no point lies inside the --crop box ({lower}) to ({upper}); "
                                        "the box is in scan coordinates, mm")
         if not keep.all():
-            parts.append(DroppedPart(int((~keep).sum()), OUTSIDE_CROP))
+            parts.append(DroppedPart(cloud.measured(~keep), OUTSIDE_CROP))
     if auto:
         index = np.flatnonzero(keep)
         found = label_part(cloud.points[index], **parameters)
         keep[index[found.labels >= 0]] = False
-        counts = np.bincount(found.labels[found.labels >= 0], minlength=len(found.reasons))
+        left_out = found.labels >= 0
+        weights = None if cloud.counts is None else cloud.counts[index][left_out]
+        counts = np.bincount(found.labels[left_out], weights=weights, minlength=len(found.reasons))
         parts += [DroppedPart(int(c), why) for c, why in zip(counts, found.reasons) if c > 0]
         up = found.up
-    return cloud.subset(keep), Segmentation(int(keep.sum()), tuple(parts), up)
+    return cloud.subset(keep), Segmentation(cloud.measured(keep), tuple(parts), up)
 
 
 # --- automatic segmentation ------------------------------------------------------------------------
