@@ -702,17 +702,36 @@ class VoxelGrid:
 
 def voxel_grid(points: np.ndarray, size: float) -> VoxelGrid:
     """The :class:`VoxelGrid` of edge ``size`` (mm) over ``points``, cells counted from their
-    lower corner. One integer key per point and one sort (numpy: about 3× Open3D's hash-map
-    voxel_down_sample here, and it gives each point's cell, which that does not)."""
+    lower corner. One integer key per point, the point's index packed into its low bits, and one
+    plain sort of those (numpy's vectorised sort: several times faster than an argsort, and 3×
+    Open3D's hash-map voxel_down_sample here; it also gives each point's cell, which that does
+    not). A scene too large for the packing (a stray return kilometres off) takes the slower
+    argsort of np.unique."""
     points = np.asarray(points, np.float64)
-    cell = np.floor((points - points.min(axis=0)) / size).astype(np.int64)
-    span = cell.max(axis=0) + 1
-    if float(span[0]) * float(span[1]) * float(span[2]) < 2.0 ** 62:
-        key = (cell[:, 0] * span[1] + cell[:, 1]) * span[2] + cell[:, 2]
+    n = len(points)
+    lo = np.array([points[:, k].min() for k in range(3)])
+    hi = np.array([points[:, k].max() for k in range(3)])
+    span = np.floor((hi - lo) / size).astype(np.int64) + 1
+    index_bits = max(1, int(n - 1).bit_length())
+    cell_bits = sum(int(s - 1).bit_length() for s in span)
+    key = np.zeros(n, np.int64)
+    for k in range(3):                       # row-major cell number, one column at a time
+        key *= span[k]
+        key += np.minimum(((points[:, k] - lo[k]) * (1.0 / size)).astype(np.int64), span[k] - 1)
+    if cell_bits + index_bits <= 63:
+        packed = np.sort((key << index_bits) | np.arange(n, dtype=np.int64))
+        del key
+        order = packed & ((1 << index_bits) - 1)
+        packed >>= index_bits
+        first = np.empty(n, bool)
+        first[0] = True
+        np.not_equal(packed[1:], packed[:-1], out=first[1:])
+        del packed
+        cell_of = np.empty(n, np.int64)
+        cell_of[order] = np.cumsum(first) - 1
+        counts = np.diff(np.append(np.flatnonzero(first), n))
+    else:
         _, cell_of, counts = np.unique(key, return_inverse=True, return_counts=True)
-    else:                       # a scene kilometres across (a stray return far off): rows as keys
-        _, cell_of, counts = np.unique(cell, axis=0, return_inverse=True, return_counts=True)
-    del cell
     grid = VoxelGrid(np.empty((len(counts), 3)), counts, cell_of.ravel())
     return replace(grid, centres=grid.mean_of(points))
 

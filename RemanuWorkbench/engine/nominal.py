@@ -73,7 +73,7 @@ ROBUST_ITERATIONS = 8
 LSQ_EVALUATIONS = 100           # residual evaluations per least-squares pass, at most
 AUTO_KINDS = ("plane", "sphere", "cylinder", "cone", "freeform")     # by number of parameters
 AUTO_IMPROVEMENT = 0.2
-AUTO_POINTS = 50000             # points (at most) the kinds are told apart on
+AUTO_POINTS = 20000             # points (at most) the kinds are told apart on
 PLANE_POINTS = 200_000          # points (at most) a plane is refined and its material side decided on
 BACK_FACE_COS = -0.5            # a scan normal turned more than 120 deg away: the wall's far face
 MODEL_SUFFIXES = {".step", ".stp", ".iges", ".igs", ".brep", ".stl", ".ply", ".obj", ".off"}
@@ -493,12 +493,18 @@ def fit_auto(points: np.ndarray, source: str = "scan", normals: np.ndarray | Non
     the kind kept is then fitted to all the points. So a plate stays a plane (also one bowed by
     welding heat, which a cylinder of 1.5 m radius or a flat cone fits a little better), a shaft
     becomes a cylinder, not a cone of zero angle, a wavy sheet a free-form surface."""
-    ranked = rank_nominals(points, source=source, normals=normals)
+    sample = np.asarray(points, float)[:: max(1, len(points) // AUTO_POINTS)]
+    noise = scan_noise_mm(sample)
+    band = explained_band_mm(sample, noise)
+    ranked = rank_nominals(points, source=source, normals=normals, kinds=AUTO_KINDS[:1])
+    # A plane as close to the points as the scanner's own noise leaves nothing for another kind
+    # to take: no surface lies closer to the points than their noise, so none could lower the
+    # spread by ``improvement``. (On a plate, the curved fits' least squares are most of the time.)
+    if not ranked or ranked[0][1] > noise / (1.0 - improvement):
+        ranked += rank_nominals(points, source=source, normals=normals, kinds=AUTO_KINDS[1:])
     if not ranked:
         raise DegenerateInputError(f"{source}: no plane, sphere, cylinder, cone or free-form surface "
                                    "fits the points")
-    sample = np.asarray(points, float)[:: max(1, len(points) // AUTO_POINTS)]
-    band = explained_band_mm(sample)
     best, best_scale = ranked[0]
     best_share = explained_share(best, sample, band)
     for fitted, scale in ranked[1:]:

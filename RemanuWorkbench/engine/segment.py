@@ -39,7 +39,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .cloud import Cloud, open3d_quiet, to_open3d
+from .cloud import Cloud, open3d_quiet, to_open3d, voxel_grid
 from .errors import DegenerateInputError, RemanuError
 
 OUTSIDE_CROP = "outside the crop box"
@@ -310,18 +310,10 @@ def _voxel_size(points: np.ndarray, max_voxels: int, seed: int, k: int = 8) -> f
     return max(spacing, float(np.sqrt(1.5 * len(points) / max_voxels)) * spacing)
 
 
-def _voxel_keys(points: np.ndarray, size: float) -> np.ndarray:
-    cell = np.floor((points - points.min(axis=0)) / size).astype(np.int64)
-    span = cell.max(axis=0) + 1
-    return (cell[:, 0] * span[1] + cell[:, 1]) * span[2] + cell[:, 2]
-
-
 def _voxels(points: np.ndarray, size: float):
     """(centroids (m, 3), point counts (m,), voxel of each point (n,)) of the occupied voxels."""
-    _, voxel_of, counts = np.unique(_voxel_keys(points, size), return_inverse=True, return_counts=True)
-    voxel_of = voxel_of.ravel()
-    centres = np.column_stack([np.bincount(voxel_of, weights=points[:, k]) for k in range(3)]) / counts[:, None]
-    return centres, counts, voxel_of
+    grid = voxel_grid(points, size)
+    return grid.centres, grid.counts, grid.cell_of
 
 
 def _clusters(centres: np.ndarray, tolerance: float) -> np.ndarray:
