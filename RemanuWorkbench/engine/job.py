@@ -549,6 +549,10 @@ def plan(spec: JobSpec, report: Callable[[str], None] = lambda s: None) -> Plan:
         report(line)
     check_nominal_explains(inspection, str(spec.scan))
     check_depth_within_part(inspection, spec.part_thickness_mm, str(spec.scan))
+    # The surface mesh (Open3D's Poisson, which lets go of Python's lock) is built beside the
+    # planning, which needs nothing of it: its "surface" time overlaps the next two stages'.
+    surface = _beside(timings, "surface", reconstruct_surface, inspection.cloud, inspection.nominal,
+                      inspection.deviation.cell_mm)
     with _timer(timings, "layers_beads_prediction"):
         if spec.flatness_target_mm is None:
             defect_plans = plan_defects(inspection, process, pattern=spec.pattern, alternate=spec.alternate,
@@ -570,11 +574,9 @@ def plan(spec: JobSpec, report: Callable[[str], None] = lambda s: None) -> Plan:
                       "no collision" if simulation.collision_free else f"{len(simulation.collisions)} collision(s)")
         report(f"robot {simulation.model}: {'reachable' if simulation.reachable else 'NOT reachable'}, "
                f"{collisions}, cycle time {simulation.cycle_time_s:.0f} s")
-    with _timer(timings, "surface"):
-        surface = reconstruct_surface(inspection.cloud, inspection.nominal, inspection.deviation.cell_mm)
     return Plan(spec=spec, inspection=inspection, process=process, defect_plans=defect_plans,
                 program=program, simulation=simulation, placement=placement, problems=problems,
-                timings=timings, surface=surface)
+                timings=timings, surface=surface.result())
 
 
 def check_nominal_explains(inspection: Inspection, source: str) -> None:
@@ -896,6 +898,33 @@ def compare_with_truth(inspection: Inspection, truth: list[dict]) -> list[dict]:
 
 
 # --- helpers ---------------------------------------------------------------------------------------
+def _beside(timings: dict, stage: str, work: Callable, *args):
+    """``work(*args)`` started in a thread of its own: a future whose ``result()`` is its value,
+    or the :class:`InternalError` naming ``stage`` (as :class:`_timer` raises it); its own time
+    goes to ``timings[stage]``. Not announced to the progress listeners (they show one stage
+    at a time)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    def timed():
+        t0 = time.perf_counter()
+        try:
+            return work(*args)
+        except Exception as exc:
+            from .errors import stage_error
+
+            reported = stage_error(stage, exc)
+            if reported is exc:
+                raise
+            raise reported from exc
+        finally:
+            timings[stage] = timings.get(stage, 0.0) + time.perf_counter() - t0
+
+    pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix=f"remanu-{stage}")
+    future = pool.submit(timed)
+    pool.shutdown(wait=False)           # the thread ends with its one task
+    return future
+
+
 class _timer:
     """One stage of the pipeline: its time (s) added to ``timings[stage]``; an unexpected exception
     escaping it raised as an :class:`InternalError` naming the stage (:func:`errors.stage_error`:
