@@ -13,13 +13,11 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
-import logging
 import sys
 import traceback
-import warnings
 from pathlib import Path
 
-from .engine.errors import InternalError, RemanuError, stage_error
+from .engine.errors import InternalError, RemanuError, library_notices, stage_error
 
 
 def _print_json(obj) -> None:
@@ -41,6 +39,17 @@ def _cmd_run(args) -> int:
     if args.out:
         spec = spec.with_out(Path(args.out))
     return job.run_job(spec, report=print).exit_status
+
+
+def _cmd_batch(args) -> int:
+    from .engine import batch
+
+    outcome = batch.run_batch(args.jobs, out=Path(args.out), scheduler=args.scheduler, workers=args.workers,
+                              debug=getattr(args, "debug", False), report=print)
+    for result in outcome.results:
+        if result.trace:
+            print(result.trace, end="", file=sys.stderr)
+    return outcome.exit_status
 
 
 def _cmd_inspect(args) -> int:
@@ -153,6 +162,8 @@ class _Parser(argparse.ArgumentParser):
         super().__init__(*args, **kwargs)
         self.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                           help="on failure, print the Python traceback (and let warnings through)")
+        self.add_argument("--quiet", action="store_true", default=argparse.SUPPRESS,
+                          help="no progress on stderr (shown only when stderr is a terminal)")
 
     def add_argument(self, *names, **options):
         action = super().add_argument(*names, **options)
@@ -197,6 +208,18 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("job", metavar="JOB.toml")
     sp.add_argument("--out", default=None, metavar="DIR")
     sp.set_defaults(func=_cmd_run)
+
+    sp = sub.add_parser("batch", help="many job files, each as `run`, on a Dask cluster (default: this machine)")
+    sp.add_argument("jobs", nargs="+", metavar="JOB.toml")
+    sp.add_argument("--scheduler", default="local", metavar="local|ADDRESS",
+                    help="local (default): worker processes on this machine; ADDRESS: a running `dask scheduler`, "
+                         "e.g. tcp://host:8786 (its workers must see the job files, scans and DIR at the same paths)")
+    sp.add_argument("--workers", type=int, default=None, metavar="N",
+                    help="worker processes of the local cluster, one job at a time each (default: one per core, "
+                         "at most one per job)")
+    sp.add_argument("--out", default="remanu-batch", metavar="DIR",
+                    help="DIR/<job file stem> for each job, and DIR/index.json (default ./remanu-batch)")
+    sp.set_defaults(func=_cmd_batch)
 
     sp = sub.add_parser("inspect", help="nominal fit and defects of one scan")
     sp.add_argument("scan", metavar="SCAN")
@@ -278,6 +301,51 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+class _StageView:
+    """Per-stage progress on a terminal (rich): a spinner naming the running stage while it
+    runs, then a line with its time (stages under 0.1 s are not listed). The command's own
+    output on stdout is left as it is (printed between stages)."""
+
+    def __init__(self):
+        from rich.console import Console
+
+        self.console = Console(stderr=True, highlight=False)
+        self.live = None
+
+    def started(self, stage: str) -> None:
+        from rich.live import Live
+        from rich.spinner import Spinner
+
+        from .engine.progress import describe
+
+        self.stop()
+        self.live = Live(Spinner("dots", f"{describe(stage)}..."), console=self.console, transient=True,
+                         redirect_stdout=False, redirect_stderr=False)
+        self.live.start()
+
+    def finished(self, stage: str, seconds: float) -> None:
+        from .engine.progress import describe
+
+        self.stop()
+        if seconds >= 0.1:
+            self.console.print(f"[dim]  {describe(stage)}: {seconds:.1f} s[/dim]")
+
+    def stop(self) -> None:
+        if self.live is not None:
+            self.live.stop()
+            self.live = None
+
+
+@contextlib.contextmanager
+def _progress_on_terminal(shown: bool):
+    """The engine's stages shown on stderr while the block runs, when ``shown``."""
+    from .engine import progress
+
+    view = _StageView() if shown else None
+    with progress.shown_by(view):
+        yield view
+
+
 def main(argv=None) -> int:
     """Run ``remanu`` with ``argv`` (default: the process's) and return its exit status."""
     try:
@@ -285,9 +353,14 @@ def main(argv=None) -> int:
     except SystemExit as exc:  # --help (0), or a usage error already printed as one line (2)
         return int(exc.code or 0)
     debug = getattr(args, "debug", False)
+    shown = not getattr(args, "quiet", False) and sys.stderr.isatty()
     try:
-        with _library_notices(shown=debug):
-            return int(args.func(args) or 0)
+        with library_notices(shown=debug), _progress_on_terminal(shown) as view:
+            try:
+                return int(args.func(args) or 0)
+            finally:
+                if view is not None:
+                    view.stop()
     except KeyboardInterrupt:
         print("remanu: interrupted", file=sys.stderr)
         return 130
@@ -299,21 +372,6 @@ def main(argv=None) -> int:
             hint = " (run with --debug for the traceback)" if isinstance(failure, InternalError) else ""
             print(f"remanu: {failure}{hint}", file=sys.stderr)
         return failure.exit_status
-
-
-@contextlib.contextmanager
-def _library_notices(shown: bool):
-    """Libraries' warnings and log records (trimesh logs what it works around, with tracebacks):
-    not the user's to act on, so hidden unless ``shown``."""
-    with warnings.catch_warnings():
-        if not shown:
-            warnings.simplefilter("ignore")
-            logging.disable(logging.CRITICAL)
-        try:
-            yield
-        finally:
-            if not shown:
-                logging.disable(logging.NOTSET)
 
 
 def _command(args) -> str:

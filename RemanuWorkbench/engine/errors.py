@@ -1,5 +1,8 @@
 """Errors a user can act on, and the one for failures that are not the user's. The faces turn
 them into one line (CLI: stderr, exit status)."""
+import contextlib
+import logging
+import warnings
 
 
 class RemanuError(Exception):
@@ -88,3 +91,19 @@ def require_file(path, allow_empty: bool = False):
     if not allow_empty and path.stat().st_size == 0:
         raise InputFileError(path, "the file is empty")
     return path
+
+
+@contextlib.contextmanager
+def library_notices(shown: bool):
+    """Libraries' warnings and log records (trimesh logs what it works around, with tracebacks):
+    not the user's to act on, so hidden unless ``shown``. Around a command (the CLI) or a job run
+    by a batch worker."""
+    with warnings.catch_warnings():
+        if not shown:
+            warnings.simplefilter("ignore")
+            logging.disable(logging.CRITICAL)
+        try:
+            yield
+        finally:
+            if not shown:
+                logging.disable(logging.NOTSET)

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import FreeCAD
 from FreeCAD import Qt
 
+from ..engine import progress
 from ..engine.errors import RemanuError
 
 QT_TRANSLATE_NOOP = Qt.QT_TRANSLATE_NOOP
@@ -33,6 +34,32 @@ QT_TRANSLATE_NOOP = Qt.QT_TRANSLATE_NOOP
 #: their own names); the contexts are written out at each call, as pylupdate5 needs them.
 translate = Qt.translate
 PREFERENCES = "User parameter:BaseApp/Preferences/Mod/Remanu"
+
+
+class _StatusBarProgress:
+    """FreeCAD's own progress indicator (the status bar's, with its cancel button) while an
+    object's engine stages run, naming the object and the stage. FreeCAD handles the window's
+    events each time it is started, so the GUI redraws between stages."""
+
+    def __init__(self, label: str):
+        self.label, self.bar = label, None
+        self._start(f"Remanu: {label}")
+
+    def _start(self, text: str) -> None:
+        self.stop()
+        self.bar = FreeCAD.Base.ProgressIndicator()
+        self.bar.start(text, 0)
+
+    def started(self, stage: str) -> None:
+        self._start(f"Remanu: {self.label}: {progress.describe(stage)}")
+
+    def finished(self, stage: str, seconds: float) -> None:
+        self.stop()
+
+    def stop(self) -> None:
+        if self.bar is not None:
+            self.bar.stop()
+            self.bar = None
 
 
 @dataclass(frozen=True)
@@ -292,7 +319,12 @@ class StageObject:
     def execute(self, obj):
         self.executions += 1
         try:
-            result = self.result(obj)
+            with progress.shown_by(_StatusBarProgress(obj.Label) if FreeCAD.GuiUp else None) as bar:
+                try:
+                    result = self.result(obj)
+                finally:
+                    if bar is not None:
+                        bar.stop()
             self.show(obj, result, **self.input_results(obj))
             self._cache = (self.signature(obj), result)   # show may have set a parameter (a calibrated frame)
             self.put(obj, Status="")
