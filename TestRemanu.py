@@ -303,6 +303,40 @@ class RepairJobCase(PlanChecks, unittest.TestCase):
             self.assertTrue(doc.getObject(f"Defect{d.id}").Shape.isValid())
         self.assertEqual(doc.getObject("Program").Source.splitlines()[0], "&ACCESS RVP")
 
+    def test_defect_solids_are_compact_and_hold_the_engines_volume(self):
+        """Each defect's document solid: per connected solid one face on the (plane) nominal, a
+        planar wall per straight run of the outline, the scanned floor in fewer triangles than the
+        engine's mesh has cells; its volume the engine's mesh's to the drawing tolerance times the
+        floor's area; defects.step a fifth of what two triangles a cell made of it."""
+        import numpy as np
+        import Part
+
+        from RemanuWorkbench.cad import shapes
+        from RemanuWorkbench.cad.document import write_repair_document
+        from RemanuWorkbench.engine.defect import solid_grid
+
+        ins = self.plan.inspection
+        normal = FreeCAD.Vector(*map(float, ins.nominal.normal))
+        for d in ins.defects:
+            dmap = ins.map_of(d)
+            grid = solid_grid(dmap, d)
+            solid, mesh = shapes.defect_shape(grid), grid.mesh()
+            self.assertTrue(solid.isValid())
+            for part in solid.Solids:
+                on_nominal = [f for f in part.Faces if abs(f.normalAt(0, 0).dot(normal)) > 1 - 1e-12 and np.abs(
+                    ins.nominal.signed_deviation(np.array([tuple(v.Point) for v in f.Vertexes]))).max() < 1e-6]
+                self.assertEqual(len(on_nominal), 1)
+            walls = [f for f in solid.Faces if abs(f.normalAt(0, 0).dot(normal)) < 1e-9]
+            self.assertTrue(all(isinstance(f.Surface, Part.Plane) and len(f.Edges) >= 4 for f in walls))
+            cells = int(grid.cell.sum())
+            self.assertLess(len(solid.Faces), 1.5 * cells)        # the mesh: 4 triangles a cell and its walls
+            floor_mm2 = cells * dmap.cell_mm ** 2
+            self.assertLess(abs(solid.Volume - mesh.volume), shapes.SURFACE_TOLERANCE_MM * floor_mm2)
+            self.assertLess(abs(solid.Volume / mesh.volume - 1.0), 0.002)
+        step = os.path.join(self.tmp, "compact", "defects.step")
+        write_repair_document(self.plan, os.path.join(self.tmp, "compact", "repair.FCStd"), defects_step=step)
+        self.assertLess(os.path.getsize(step), 5e6)      # 16.4 MB with the engine's triangles as faces
+
     def test_older_file_gains_missing_properties(self):
         doc = self.new_job(plan=self.plan)
         beads = doc.getObject("Beads")
@@ -603,6 +637,111 @@ class ModelNominalCase(PlanChecks, unittest.TestCase):
         # the outline lies on the blade round the defect
         self.assertLess(outline.BoundBox.Center.distanceToPoint(FreeCAD.Vector(*ins.defects[0].centroid)), 10.0)
         self.assertGreater(doc.getObject("Layers").Path.Size, 0)
+
+
+class DefectShapeCase(unittest.TestCase):
+    """Defect solids (cad.shapes.defect_shape) of exactly known deviation maps, on a plane and all
+    round a shaft, and the thinning of a scanned surface (cad.shapes.thin_out)."""
+
+    @staticmethod
+    def grid(depth, nominal=None, closed=False, cell=1.0):
+        """The solid grid of the one defect of the depth field (ny, nx) mm (no rim)."""
+        import numpy as np
+
+        from RemanuWorkbench.engine import defect
+        from RemanuWorkbench.engine.frames import Frame
+        from RemanuWorkbench.engine.nominal import PlaneNominal
+
+        nominal = nominal or PlaneNominal(Frame.identity(), 0.0, 1.0)
+        deviation = -np.asarray(depth, float)
+        dmap = defect.DeviationMap(nominal.part_frame, 0.0, 0.0, cell, deviation, np.full(deviation.shape, 10),
+                                   deviation.copy(), nominal, deviation.shape[1] * cell if closed else None)
+        (found,) = defect.find_defects(dmap, rim_mm=0.0)
+        return defect.solid_grid(dmap, found)
+
+    def test_flat_pocket_with_an_island_is_ten_planar_faces(self):
+        import numpy as np
+        import Part
+
+        from RemanuWorkbench.cad import shapes
+
+        depth = np.zeros((60, 60))
+        depth[20:40, 20:40] = 1.5
+        depth[27:33, 27:33] = 0.0                   # an island left standing in the pocket
+        solid = shapes.defect_shape(self.grid(depth))
+        self.assertTrue(solid.isValid())
+        self.assertEqual(len(solid.Solids), 1)
+        self.assertTrue(all(isinstance(f.Surface, Part.Plane) for f in solid.Faces))
+        self.assertEqual(len(solid.Faces), 10)     # nominal and floor (each with a hole), 4 + 4 walls
+        self.assertEqual(sorted(len(f.Wires) for f in solid.Faces), [1] * 8 + [2, 2])
+        self.assertAlmostEqual(solid.Volume, (400 - 36) * 1.5, places=9)
+
+    def test_band_all_round_a_shaft_is_one_closed_ring(self):
+        import math
+
+        import numpy as np
+
+        from RemanuWorkbench.cad import shapes
+        from RemanuWorkbench.engine.frames import Frame
+        from RemanuWorkbench.engine.nominal import CylinderNominal
+
+        radius, nx = 20.0, 126
+        depth = np.zeros((40, nx))
+        depth[10:30, :] = 1.2
+        depth[15:20, 40:50] = 2.0                    # a deeper pit in the band
+        cell = 2 * math.pi * radius / nx
+        grid = self.grid(depth, CylinderNominal(Frame.identity(), radius, 0.0, 1, 0.0, 1.0), closed=True, cell=cell)
+        self.assertTrue(grid.ring)
+        solid, mesh = shapes.defect_shape(grid), grid.mesh()
+        self.assertTrue(solid.isValid())
+        self.assertEqual(len(solid.Solids), 1)
+        self.assertEqual(len(solid.Shells[0].Faces), len(solid.Faces))
+        # both the shaft's side and the floor thinned: within the tolerance times their areas
+        sheets_mm2 = 2 * grid.cell.sum() * cell * cell
+        self.assertLess(abs(solid.Volume - mesh.volume), shapes.SURFACE_TOLERANCE_MM * sheets_mm2)
+        self.assertAlmostEqual(solid.Volume / mesh.volume, 1.0, delta=1e-3)
+        self.assertLess(len(solid.Faces), len(mesh.faces) / 2)
+        # the side walls round the shaft are planar (z = const), half a turn each
+        self.assertEqual(sum(len(f.Edges) > 3 for f in solid.Faces), 4)
+
+    def test_thinned_surface_keeps_every_point_within_the_tolerance(self):
+        import numpy as np
+
+        from RemanuWorkbench.cad import shapes
+
+        rng = np.random.default_rng(3)
+        ny, nx = 30, 40
+        rows, cols = np.divmod(np.arange((ny + 1) * (nx + 1)), nx + 1)
+        uv = np.column_stack([cols, rows]).astype(float)
+        floor = -2.0 - 0.002 * (cols - 20.0) ** 2 + rng.normal(0.0, 0.004, len(cols))   # a groove, scanned
+        points = np.column_stack([uv, floor])
+        index = np.arange(len(uv)).reshape(ny + 1, nx + 1)
+        a, b, c, d = index[:-1, :-1].ravel(), index[:-1, 1:].ravel(), index[1:, 1:].ravel(), index[1:, :-1].ravel()
+        triangles = np.vstack([np.column_stack([a, b, c]), np.column_stack([a, c, d])])
+        border = (rows == 0) | (rows == ny) | (cols == 0) | (cols == nx)
+        corner = np.isin(rows, (0, ny)) & np.isin(cols, (0, nx))
+        thin = shapes.thin_out(uv, points, triangles, corner, 0.01, slides=border & ~corner)
+        self.assertLess(len(thin), len(triangles) / 3)
+        corners = uv[thin]
+        area = 0.5 * ((corners[:, 1, 0] - corners[:, 0, 0]) * (corners[:, 2, 1] - corners[:, 0, 1])
+                      - (corners[:, 1, 1] - corners[:, 0, 1]) * (corners[:, 2, 0] - corners[:, 0, 0]))
+        self.assertTrue((area > 0).all())                          # none folded over
+        self.assertAlmostEqual(area.sum(), nx * ny, places=9)       # the same area
+        # every point of the surface, in the triangle that holds it: within 0.01 mm of it
+        p = uv[:, None, :]
+        e0, e1, e2 = (corners[None, :, k] for k in range(3))
+        def cross(o, s, t):
+            return (s[..., 0] - o[..., 0]) * (t[..., 1] - o[..., 1]) - (s[..., 1] - o[..., 1]) * (t[..., 0] - o[..., 0])
+
+        w0, w1 = cross(p, e1, e2) / (2 * area), cross(e0, p, e2) / (2 * area)
+        w2 = 1.0 - w0 - w1
+        holds = (w0 > -1e-9) & (w1 > -1e-9) & (w2 > -1e-9)
+        self.assertTrue(holds.any(axis=1).all())
+        k = holds.argmax(axis=1)
+        n = np.arange(len(uv))
+        fit = (w0[n, k, None] * points[thin[k, 0]] + w1[n, k, None] * points[thin[k, 1]]
+               + w2[n, k, None] * points[thin[k, 2]])
+        self.assertLessEqual(np.linalg.norm(fit - points, axis=1).max(), 0.01)
 
 
 class RobotDrawingCase(unittest.TestCase):

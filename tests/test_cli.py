@@ -82,6 +82,7 @@ def test_demo_document_holds_scan_defects_and_toolpaths(demo):
     # The defect solids as STEP, read back by FreeCAD's own kernel in a separate process.
     step = out / "defects.step"
     assert step.read_text(errors="replace").startswith("ISO-10303-21")
+    assert step.stat().st_size < 8e6        # compact solids (36 MB when each cell was four triangles)
     script = ("import sys; sys.path.append('/usr/lib/freecad-python3/lib'); import FreeCAD, Part; "
               f"s = Part.read({str(step)!r}); print('SOLIDS', len(s.Solids), sum(x.Volume for x in s.Solids))")
     run = subprocess.run(["/usr/bin/python3", "-c", script], capture_output=True, text=True, timeout=300)

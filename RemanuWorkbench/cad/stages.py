@@ -124,12 +124,13 @@ class _Above:
         return self.nominal.from_surface(uvw)
 
 
-def overbuild_solid(inspection: Inspection, region):
-    """The material of an overbuild region (``Inspection.overbuild``: above the nominal) as a
-    closed triangle mesh (trimesh, scanner frame, mm): the nominal below, the scanned surface on
-    top, built as :func:`defect.defect_solid` builds a defect's on the map turned over."""
+def overbuild_solid(inspection: Inspection, region) -> defect_mod.SolidGrid:
+    """The material of an overbuild region (``Inspection.overbuild``: above the nominal) as the
+    grid of its solid (:class:`defect.SolidGrid`, scanner frame, mm; ``.mesh()`` the closed
+    triangle mesh): the nominal below, the scanned surface on top, made as a defect's is on the
+    map turned over."""
     dmap = inspection.map_of(region)
-    return defect_mod.defect_solid(replace(dmap, nominal=_Above(dmap.nominal)), region)
+    return defect_mod.solid_grid(replace(dmap, nominal=_Above(dmap.nominal)), region)
 
 
 # --- layers -> beads -> prediction (job.plan's "layers_beads" and "prediction") ---------------------

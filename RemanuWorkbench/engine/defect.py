@@ -573,15 +573,71 @@ def _peak_depth(dmap: DeviationMap, row: int, col: int, half: int = 2) -> float:
 
 # --------------------------------------------------------------------------- the solid
 
-def defect_solid(dmap: DeviationMap, defect: Defect):
-    """The missing material of ``defect`` as a closed triangle mesh (trimesh.Trimesh, scanner
-    frame, mm): the nominal surface on top, the scanned surface below, sides along the nominal's
-    normals on the outline of the defect's cells that lie below the nominal (core and rim); all
-    vertices placed by ``nominal.from_surface``, so the solid follows a curved nominal (a band all
-    round a shaft is a closed ring). Corner heights average the depth of the cells around them."""
-    import trimesh
-    from scipy.signal import convolve2d
+@dataclass(frozen=True, eq=False)
+class SolidGrid:
+    """The missing material of one defect on its map's grid, what :func:`defect_solid` and the
+    document's B-rep solid (cad/shapes.py) are both built from. ``cell`` (ny, nx): the cells of
+    the solid (cells touching only at a corner joined); ``u`` (nx + 1,), ``v`` (ny + 1,): the
+    corners' surface coordinates (mm; on a closed map u runs on past the seam); ``depth``
+    (ny + 1, nx + 1): each corner's depth below the nominal (mm, the mean of the solid's cells
+    round it; 0 at corners of no cell); ``ring``: the cells go all round a closed map (corner
+    column nx is column 0 once round); ``nominal`` maps u, v, w to the scanner frame."""
 
+    nominal: object
+    u: np.ndarray
+    v: np.ndarray
+    cell: np.ndarray
+    depth: np.ndarray
+    ring: bool = False
+
+    def corners(self, bottom: bool) -> np.ndarray:
+        """(ny + 1, nx + 1, 3) the corners on the nominal (``bottom`` False) or on the scanned
+        surface below it, scanner frame, mm."""
+        uu, vv = np.meshgrid(self.u, self.v)
+        w = -self.depth if bottom else np.zeros_like(self.depth)
+        return self.nominal.from_surface(np.column_stack([uu.ravel(), vv.ravel(), w.ravel()])).reshape(*uu.shape, 3)
+
+    def beside(self) -> np.ndarray:
+        """(ny + 2, nx + 2) ``cell`` padded with empty cells all round; on a ring the padding
+        columns are the real columns across the seam."""
+        padded = np.pad(self.cell, 1)
+        if self.ring:
+            padded[1:-1, 0], padded[1:-1, -1] = self.cell[:, -1], self.cell[:, 0]
+        return padded
+
+    def mesh(self):
+        """The solid as a closed triangle mesh (trimesh.Trimesh, scanner frame, mm): two
+        triangles a cell on the nominal and on the scanned surface, two a cell edge on its outline."""
+        import trimesh
+
+        cy, cx = self.depth.shape
+        index = np.arange(cy * cx).reshape(cy, cx)
+        if self.ring:               # the last corner column is the first one, once round
+            index[:, -1] = index[:, 0]
+        n = cy * cx
+        padded = self.beside()
+        ci, cj = np.nonzero(self.cell)
+        a, b = index[ci, cj], index[ci, cj + 1]
+        c, d = index[ci + 1, cj + 1], index[ci + 1, cj]
+        faces = [np.column_stack([a, b, c]), np.column_stack([a, c, d]),             # top (normal +w)
+                 np.column_stack([a + n, c + n, b + n]), np.column_stack([a + n, d + n, c + n])]
+        # Side walls on each cell edge whose neighbour is not a cell of the solid.
+        for di, dj, e0, e1 in ((-1, 0, a, b), (0, 1, b, c), (1, 0, c, d), (0, -1, d, a)):
+            open_edge = ~padded[ci + 1 + di, cj + 1 + dj]
+            p, q = e0[open_edge], e1[open_edge]
+            faces += [np.column_stack([p, q + n, q]), np.column_stack([p, p + n, q + n])]
+        vertices = np.vstack([self.corners(False).reshape(-1, 3), self.corners(True).reshape(-1, 3)])
+        mesh = trimesh.Trimesh(vertices=vertices, faces=np.vstack(faces), process=False)
+        if self.ring:
+            mesh.remove_unreferenced_vertices()
+        if mesh.volume < 0:         # the map from (u, v, w) reverses orientation on concave nominals
+            mesh.invert()
+        return mesh
+
+
+def solid_grid(dmap: DeviationMap, defect: Defect) -> SolidGrid:
+    """The grid of ``defect``'s missing material (:class:`SolidGrid`): the defect's cells that lie
+    below the nominal (core and rim), corners at the mean depth of the cells round them."""
     below = defect.depth > 0
     rows, depth = defect.rows[below], defect.depth[below]
     cols = dmap.contiguous_cols(defect.cols[below])
@@ -594,33 +650,19 @@ def defect_solid(dmap: DeviationMap, defect: Defect):
     cell_depth[rows - r0 + 1, cols - c0 + 1] = depth
     _fill_pinches(cell, cell_depth, wrap=ring)
     # Corner (i, j) touches cells (i-1..i, j-1..j) of the padded grid.
-    k = np.ones((2, 2))
-    n_around = convolve2d(cell.astype(float), k, mode="valid")
-    corner_depth = np.where(n_around > 0, convolve2d(cell_depth, k, mode="valid") / np.maximum(n_around, 1), 0)
-    cy, cx = corner_depth.shape
-    index = np.arange(cy * cx).reshape(cy, cx)
-    if ring:                    # the last corner column is the first one, once round
-        index[:, -1] = index[:, 0]
-    u = dmap.u0 + (c0 + np.arange(cx)) * dmap.cell_mm
-    v = dmap.v0 + (r0 + np.arange(cy)) * dmap.cell_mm
-    uu, vv = np.meshgrid(u, v)
-    top = np.column_stack([uu.ravel(), vv.ravel(), np.zeros(uu.size)])
-    bottom = np.column_stack([uu.ravel(), vv.ravel(), -corner_depth.ravel()])
-    n = len(top)
-    ci, cj = np.nonzero(cell[1:-1, 1:-1])
-    a, b = index[ci, cj], index[ci, cj + 1]
-    c, d = index[ci + 1, cj + 1], index[ci + 1, cj]
-    faces = [np.column_stack([a, b, c]), np.column_stack([a, c, d]),             # top (normal +w)
-             np.column_stack([a + n, c + n, b + n]), np.column_stack([a + n, d + n, c + n])]
-    # Side walls on each cell edge whose neighbour is not a cell of the solid.
-    for di, dj, e0, e1 in ((-1, 0, a, b), (0, 1, b, c), (1, 0, c, d), (0, -1, d, a)):
-        open_edge = ~cell[ci + 1 + di, cj + 1 + dj]
-        p, q = e0[open_edge], e1[open_edge]
-        faces += [np.column_stack([p, q + n, q]), np.column_stack([p, p + n, q + n])]
-    vertices = dmap.nominal.from_surface(np.vstack([top, bottom]))
-    mesh = trimesh.Trimesh(vertices=vertices, faces=np.vstack(faces), process=False)
-    if ring:
-        mesh.remove_unreferenced_vertices()
-    if mesh.volume < 0:         # the map from (u, v, w) reverses orientation on concave nominals
-        mesh.invert()
-    return mesh
+    n_around = cell[:-1, :-1].astype(float) + cell[:-1, 1:] + cell[1:, :-1] + cell[1:, 1:]
+    depth_around = cell_depth[:-1, :-1] + cell_depth[:-1, 1:] + cell_depth[1:, :-1] + cell_depth[1:, 1:]
+    corner_depth = np.where(n_around > 0, depth_around / np.maximum(n_around, 1), 0.0)
+    return SolidGrid(nominal=dmap.nominal, u=dmap.u0 + (c0 + np.arange(nx + 1)) * dmap.cell_mm,
+                     v=dmap.v0 + (r0 + np.arange(ny + 1)) * dmap.cell_mm, cell=cell[1:-1, 1:-1].copy(),
+                     depth=corner_depth, ring=bool(ring))
+
+
+def defect_solid(dmap: DeviationMap, defect: Defect):
+    """The missing material of ``defect`` as a closed triangle mesh (trimesh.Trimesh, scanner
+    frame, mm): the nominal surface on top, the scanned surface below, sides along the nominal's
+    normals on the outline of the defect's cells that lie below the nominal (core and rim); all
+    vertices placed by ``nominal.from_surface``, so the solid follows a curved nominal (a band all
+    round a shaft is a closed ring). Corner heights average the depth of the cells around them
+    (:func:`solid_grid`, which the document's B-rep solid is built from too)."""
+    return solid_grid(dmap, defect).mesh()

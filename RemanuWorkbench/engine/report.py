@@ -95,8 +95,10 @@ def surface_figure(the_plan, path: Path, max_triangles: int = 40_000) -> None:
     mesh = the_plan.surface
     vertices, faces = np.asarray(mesh.vertices), np.asarray(mesh.faces)
     if len(faces) > max_triangles:
+        # Vertices merged on a grid of about max_triangles / 2 cells over the area: far quicker
+        # than a quadric decimation, and the same picture at this size.
         simple = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(vertices), o3d.utility.Vector3iVector(faces))
-        simple = simple.simplify_quadric_decimation(max_triangles)
+        simple = simple.simplify_vertex_clustering(float(np.sqrt(2.0 * mesh.area / max_triangles)))
         vertices, faces = np.asarray(simple.vertices), np.asarray(simple.triangles)
     nominal = the_plan.inspection.nominal
     deviation = nominal.signed_deviation(vertices)
@@ -131,8 +133,10 @@ def surface_figure(the_plan, path: Path, max_triangles: int = 40_000) -> None:
     colours = plt.get_cmap("RdBu")(0.5 + 0.5 * np.clip(np.nan_to_num(w) / lim, -1, 1))
     colours[:, :3] *= (0.35 + 0.65 * light)[:, None]
     fig, ax = plt.subplots(figsize=(8, 6))
-    ax.add_collection(PolyCollection(xy[order], facecolors=colours[order], edgecolors="none"))
-    ax.autoscale()
+    ax.add_collection(PolyCollection(xy[order], facecolors=colours[order], edgecolors="none"), autolim=False)
+    flat_xy = xy.reshape(-1, 2)
+    ax.update_datalim([flat_xy.min(axis=0), flat_xy.max(axis=0)])   # what autolim finds path by path
+    ax.autoscale_view()
     ax.set_aspect("equal")
     ax.axis("off")
     mappable = plt.cm.ScalarMappable(cmap="RdBu", norm=plt.Normalize(-lim, lim))

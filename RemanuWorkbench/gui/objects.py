@@ -509,18 +509,18 @@ class Defect(StageObject):
     )
 
     def compute(self, obj, args, Defects):
-        from ..engine.defect import defect_solid
+        from ..engine.defect import solid_grid
 
         ins = Defects.inspection
         found = [d for d in ins.defects if d.id == args["defect_id"]]
         if not found:
             raise RemanuError(translate("Remanu", "defect {id} is not found any more ({count} defects)")
                               .format(id=args["defect_id"], count=len(ins.defects)))
-        return found[0], defect_solid(ins.map_of(found[0]), found[0])
+        return found[0], solid_grid(ins.map_of(found[0]), found[0])
 
     def show(self, obj, result, **inputs):
-        d, mesh = result
-        obj.Shape = shapes.solid_from_mesh(mesh)
+        d, grid = result
+        obj.Shape = shapes.defect_shape(grid)
         self.put(obj, Volume=d.volume_mm3, MaxDepth=d.max_depth_mm, Area=d.area_mm2,
                  Centroid=FreeCAD.Vector(*map(float, d.centroid)))
         obj.Label = f"Defect {d.id}"
@@ -550,8 +550,8 @@ class Overbuild(StageObject):
         return ins, [stages.overbuild_solid(ins, region) for region in ins.overbuild]
 
     def show(self, obj, result, **inputs):
-        ins, solids = result
-        obj.Shape = shapes.solids_shape(solids)
+        ins, grids = result
+        obj.Shape = shapes.defect_shapes(grids)
         self.put(obj, Count=len(ins.overbuild), TotalVolume=sum(r.volume_mm3 for r in ins.overbuild),
                  MaxHeight=max((r.max_depth_mm for r in ins.overbuild), default=0.0),
                  Summary=[line for line in ins.summary_lines() if line.startswith("  overbuild ")])
