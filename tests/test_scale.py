@@ -92,3 +92,16 @@ def test_reduction_leaves_volume_and_depth_as_the_full_scan_and_the_truth_give(d
         assert a.volume_mm3 == pytest.approx(b.volume_mm3, rel=0.005), t["kind"]
         assert abs(a.max_depth_mm - b.max_depth_mm) < 0.02, t["kind"]
         assert a.area_mm2 == pytest.approx(b.area_mm2, rel=0.03), t["kind"]
+
+
+def test_the_grid_of_a_scene_kilometres_across_groups_as_its_cells_do():
+    # Cell numbers past 63 bits (a stray return 9 km off, a 1 µm grid): the cells' rows are the keys.
+    rng = np.random.default_rng(6)
+    points = np.vstack([rng.uniform(0, 10, (2000, 3)), [[9e6, 9e6, 9e6], [-9e6, -9e6, -9e6]]])
+    for size in (0.001, 0.25):
+        grid = cloud.voxel_grid(points, size)
+        cells = np.floor((points - points.min(axis=0)) / size)
+        rows, of_row = np.unique(cells, axis=0, return_inverse=True)
+        assert len(grid.counts) == len(rows)
+        # The same partition of the points: each of our cells is one of numpy's.
+        assert len(np.unique(np.column_stack([of_row.ravel(), grid.cell_of]), axis=0)) == len(rows)

@@ -706,7 +706,8 @@ def voxel_grid(points: np.ndarray, size: float) -> VoxelGrid:
     plain sort of those (numpy's vectorised sort: several times faster than an argsort, and 3×
     Open3D's hash-map voxel_down_sample here; it also gives each point's cell, which that does
     not). A scene too large for the packing (a stray return kilometres off) takes the slower
-    argsort of np.unique."""
+    argsort of np.unique, of the cell numbers, or of the cells' rows when even the cell number
+    would not fit in 63 bits."""
     points = np.asarray(points, np.float64)
     n = len(points)
     lo = np.array([points[:, k].min() for k in range(3)])
@@ -714,10 +715,19 @@ def voxel_grid(points: np.ndarray, size: float) -> VoxelGrid:
     span = np.floor((hi - lo) / size).astype(np.int64) + 1
     index_bits = max(1, int(n - 1).bit_length())
     cell_bits = sum(int(s - 1).bit_length() for s in span)
+
+    def column(k):
+        return np.minimum(((points[:, k] - lo[k]) * (1.0 / size)).astype(np.int64), span[k] - 1)
+
+    if cell_bits > 63:
+        _, cell_of, counts = np.unique(np.column_stack([column(k) for k in range(3)]), axis=0,
+                                       return_inverse=True, return_counts=True)
+        grid = VoxelGrid(np.empty((len(counts), 3)), counts, cell_of.ravel())
+        return replace(grid, centres=grid.mean_of(points))
     key = np.zeros(n, np.int64)
     for k in range(3):                       # row-major cell number, one column at a time
         key *= span[k]
-        key += np.minimum(((points[:, k] - lo[k]) * (1.0 / size)).astype(np.int64), span[k] - 1)
+        key += column(k)
     if cell_bits + index_bits <= 63:
         packed = np.sort((key << index_bits) | np.arange(n, dtype=np.int64))
         del key

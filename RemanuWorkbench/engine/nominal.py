@@ -559,7 +559,7 @@ def fit_plane(points: np.ndarray, source: str = "scan", normals: np.ndarray | No
     band = 3.0 * threshold
     inliers = np.abs((work - origin) @ normal) < band
     for _ in range(iterations):
-        if inliers.sum() < min(MIN_PLANE_POINTS, len(work)):
+        if inliers.sum() < MIN_PLANE_POINTS:
             raise DegenerateInputError(f"{source}: no plane fits enough of the points")
         centroid, axes = _principal_axes(work[inliers])
         normal = axes[2] if axes[2] @ normal >= 0 else -axes[2]
