@@ -289,7 +289,7 @@ class RepairJobCase(PlanChecks, unittest.TestCase):
         self.assertEqual(computed, {f"Defect{d.id}" for d in self.plan.inspection.defects} | {"Overbuild", "Program"})
 
     def test_write_repair_document_and_reopen(self):
-        from RemanuWorkbench.cad.document import write_repair_document
+        from RemanuWorkbench.gui.document import write_repair_document
 
         path = os.path.join(self.tmp, "repair.FCStd")
         self.assertEqual(write_repair_document(self.plan, path), "repair.FCStd")
@@ -312,7 +312,7 @@ class RepairJobCase(PlanChecks, unittest.TestCase):
         import Part
 
         from RemanuWorkbench.cad import shapes
-        from RemanuWorkbench.cad.document import write_repair_document
+        from RemanuWorkbench.gui.document import write_repair_document
         from RemanuWorkbench.engine.defect import solid_grid
 
         ins = self.plan.inspection
@@ -546,7 +546,7 @@ class RepairJobCase(PlanChecks, unittest.TestCase):
         self.assertEqual(scan.Points.CountPoints, len(self.plan.inspection.cloud))
 
     def test_job_file_runs_headless(self):
-        from RemanuWorkbench.cad.document import run_job_file
+        from RemanuWorkbench.gui.document import run_job_file
 
         out = os.path.join(self.tmp, "from-job-file")
         job_file = os.path.join(self.tmp, "job.toml")
@@ -583,7 +583,7 @@ class ModelNominalCase(PlanChecks, unittest.TestCase):
 
     @classmethod
     def setUpClass(cls):
-        from RemanuWorkbench.cad.document import write_repair_document
+        from RemanuWorkbench.gui.document import write_repair_document
         from RemanuWorkbench.engine.cloud import write_ply
         from RemanuWorkbench.engine.job import JobSpec, plan
 

@@ -17,7 +17,13 @@ import sys
 import traceback
 from pathlib import Path
 
+from .cad.brep import read_face
 from .engine.errors import InternalError, RemanuError, library_notices, stage_error
+from .gui.document import write_repair_document
+
+# This face hands the engine what it does not do itself: the B-rep kernel of this process (a CAD
+# face nominal) and the FreeCAD document writer (repair.FCStd and defects.step; nothing when
+# FreeCAD is not installed). Importing either imports no FreeCAD.
 
 
 def _print_json(obj) -> None:
@@ -29,7 +35,7 @@ def _print_json(obj) -> None:
 def _cmd_demo(args) -> int:
     from .engine import job
 
-    return job.run_demo(Path(args.out), report=print).exit_status
+    return job.run_demo(Path(args.out), report=print, document_writer=write_repair_document).exit_status
 
 
 def _cmd_run(args) -> int:
@@ -38,14 +44,15 @@ def _cmd_run(args) -> int:
     spec = job.JobSpec.from_toml(Path(args.job))
     if args.out:
         spec = spec.with_out(Path(args.out))
-    return job.run_job(spec, report=print).exit_status
+    return job.run_job(spec, report=print, document_writer=write_repair_document, brep_reader=read_face).exit_status
 
 
 def _cmd_batch(args) -> int:
     from .engine import batch
 
     outcome = batch.run_batch(args.jobs, out=Path(args.out), scheduler=args.scheduler, workers=args.workers,
-                              debug=getattr(args, "debug", False), report=print)
+                              debug=getattr(args, "debug", False), report=print,
+                              document_writer=write_repair_document, brep_reader=read_face)
     for result in outcome.results:
         if result.trace:
             print(result.trace, end="", file=sys.stderr)
@@ -58,7 +65,7 @@ def _cmd_inspect(args) -> int:
     spec = job.JobSpec.from_options(scan=Path(args.scan), nominal=args.nominal,
                                     threshold_mm=args.threshold, units=args.units, crop=args.crop,
                                     segment=args.segment)
-    inspection = job.inspect(spec)
+    inspection = job.inspect(spec, brep_reader=read_face)
     if inspection.fit.warning:
         print(f"remanu: warning: {spec.scan}: {inspection.fit.warning}", file=sys.stderr)
     if args.json:
@@ -79,7 +86,7 @@ def _cmd_plan(args) -> int:
         part_thickness_mm=args.part_thickness, marker_diameter_mm=args.marker_diameter,
         pattern=args.pattern, alternate=args.alternate, raster_angle_deg=args.raster_angle,
         flatness_target_mm=args.flatness_target, crop=args.crop, segment=args.segment)
-    return job.run_job(spec, report=print).exit_status
+    return job.run_job(spec, report=print, document_writer=write_repair_document, brep_reader=read_face).exit_status
 
 
 # --- calibration ---------------------------------------------------------------------------------

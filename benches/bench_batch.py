@@ -38,6 +38,7 @@ def main() -> int:
 
     from RemanuWorkbench.engine import batch, cloud, job, sample
     from RemanuWorkbench.engine.errors import library_notices
+    from RemanuWorkbench.gui.document import write_repair_document
 
     root = Path(tempfile.mkdtemp(prefix="remanu-bench-batch-"))
     job_files = []
@@ -52,12 +53,14 @@ def main() -> int:
 
     with library_notices(shown=False):
         t0 = time.perf_counter()
-        baseline = [job.run_job(job.JobSpec.from_toml(f).with_out(root / "sequential" / f.stem)) for f in job_files]
+        baseline = [job.run_job(job.JobSpec.from_toml(f).with_out(root / "sequential" / f.stem),
+                                document_writer=write_repair_document) for f in job_files]
         t_sequential = time.perf_counter() - t0
         walls, outcomes = {}, {}
         for workers in (1, 2):
             t0 = time.perf_counter()
-            outcomes[workers] = batch.run_batch(job_files, out=root / f"batch{workers}", workers=workers)
+            outcomes[workers] = batch.run_batch(job_files, out=root / f"batch{workers}", workers=workers,
+                                                document_writer=write_repair_document)
             walls[workers] = time.perf_counter() - t0
 
     same = True

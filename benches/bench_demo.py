@@ -24,6 +24,7 @@ def main():
     import open3d as o3d
 
     from RemanuWorkbench.engine import cloud, job, sample
+    from RemanuWorkbench.gui.document import write_repair_document
 
     out = Path(tempfile.mkdtemp(prefix="remanu-bench-"))
     t0 = time.perf_counter()
@@ -49,7 +50,7 @@ def main():
     the_plan = job.plan(spec)
     t_plan = time.perf_counter() - t0
     t0 = time.perf_counter()
-    job.write_outputs(the_plan)
+    job.write_outputs(the_plan, document_writer=write_repair_document)
     t_write = time.perf_counter() - t0
     t = the_plan.timings
     print(f"scan: {len(case.points)} points (generated in {t_sample:.2f} s)")

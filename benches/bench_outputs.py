@@ -34,8 +34,8 @@ def main():
     ap.add_argument("--repeat", type=int, default=2)
     args = ap.parse_args()
 
-    from RemanuWorkbench.cad import document
     from RemanuWorkbench.engine import cloud, job, report, sample
+    from RemanuWorkbench.gui import document
 
     App = document.import_freecad()
     if App is None:

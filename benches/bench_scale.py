@@ -47,9 +47,11 @@ def peak_mb(who=resource.RUSAGE_SELF) -> float:
 # --- workers (each runs in a fresh process) ---------------------------------------------------------
 def work_plan(scan: str, out: str) -> dict:
     from RemanuWorkbench.engine import job
+    from RemanuWorkbench.gui.document import write_repair_document
 
     t0 = time.perf_counter()
-    outcome = job.run_job(job.JobSpec.from_options(scan=Path(scan), out=Path(out)))
+    outcome = job.run_job(job.JobSpec.from_options(scan=Path(scan), out=Path(out)),
+                          document_writer=write_repair_document)
     wall = time.perf_counter() - t0
     summary = json.loads((Path(out) / "summary.json").read_text())
     return {"stages": summary.get("timings_s", {}), "total": wall, "peak_mb": peak_mb(),

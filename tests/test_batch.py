@@ -168,12 +168,12 @@ def test_one_job_at_a_time_in_a_worker_process(tmp_path, monkeypatch, capsys, th
 _REAL_RUN_ONE = batch.run_one
 
 
-def _run_one_on_a_lost_worker(job_file, out, debug=False):
+def _run_one_on_a_lost_worker(job_file, out, debug=False, *faces):
     """batch.run_one, but the worker is lost under "lost.toml" (the job's future fails). At module
-    level: Dask pickles it by name."""
+    level: Dask pickles it by name. ``faces``: the document writer and B-rep reader, passed on."""
     if job_file.endswith("lost.toml"):
         raise RuntimeError("worker lost")
-    return _REAL_RUN_ONE(job_file, out, debug)
+    return _REAL_RUN_ONE(job_file, out, debug, *faces)
 
 
 def test_an_internal_failure_is_exit_1_for_its_job_only(tmp_path, monkeypatch, capsys, thread_cluster):

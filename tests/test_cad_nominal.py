@@ -11,6 +11,7 @@ from scipy.spatial.transform import Rotation
 
 from freeform_parts import airfoil
 from RemanuWorkbench.cad import brep_ocp
+from RemanuWorkbench.cad.brep import read_face
 from RemanuWorkbench.engine import defect, mesh_nominal
 from RemanuWorkbench.engine.cloud import Cloud, estimate_normals
 from RemanuWorkbench.engine.errors import InputFileError
@@ -138,7 +139,7 @@ def test_cad_face_defect_in_an_unknown_pose(parts):
     part_to_scanner = _pose(11)
     points, _ = virtual_scan(parts["dented"], EYES, 0.3, 0.03, seed=11)
     scan = part_to_scanner.apply(points)
-    nominal = mesh_nominal.fit_mesh_nominal(scan, f"{path}#Face{top}", source="bracket scan")
+    nominal = mesh_nominal.fit_mesh_nominal(scan, f"{path}#Face{top}", source="bracket scan", brep_reader=read_face)
     assert nominal.kind == "cad-face" and nominal.surface_type == "plane"
     assert nominal.part_frame.rotation[:, 2] @ part_to_scanner.rotation[:, 2] > 1 - 1e-8
     # The engine's own deviation map over the registered face (a plane: its part frame is the face).
@@ -162,7 +163,7 @@ def test_curved_cad_face_is_measured_in_its_own_arc_length_coordinates(parts):
     scan = part_to_scanner.apply(points)
     # A cylinder alone turns about its axis: start from the known pose (the markers' job).
     nominal = mesh_nominal.fit_mesh_nominal(scan, f"{path}#Face{barrel}", initial=part_to_scanner.inverse(),
-                                            source="shaft scan", check_pose=False)
+                                            source="shaft scan", check_pose=False, brep_reader=read_face)
     assert nominal.period_u == pytest.approx(2 * np.pi * 30.0, rel=1e-6)
     on_face = nominal.on_face(scan)
     found = defect.find_defects(defect.deviation_map(scan[on_face], nominal, cell_mm=0.5),
@@ -244,10 +245,29 @@ def test_missing_face_and_bad_step_are_one_line_errors(parts, tmp_path):
     bad = tmp_path / "bad.step"
     bad.write_text("ISO-10303-21;\nHEADER;\nthis is not a step file\n")
     with pytest.raises(InputFileError, match="bad.step") as err:
-        mesh_nominal.read_reference(f"{bad}#Face1")
+        mesh_nominal.read_reference(f"{bad}#Face1", brep_reader=read_face)
     assert "\n" not in str(err.value)
     with pytest.raises(InputFileError, match="name the face"):
-        mesh_nominal.read_reference(str(path))
+        mesh_nominal.read_reference(str(path), brep_reader=read_face)
+
+
+def test_the_engine_reads_a_cad_face_only_through_the_reader_it_is_handed(parts, tmp_path):
+    """The engine picks no B-rep kernel (tests/test_layering.py): a CAD face goes to the reader
+    the face hands in, with the face number and deflection; without one it is a programming
+    error, after the file itself was checked (a missing file stays the user's one-line error)."""
+    path = parts["folder"] / "bracket.step"
+    calls = []
+
+    def reader(file, number, deflection_mm):
+        calls.append((file, number, deflection_mm))
+        return read_face(file, number, deflection_mm=deflection_mm)
+
+    cad = mesh_nominal.read_reference(f"{path}#Face3", deflection_mm=0.01, brep_reader=reader)
+    assert calls == [(path, 3, 0.01)] and cad.face.number == 3
+    with pytest.raises(TypeError, match="brep_reader"):
+        mesh_nominal.read_reference(f"{path}#Face3")
+    with pytest.raises(InputFileError, match="no such file"):
+        mesh_nominal.read_reference(f"{tmp_path / 'none.step'}#Face3")
 
 
 def test_cad_face_nominal_through_the_command_line_plans_offset_layers(parts, tmp_path, capsys):
@@ -268,7 +288,7 @@ def test_cad_face_nominal_through_the_command_line_plans_offset_layers(parts, tm
     assert result["nominal"]["type"] == "cad-face" and len(result["defects"]) == 1
     assert result["defects"][0]["volume_mm3"] == pytest.approx(parts["dent_volume"], rel=0.02)
     assert abs(result["defects"][0]["max_depth_mm"] - 3.0) < 0.05
-    the_plan = plan(JobSpec(scan=scan, nominal=nominal, out=tmp_path / "out"))
+    the_plan = plan(JobSpec(scan=scan, nominal=nominal, out=tmp_path / "out"), brep_reader=read_face)
     dp = the_plan.defect_plans[0]
     assert len(dp.layers) >= 3 and dp.prediction.underfill_area_mm2 == 0.0
     face = the_plan.inspection.nominal

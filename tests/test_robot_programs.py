@@ -91,7 +91,7 @@ def test_part_out_of_reach_exits_3_with_the_reason(plate_plan, kr5, tmp_path):
     assert "towards -X (robot base)" in advice_line
     unsafe = replace(plate_plan, spec=replace(plate_plan.spec, out=tmp_path), program=program,
                      simulation=simulation, placement=placement, problems=problems)
-    outcome = job.write_outputs(unsafe, write_document=False)
+    outcome = job.write_outputs(unsafe)             # no document_writer: no FreeCAD document
     assert outcome.exit_status == 3 and not list(tmp_path.glob("*.src"))
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert advice_line in summary["problems"] and summary["robot"]["placement_advice"]["direction"] == "-X"

@@ -28,6 +28,7 @@ from ..engine.frames import Frame
 from ..engine.job import (Inspection, JobSpec, Plan, check_nominal_explains, findings, fit_part_nominal, map_part,
                           plan_defect_beads, program_frames, read_part, slice_defects)
 from ..engine.process import Process, load_process
+from .brep import read_face
 
 if TYPE_CHECKING:   # the robot stage is imported when a plan reaches it (it loads the collision library)
     from ..engine.robot.model import RobotModel
@@ -83,9 +84,10 @@ def read_scan(path, units: str | None = None, nb_neighbors: int = 16, std_ratio:
 
 def fit_nominal(stage: Stage, kind: str = "plane") -> Stage:
     """The nominal ``kind`` (an analytic kind, or a CAD face / mesh file) fitted or registered to
-    the scan (:func:`job.fit_part_nominal`)."""
+    the scan (:func:`job.fit_part_nominal`; a CAD face read by this process's kernel, :mod:`.brep`)."""
     nominal, material, scan, segmentation = fit_part_nominal(stage.scan, kind, stage.segmentation,
-                                                             segment=stage.spec.segment, source=str(stage.spec.scan))
+                                                             segment=stage.spec.segment, source=str(stage.spec.scan),
+                                                             brep_reader=read_face)
     return replace(stage, scan=scan, segmentation=segmentation, nominal=nominal, material=material,
                    spec=replace(stage.spec, nominal=kind))
 

@@ -6,7 +6,10 @@ DIR/<job file stem> (``<stem>-2``, ``<stem>-3``, ... for a stem met again; the j
 with one entry a job, in the order given (:data:`INDEX_KEYS`, and ``error`` for a job that failed).
 A job is :func:`job.run_job` of :meth:`job.JobSpec.from_toml`, so its folder holds exactly what
 ``remanu run`` writes, and its exit status and error line are the ones ``run`` gives
-(:func:`errors.stage_error`); one job's failure never stops the others.
+(:func:`errors.stage_error`); one job's failure never stops the others. The document writer and
+the B-rep reader ``run`` uses are the caller's (the command line hands in its own, as for
+``run``): they go to the workers with each job, as references to their modules, so a worker
+imports them itself; this module, in the engine, imports neither.
 
 The jobs go to the workers as job file paths (absolute, as this machine sees them): on a real
 cluster every worker must see the job files, the scans they name and DIR at the same paths (a
@@ -115,14 +118,17 @@ def local_worker_count(jobs: int) -> int:
 
 def run_batch(job_files: Sequence, out: Path = Path("remanu-batch"), scheduler: str = "local",
               workers: int | None = None, debug: bool = False,
-              report: Callable[[str], None] = lambda s: None) -> BatchOutcome:
+              report: Callable[[str], None] = lambda s: None,
+              document_writer: job.DocumentWriter | None = None,
+              brep_reader: job.BrepReader | None = None) -> BatchOutcome:
     """Run every job file on a Dask cluster and write ``out``/index.json when all have ended.
 
     ``scheduler``: "local" (a LocalCluster of ``workers`` processes, default
     :func:`local_worker_count`) or the address of a running ``dask scheduler`` ("tcp://host:8786";
     how long to wait for it is Dask's ``distributed.comm.timeouts.connect``). ``report`` gets one
     line a job as each ends, then one for the batch. ``debug``: library warnings and Dask's logs
-    shown, and each failed job's traceback in its ``trace``."""
+    shown, and each failed job's traceback in its ``trace``. ``document_writer``, ``brep_reader``:
+    as :func:`job.run_job` takes them, for every job (module-level functions: a worker imports them)."""
     job_files = [str(j) for j in job_files]
     if not job_files:
         raise RemanuError("batch: no job file given")
@@ -134,7 +140,8 @@ def run_batch(job_files: Sequence, out: Path = Path("remanu-batch"), scheduler: 
         from distributed import as_completed
 
         out.mkdir(parents=True, exist_ok=True)     # once there is a cluster to write into it
-        futures = {client.submit(run_one, source, str(folder.resolve()), debug, pure=False): i
+        futures = {client.submit(run_one, source, str(folder.resolve()), debug, document_writer, brep_reader,
+                                 pure=False): i
                    for i, (source, folder) in enumerate(zip(sources, folders))}
         for future in as_completed(futures):
             i = futures[future]
@@ -153,15 +160,17 @@ def run_batch(job_files: Sequence, out: Path = Path("remanu-batch"), scheduler: 
     return outcome
 
 
-def run_one(job_file: str, out: str, debug: bool = False) -> JobResult:
-    """``remanu run JOB_FILE --out OUT`` in this process (a Dask worker): never raises; a failure
-    is a JobResult with the exit status and the line ``run`` gives for it."""
+def run_one(job_file: str, out: str, debug: bool = False, document_writer: job.DocumentWriter | None = None,
+            brep_reader: job.BrepReader | None = None) -> JobResult:
+    """``remanu run JOB_FILE --out OUT`` in this process (a Dask worker), with ``document_writer``
+    and ``brep_reader`` as :func:`job.run_job` takes them: never raises; a failure is a JobResult
+    with the exit status and the line ``run`` gives for it."""
     with _one_job_at_a_time:
         t0 = time.perf_counter()
         try:
             with library_notices(shown=debug):
                 spec = job.JobSpec.from_toml(Path(job_file)).with_out(Path(out))
-                outcome = job.run_job(spec)
+                outcome = job.run_job(spec, document_writer=document_writer, brep_reader=brep_reader)
         except Exception as exc:
             return _failed(job_file, exc, time.perf_counter() - t0, _worker_address(), debug)
         seconds = time.perf_counter() - t0

@@ -6,6 +6,13 @@ deposition prediction -> robot program (tool, base) -> simulation -> controller 
 Every face (CLI, freecadcmd, the FreeCAD GUI) calls :func:`inspect` and :func:`plan` (or
 :func:`run_job`) and gets the same numbers. Nothing is written before the plan is complete; the
 controller files only for a plan that passed simulation and the prediction (no underfill).
+
+Layers import downwards only: the faces (cli.py, Init*.py, freecadcmd) -> gui/ (the document
+objects and the document writer) -> cad/ (the B-rep kernels) -> engine/. The engine imports
+neither cad/ nor gui/: what it cannot do itself a face hands in, ``brep_reader`` (reads a CAD
+face nominal: ``cad.brep.read_face``) and ``document_writer`` (writes repair.FCStd and
+defects.step from the plan: ``gui.document.write_repair_document``). Without them a CAD face
+nominal cannot be read and no document is written.
 """
 from __future__ import annotations
 
@@ -32,8 +39,14 @@ from . import segment as segment_mod
 from . import toolpath
 from .errors import DegenerateInputError, InputFileError, RemanuError
 from .frames import Frame, parse_kuka_frame, plane_frame
+from .mesh_nominal import BrepReader
 from .process import Process, load_process
 from .program import RobotProgram, WeldIO
+
+#: Writes ``the_plan`` as a FreeCAD document at ``path`` (atomically) and, with ``defects_step``,
+#: its defect solids as one STEP file: ``document_writer(the_plan, path, defects_step=...)``
+#: returns the document's file name, or None when it wrote nothing (FreeCAD not installed).
+DocumentWriter = Callable[..., str | None]
 
 
 @dataclass(frozen=True)
@@ -394,9 +407,11 @@ class Plan:
 GRID_SHARE = 0.25
 GRID_MM = GRID_SHARE * 1.0
 
-def inspect(spec: JobSpec, process: Process | None = None, timings: dict | None = None) -> Inspection:
+def inspect(spec: JobSpec, process: Process | None = None, timings: dict | None = None,
+            brep_reader: BrepReader | None = None) -> Inspection:
     """Read, separate and clean, fit the nominal and find the defects of ``spec.scan``: the four
-    steps below, each also a stage of the FreeCAD document (cad/stages.py calls the same)."""
+    steps below, each also a stage of the FreeCAD document (cad/stages.py calls the same).
+    ``brep_reader`` reads a CAD face nominal (:func:`mesh_nominal.read_reference`)."""
     process = process or load_process(spec.process)
     timings = {} if timings is None else timings
     threshold = process.defect_threshold_mm if spec.threshold_mm is None else spec.threshold_mm
@@ -408,7 +423,8 @@ def inspect(spec: JobSpec, process: Process | None = None, timings: dict | None 
         resolution_mm=GRID_SHARE * process.map_cell_mm, timings=timings)
     with _timer(timings, "nominal"):
         nominal, material, cleaned, segmentation = fit_part_nominal(cleaned, spec.nominal, segmentation,
-                                                                    segment=spec.segment, source=str(spec.scan))
+                                                                    segment=spec.segment, source=str(spec.scan),
+                                                                    brep_reader=brep_reader)
     with _timer(timings, "defects"):
         dmap = map_part(nominal, cleaned, process.map_cell_mm)
         defects, overbuild, fit = findings(dmap, nominal, cleaned, threshold, process.min_defect_area_mm2)
@@ -458,14 +474,21 @@ def read_part(path, units: str | None = None, marker_diameter_mm: float | None =
 
 
 def fit_part_nominal(cleaned: cloud_mod.Cloud, kind: str, segmentation=None, segment: str = "auto",
-                     source: str = "scan"):
+                     source: str = "scan", brep_reader: BrepReader | None = None):
     """The nominal ``kind`` fitted (or a model registered) to the part's points, its material
     side decided by the scene (:func:`nominal.orient_material`), and for a model nominal the
-    points far from it left out: (nominal, material side, cloud, segmentation report)."""
-    nominal = nominal_mod.fit_nominal(cleaned.points, kind, source=source, normals=cleaned.normals)
+    points far from it left out: (nominal, material side, cloud, segmentation report). A model
+    (a CAD face, read with ``brep_reader``, or a mesh) is registered by
+    :func:`mesh_nominal.fit_mesh_nominal`, every other kind fitted by :func:`nominal.fit_nominal`."""
+    model = mesh_nominal.is_mesh_or_cad_reference(kind)
+    if model:
+        nominal = mesh_nominal.fit_mesh_nominal(cleaned.points, str(kind), normals=cleaned.normals, source=source,
+                                                brep_reader=brep_reader)
+    else:
+        nominal = nominal_mod.fit_nominal(cleaned.points, kind, source=source, normals=cleaned.normals)
     nominal, material = nominal_mod.orient_material(nominal, cleaned.normals is not None,
                                                     air_direction=getattr(segmentation, "up", None))
-    if mesh_nominal.is_mesh_or_cad_reference(kind) and segment == "auto":
+    if model and segment == "auto":
         cleaned, segmentation = near_the_model(cleaned, nominal, segmentation)
     return nominal, material, cleaned, segmentation
 
@@ -537,14 +560,15 @@ def check_fit(nominal, dmap, cleaned: cloud_mod.Cloud, threshold_mm: float,
     return nominal_mod.check_fit(nominal, points[::step], deviation, threshold_mm)
 
 
-def plan(spec: JobSpec, report: Callable[[str], None] = lambda s: None) -> Plan:
-    """The whole pipeline in memory; nothing is written."""
+def plan(spec: JobSpec, report: Callable[[str], None] = lambda s: None,
+         brep_reader: BrepReader | None = None) -> Plan:
+    """The whole pipeline in memory; nothing is written. ``brep_reader``: as :func:`inspect`."""
     from .robot.model import load_robot
 
     timings: dict = {}
     process = load_process(spec.process)
     robot = load_robot(spec.robot)
-    inspection = inspect(spec, process, timings)
+    inspection = inspect(spec, process, timings, brep_reader=brep_reader)
     for line in inspection.summary_lines():
         report(line)
     check_nominal_explains(inspection, str(spec.scan))
@@ -770,13 +794,19 @@ class JobOutcome:
 
 
 def run_job(spec: JobSpec, report: Callable[[str], None] = lambda s: None, extra_summary: dict | None = None,
-            write_document: bool = True) -> JobOutcome:
-    """Plan, then write summary.json, report.html, repair.FCStd and (only when safe) the KRL pair."""
-    the_plan = plan(spec, report)
-    return write_outputs(the_plan, report, extra_summary, write_document)
+            document_writer: DocumentWriter | None = None, brep_reader: BrepReader | None = None) -> JobOutcome:
+    """Plan (a CAD face nominal read with ``brep_reader``), then write summary.json, report.html,
+    repair.FCStd and defects.step (with ``document_writer``) and (only when safe) the KRL pair."""
+    the_plan = plan(spec, report, brep_reader=brep_reader)
+    return write_outputs(the_plan, report, extra_summary, document_writer=document_writer)
 
 
-def write_outputs(the_plan: Plan, report=lambda s: None, extra_summary=None, write_document=True) -> JobOutcome:
+def write_outputs(the_plan: Plan, report=lambda s: None, extra_summary=None,
+                  document_writer: DocumentWriter | None = None) -> JobOutcome:
+    """Write what ``remanu plan`` writes for ``the_plan`` into its ``spec.out``: the KRL pair
+    (only when safe), surface.ply (when built), report.html and its figures, repair.FCStd and
+    defects.step when ``document_writer`` is given and writes them, then summary.json listing
+    them all (with ``extra_summary`` added). ``report`` gets one line per thing to say."""
     from . import report as report_mod
     from .post import krl
 
@@ -793,11 +823,9 @@ def write_outputs(the_plan: Plan, report=lambda s: None, extra_summary=None, wri
         files.append("surface.ply")
     with _timer(the_plan.timings, "report"):
         files += report_mod.write_report(the_plan, out)
-    if write_document:
+    if document_writer is not None:
         with _timer(the_plan.timings, "document"):
-            from ..cad import document
-
-            name = document.write_repair_document(the_plan, out / "repair.FCStd", defects_step=out / "defects.step")
+            name = document_writer(the_plan, out / "repair.FCStd", defects_step=out / "defects.step")
             if name:
                 files.append(name)
                 if (out / "defects.step").is_file():
@@ -816,10 +844,12 @@ def write_outputs(the_plan: Plan, report=lambda s: None, extra_summary=None, wri
     return JobOutcome(exit_status=status, files=files, plan=the_plan)
 
 
-def run_demo(out: Path, report: Callable[[str], None] = lambda s: None) -> JobOutcome:
+def run_demo(out: Path, report: Callable[[str], None] = lambda s: None,
+             document_writer: DocumentWriter | None = None) -> JobOutcome:
     """The bundled sample end to end, the paper's way: generate the plate, its scan and what the
     cell records; calibrate the torch (TCP) and the scanner-to-robot frame from that; plan the
-    repair in robot base coordinates with the result; compare everything with the truth."""
+    repair in robot base coordinates with the result; compare everything with the truth. The
+    outputs as :func:`write_outputs` writes them (the document with ``document_writer``)."""
     from . import sample
 
     out = Path(out)
@@ -844,7 +874,7 @@ def run_demo(out: Path, report: Callable[[str], None] = lambda s: None) -> JobOu
             {"defect": d.id, "expected_tre_mm": round(float(frame_cal.tre_at(d.centroid)), 4),
              "true_error_mm": round(float(np.linalg.norm(cal_pos - true_pos)), 4)})
     return write_outputs(the_plan, report, {"sample": {"truth": truth, "scan": scan_path.name},
-                                            "calibration": calibration["json"]})
+                                            "calibration": calibration["json"]}, document_writer=document_writer)
 
 
 def calibrate_sample_cell(case, report=lambda s: None) -> dict:

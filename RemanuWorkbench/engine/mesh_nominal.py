@@ -1,8 +1,10 @@
 """Mesh nominals: the surface the part should have, given as triangles (a CAD face's tessellation
 or a scan / STL of a good part), registered to the scan and measured against point by point.
 
-In: a :class:`CadFace` (from ``cad/brep_ocp.py`` or ``cad/brep_freecad.py``: the face and the
-whole part, in part coordinates, mm) or a mesh file, and the scan points (scanner frame).
+In: a :class:`CadFace` (the face and the whole part, in part coordinates, mm) or a mesh file, and
+the scan points (scanner frame). A CAD face is read by the ``brep_reader`` the caller hands in
+(the faces pass ``cad.brep.read_face``: FreeCAD's Part inside FreeCAD, OCP outside); the engine
+never imports a B-rep kernel.
 Out: a :class:`MeshNominal` in the scanner frame, a :class:`~.nominal.Nominal` like the analytic
 ones: ``to_surface(points) -> (u, v, w)``, ``from_surface(uvw)``, ``normal_at(uv)``,
 ``area_element(uv)``, ``volume_element(uv, w)``, ``signed_deviation(points)``, ``part_frame``,
@@ -23,13 +25,13 @@ the nearest side, which for a dent deeper than half the wall is the far one.
 from __future__ import annotations
 
 import re
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
-from .errors import DegenerateInputError, InputFileError, RemanuError
+from .errors import DegenerateInputError, InputFileError, RemanuError, require_file
 from .frames import Frame, plane_frame
 from .nominal import Nominal
 from .surface import MeshSurface
@@ -97,21 +99,26 @@ def is_mesh_or_cad_reference(kind: str) -> bool:
     return number is not None or path.suffix.lower() in MESH_SUFFIXES | CAD_SUFFIXES
 
 
-def read_reference(reference: str, deflection_mm: float = 0.005) -> CadFace:
-    """The nominal that ``--nominal`` names: ``part.step#FaceN`` through the B-rep kernel of this
-    process (FreeCAD's Part when FreeCAD is loaded, OCP otherwise: never both), or a mesh file
-    (``good.stl``, ``.ply``, ``.obj``, ``.off``), which is then both the face and the part."""
+#: Reads face ``number`` (1-based, FreeCAD's order) of the CAD file at ``path`` within
+#: ``deflection_mm``: ``brep_reader(path, number, deflection_mm=...) -> CadFace``.
+BrepReader = Callable[..., CadFace]
+
+
+def read_reference(reference: str, deflection_mm: float = 0.005, brep_reader: BrepReader | None = None) -> CadFace:
+    """The nominal that ``--nominal`` names: ``part.step#FaceN`` through ``brep_reader`` (the
+    B-rep kernel of the calling face: ``cad.brep.read_face``), or a mesh file (``good.stl``,
+    ``.ply``, ``.obj``, ``.off``), which is then both the face and the part."""
     path, number = parse_reference(reference)
     suffix = path.suffix.lower()
     if suffix in CAD_SUFFIXES:
         if number is None:
             raise InputFileError(path, "name the face to measure against: part.step#Face6 "
                                        "(1-based, as FreeCAD numbers faces)")
-        if "FreeCAD" in sys.modules:
-            from ..cad import brep_freecad as kernel
-        else:
-            from ..cad import brep_ocp as kernel
-        return kernel.read_face(path, number, deflection_mm=deflection_mm)
+        path = require_file(path)
+        if brep_reader is None:
+            raise TypeError(f"--nominal {reference}: a CAD face is read by the caller's B-rep kernel; "
+                            "pass brep_reader (RemanuWorkbench.cad.brep.read_face)")
+        return brep_reader(path, number, deflection_mm=deflection_mm)
     if suffix in MESH_SUFFIXES:
         if number is not None:
             raise InputFileError(path, "a mesh has no numbered faces: give the file alone")
@@ -452,15 +459,16 @@ def _r(v, nd=4):
 # --- fitting ---------------------------------------------------------------------------------------
 def fit_mesh_nominal(points: np.ndarray, nominal: CadFace | str, normals: np.ndarray | None = None,
                      initial: Frame | None = None, registered: bool = False, source: str = "scan",
-                     **register_options) -> MeshNominal:
+                     brep_reader: BrepReader | None = None, **register_options) -> MeshNominal:
     """The nominal ``nominal`` (a :class:`CadFace`, or a ``--nominal`` reference string) placed in
     the scan's frame: the scan (n, 3) points, scanner frame, is registered to the whole part
     (:func:`register.register`: from ``initial`` or a global search; trimmed, so the defect does
     not pull), and the face is carried into the scanner frame. ``registered=True``: the nominal
-    is already in the scan's frame (no registration)."""
+    is already in the scan's frame (no registration). A reference to a CAD face is read with
+    ``brep_reader`` (:func:`read_reference`)."""
     from .register import register
 
-    cad = read_reference(nominal) if isinstance(nominal, str) else nominal
+    cad = read_reference(nominal, brep_reader=brep_reader) if isinstance(nominal, str) else nominal
     face = cad.face
     if registered:
         fit, to_scan, rms = None, Frame.identity(), float("nan")

@@ -138,11 +138,13 @@ def run_demo():
 
     from ..engine.errors import RemanuError
     from ..engine.job import run_demo as engine_demo
+    from .document import write_repair_document
 
     out = os.path.join(tempfile.gettempdir(), "remanu-demo")
     try:
         with panels.wait_cursor():
-            outcome = engine_demo(out, report=lambda s: FreeCAD.Console.PrintMessage(s + "\n"))
+            outcome = engine_demo(out, report=lambda s: FreeCAD.Console.PrintMessage(s + "\n"),
+                                  document_writer=write_repair_document)
     except RemanuError as exc:
         FreeCAD.Console.PrintError(f"Remanu: {exc}\n")
         return

@@ -2,21 +2,27 @@
 
 In: a computed plan (engine/job.py) or a job description (JobSpec, a job file). Out: a FreeCAD
 document (``repair.FCStd``; scanner frame, mm) holding the same RepairJob objects the workbench
-makes (gui/objects.py), each showing its stage's result and recomputing when its inputs change.
+makes (:mod:`.objects`), each showing its stage's result and recomputing when its inputs change.
 From a plan, every object takes its result from the plan (nothing is computed twice); from a job
 description, the objects compute the plan themselves.
 
 Works inside FreeCAD (GUI, freecadcmd) and from a plain Python, where FreeCAD is imported through
-:func:`freecad_env.import_freecad`; :func:`write_repair_document` returns None without writing when
-FreeCAD is not installed.
+:func:`cad.freecad_env.import_freecad`; :func:`write_repair_document` returns None without writing
+when FreeCAD is not installed. Importing this module imports no FreeCAD.
+
+Layers import downwards only: the faces (cli.py, Init*.py, freecadcmd) -> gui/ -> cad/ -> engine/.
+The writer lives here, beside the document objects it builds, and the engine never imports it:
+the faces hand :func:`write_repair_document` to ``job.write_outputs`` / ``job.run_job`` /
+``job.run_demo`` / ``batch.run_batch`` as ``document_writer``, and :func:`run_job_file` saves its
+own document.
 """
 from __future__ import annotations
 
 import os
 from pathlib import Path
 
+from ..cad.freecad_env import import_freecad
 from ..engine.errors import RemanuError
-from .freecad_env import import_freecad
 
 
 def _recompute_and_save(doc, path: Path) -> None:
@@ -38,7 +44,7 @@ def write_repair_document(the_plan, path: Path, defects_step: Path | None = None
     App = import_freecad()
     if App is None:
         return None
-    from ..gui.objects import Defect, build_job
+    from .objects import Defect, build_job
 
     path = Path(path)
     doc = App.newDocument("Repair")
@@ -69,13 +75,13 @@ def run_job_file(job_file, out=None) -> Path:
     the KRL program) and save the document as ``repair.FCStd`` in the job's output folder.
     Returns the document's path. For ``freecadcmd``::
 
-        freecadcmd -c "from RemanuWorkbench.cad.document import run_job_file; run_job_file('job.toml')"
+        freecadcmd -c "from RemanuWorkbench.gui.document import run_job_file; run_job_file('job.toml')"
     """
     App = import_freecad()
     if App is None:
         raise RemanuError("FreeCAD is not installed: the job cannot be run as a document")
     from ..engine.job import JobSpec, write_outputs
-    from ..gui.objects import Program, build_job, stage
+    from .objects import Program, build_job, stage
 
     spec = JobSpec.from_toml(Path(job_file))
     if out is not None:
@@ -87,7 +93,7 @@ def run_job_file(job_file, out=None) -> Path:
         _recompute_and_save(doc, path)
         program = stage(job, Program)
         the_plan, _ = program.Proxy.result(program)
-        outcome = write_outputs(the_plan, lambda line: App.Console.PrintMessage(line + "\n"), write_document=False)
+        outcome = write_outputs(the_plan, lambda line: App.Console.PrintMessage(line + "\n"))
         App.Console.PrintMessage(f"Remanu: {path} saved; exit status {outcome.exit_status}\n")
     finally:
         App.closeDocument(doc.Name)
