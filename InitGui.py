@@ -28,16 +28,26 @@ class RemanuWorkbench(Gui.Workbench):
         import FreeCAD
         from FreeCAD import Qt
 
+        from RemanuWorkbench.gui import dependencies
+
+        dependencies.register()
+        menu = Qt.QT_TRANSLATE_NOOP("Workbench", "Remanu")
+        missing = dependencies.missing()
+        if missing:   # say which packages, offer to install them; never stop FreeCAD
+            FreeCAD.Console.PrintError(dependencies.missing_message(missing) + "\n")
+            self.appendMenu(menu, ["Remanu_InstallDependencies"])
+            return
         try:
             from RemanuWorkbench.gui import commands, preferences
-        except ImportError as exc:   # a missing Python package: say which, never stop FreeCAD
+        except ImportError as exc:   # a package that imports but is broken
             FreeCAD.Console.PrintError(Qt.translate(
-                "Workbench", "Remanu: cannot load the workbench: {error}. Install its Python packages (make install "
-                             "in the Remanu checkout, or pip install numpy scipy open3d trimesh shapely matplotlib "
-                             "plyfile pyyaml)").format(error=exc) + "\n")
+                "Workbench", "Remanu: cannot load the workbench: {error}. Reinstall its Python packages "
+                             "(Remanu > Install Python dependencies, or make install in the Remanu checkout)")
+                .format(error=exc) + "\n")
+            self.appendMenu(menu, ["Remanu_InstallDependencies"])
             return
         self.appendToolbar(Qt.QT_TRANSLATE_NOOP("Workbench", "Remanu"), commands.toolbar_commands())
-        self.appendMenu(Qt.QT_TRANSLATE_NOOP("Workbench", "Remanu"), commands.menu_commands())
+        self.appendMenu(menu, commands.menu_commands() + ["Separator", "Remanu_InstallDependencies"])
         Gui.addPreferencePage(preferences.PreferencePage, Qt.QT_TRANSLATE_NOOP("QObject", "Remanu"))
 
     def Activated(self):

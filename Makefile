@@ -7,7 +7,7 @@ PY := $(VENV)/bin/python
 APT_PACKAGES := freecad-python3 freecad-common libusb-1.0-0 libgomp1 xvfb xauth
 STAMP := $(VENV)/.installed
 
-.PHONY: setup install demo test bench clean
+.PHONY: setup install freecad1 demo test bench clean
 
 setup: $(STAMP)
 
@@ -22,35 +22,46 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install -q -e '.[test]'
 	@touch $(STAMP)
 
-# Link this checkout into FreeCAD's user Mod folder: the GUI and freecadcmd then find the
-# workbench, and Init.py puts this .venv's packages (numpy, scipy, open3d, ...) on their path.
-FREECAD_MOD := $(HOME)/.local/share/FreeCAD/Mod
+# Link this checkout into FreeCAD's user Mod folder (FreeCAD names it: ~/.local/share/FreeCAD/Mod for
+# 0.20 and 1.0, .../FreeCAD/v1-1/Mod for 1.1): the GUI and freecadcmd then find the workbench, and
+# Init.py puts this checkout's venv for FreeCAD's Python (numpy, scipy, open3d, ...) on their path.
+FREECADCMD := freecadcmd
 install: setup
-	@mkdir -p $(FREECAD_MOD)
-	@ln -sfn $(CURDIR) $(FREECAD_MOD)/Remanu
-	@echo "Remanu workbench linked: $(FREECAD_MOD)/Remanu -> $(CURDIR)"
-	@# FreeCAD itself must import the workbench and every dependency (Init.py adds the .venv):
-	@freecadcmd -c "import numpy, scipy, open3d, shapely, trimesh, plyfile, matplotlib, Part, Path, Points, Mesh; \
+	@userdata=$$($(FREECADCMD) -c "import FreeCAD; print('REMANU_USERDATA=' + FreeCAD.getUserAppDataDir())" 2>&1 \
+	  | sed -n 's/^REMANU_USERDATA=//p'); \
+	  [ -n "$$userdata" ] || { echo "cannot ask $(FREECADCMD) for its user data folder"; exit 1; }; \
+	  mkdir -p "$${userdata%/}/Mod" && ln -sfn $(CURDIR) "$${userdata%/}/Mod/Remanu" \
+	  && echo "Remanu workbench linked: $${userdata%/}/Mod/Remanu -> $(CURDIR)"
+	@# FreeCAD itself must import the workbench and every dependency (Init.py adds the venv):
+	@$(FREECADCMD) -c "import numpy, scipy, open3d, shapely, trimesh, plyfile, matplotlib, fcl, lark, Part, Path, Points, Mesh; \
 	import RemanuWorkbench.gui.objects, RemanuWorkbench.gui.importer; print('REMANU_IMPORT_OK')" 2>&1 \
 	  | grep -q REMANU_IMPORT_OK \
 	  || { echo "FreeCAD cannot import the Remanu workbench or its dependencies:"; \
-	       freecadcmd -c "import RemanuWorkbench.gui.objects" 2>&1 | tail -5; exit 1; }
+	       $(FREECADCMD) -c "import RemanuWorkbench.gui.objects" 2>&1 | tail -5; exit 1; }
 	@echo "FreeCAD imports the workbench and its dependencies"
-	@# CAM (0.20) finds posts only in the macro folder, its DefaultFilePath or PathScripts/post:
-	@macro=$$(freecadcmd -c "import FreeCAD; print('REMANU_MACRO=' + FreeCAD.ParamGet('User parameter:BaseApp/Preferences/Macro').GetString('MacroPath', FreeCAD.getUserMacroDir(True)))" 2>&1 \
+	@# CAM finds posts in its macro folder (besides its DefaultFilePath and its own post folder):
+	@macro=$$($(FREECADCMD) -c "import FreeCAD; print('REMANU_MACRO=' + FreeCAD.ParamGet('User parameter:BaseApp/Preferences/Macro').GetString('MacroPath', FreeCAD.getUserMacroDir(True)))" 2>&1 \
 	  | sed -n 's/^REMANU_MACRO=//p'); \
 	  [ -n "$$macro" ] || { echo "cannot find FreeCAD's macro folder"; exit 1; }; \
 	  mkdir -p "$$macro" && ln -sfn $(CURDIR)/RemanuWorkbench/gui/remanu_krl_post.py "$${macro%/}/remanu_krl_post.py" \
 	  && echo "KRL post for CAM's post menu linked: $${macro%/}/remanu_krl_post.py"
 
+# FreeCAD 1.0 beside the machine's 0.20: a Debian 13 root (tests/freecad1/root.sh, kept in .freecad1/,
+# reused), with the workbench installed inside it by this Makefile's own install target.
+FREECAD1 := tests/freecad1/root.sh
+freecad1:
+	@$(FREECAD1) build
+	@$(FREECAD1) run make -s -C $(CURDIR) install VENV=.venv-freecad1
+
 demo: setup
 	$(VENV)/bin/remanu demo --out remanu-demo
 
-test: install
+test: install freecad1
 	$(PY) -m pytest -q tests
 
 bench: setup
 	$(PY) benches/bench_demo.py
 
 clean:
-	rm -rf $(VENV) remanu-demo *.egg-info
+	rm -rf $(VENV) .venv-freecad1 remanu-demo *.egg-info
+	@echo "the FreeCAD 1.0 root stays in .freecad1 (remove it by hand: rm -rf .freecad1)"

@@ -38,6 +38,32 @@ def _plate_scan(folder):
     return path
 
 
+def load_post(name):
+    """The post module ``<name>_post.py`` as CAM loads it: from one of CAM's post search paths
+    (the macro folder, where make install links Remanu's)."""
+    import importlib.util
+
+    from RemanuWorkbench.cad import compat
+
+    preferences = compat.cam_module("Path.Preferences")
+    folders = preferences.searchPathsPost() if hasattr(preferences, "searchPathsPost") else \
+        [preferences.macroFilePath()]
+    for folder in folders:
+        path = os.path.join(folder, f"{name}_post.py")
+        if os.path.isfile(path):
+            spec = importlib.util.spec_from_file_location(f"{name}_post", path)
+            module = importlib.util.module_from_spec(spec)
+            spec.loader.exec_module(module)
+            return module
+    raise AssertionError(f"{name}_post.py is in none of CAM's post folders {folders}")
+
+
+def compat_fixture(label):
+    from types import SimpleNamespace
+
+    return SimpleNamespace(Label=label, Path=None, InList=[])
+
+
 def _executions(doc):
     return {o.Name: o.Proxy.executions for o in doc.Objects if hasattr(o.Proxy, "executions")}
 
@@ -200,27 +226,23 @@ class RepairJobCase(PlanChecks, unittest.TestCase):
         self.assertRobotOnPath(doc)
 
     def test_cam_post_menu_runs_the_installed_krl_post(self):
-        from types import SimpleNamespace
-
-        from PathScripts import PathPreferences
-        from PathScripts.PathPostProcessor import PostProcessor
-
+        from RemanuWorkbench.cad import compat
         from RemanuWorkbench.engine.errors import RemanuError
         from RemanuWorkbench.engine.post import krl_check
 
-        self.assertIn("remanu_krl", PathPreferences.allAvailablePostProcessors(),
+        self.assertIn("remanu_krl", compat.available_posts(),
                       "make install links remanu_krl_post.py into FreeCAD's macro folder")
-        post = PostProcessor.load("remanu_krl")          # as CAM's post command loads it
-        self.assertIn("KRL", post.tooltip)
-        self.assertIn("--tool-direction", post.tooltipArgs)
+        post = load_post("remanu_krl")                   # as CAM's post command loads it
+        self.assertIn("KRL", post.TOOLTIP)
+        self.assertIn("--tool-direction", post.TOOLTIP_ARGS)
         doc = self.new_job(plan=self.plan)
         program = doc.getObject("Program")
         out = os.path.join(self.tmp, "cam-post")
         os.makedirs(out)
         target = os.path.join(out, f"{program.ProgramName}.src")
-        fixture = SimpleNamespace(Label="G54")          # CAM puts its work offsets before the operations
-        text = post.export([fixture, program, doc.getObject("Beads")], target, "")
-        self.assertEqual(text, program.Source)           # the Program's own rendering, written
+        for label in ("G54", "Fixture"):                 # CAM's work-offset placeholder: 0.20's label, 1.x's
+            text = post.export([compat_fixture(label), program, doc.getObject("Beads")], target, "")
+            self.assertEqual(text, program.Source)       # the Program's own rendering, written
         report = krl_check.check_file(target)
         self.assertTrue(report.ok, report.errors)
         self.assertEqual(sorted(os.listdir(out)), [f"{program.ProgramName}.dat", f"{program.ProgramName}.src"])
@@ -230,6 +252,50 @@ class RepairJobCase(PlanChecks, unittest.TestCase):
         self.assertTrue(krl_check.check_file(renamed).ok)
         with self.assertRaises(RemanuError):
             post.export([doc.getObject("Scan")], os.path.join(out, "SCAN.src"), "")
+
+    def test_cam_job_posts_the_program_through_cams_own_processor(self):
+        """A CAM Job made for the repair program (Remanu > CAM Job for the program) is posted by
+        CAM's own machinery: 1.x's post processor factory (the post returns the .src for "-", CAM
+        writes it where its file name generator says; the .dat is already beside it), 0.20's post
+        loader with the Job's output file. The pair passes the checker, and equals the Program's."""
+        from RemanuWorkbench.cad import compat
+        from RemanuWorkbench.engine.post import krl_check
+        from RemanuWorkbench.gui import cam
+
+        doc = self.new_job(plan=self.plan)
+        program = doc.getObject("Program")
+        program.OutputFolder = os.path.join(self.tmp, "cam-job")
+        program.ProgramName = "CAMREPAIR"
+        doc.recompute()
+        job = cam.make_cam_job(doc.getObject("RepairJob"))
+        doc.recompute()
+        self.assertEqual(job.PostProcessor, "remanu_krl")
+        operation = job.Operations.Group[0]
+        self.assertEqual(operation.Program, program)
+        beads = doc.getObject("Beads").Path.Commands                # the beads' path, for CAM to show
+        self.assertEqual([c.Name for c in operation.Path.Commands], [c.Name for c in beads])
+        self.assertGreater(len(beads), 10)
+        target = os.path.join(program.OutputFolder, "CAMREPAIR.src")
+        self.assertEqual(job.PostProcessorOutputFile, target)
+        try:
+            from Path.Post.Processor import PostProcessorFactory     # 1.x
+        except ImportError:
+            PostProcessorFactory = None
+        if PostProcessorFactory is not None:
+            self.assertEqual(str(compat.cam_output_file(job)), target)
+            sections = PostProcessorFactory.get_post_processor(job, "remanu_krl").export()
+            self.assertEqual(len(sections), 1)
+            self.assertEqual(sorted(os.listdir(program.OutputFolder)), ["CAMREPAIR.dat"])
+            with open(target, "w") as fh:                            # what CAM's command does with it
+                fh.write(sections[0][1])
+        else:
+            postlist = [compat_fixture("G54"), *job.Operations.Group]
+            load_post("remanu_krl").export(postlist, job.PostProcessorOutputFile, job.PostProcessorArgs)
+        report = krl_check.check_file(target)
+        self.assertTrue(report.ok, report.errors)
+        self.assertEqual(sorted(os.listdir(program.OutputFolder)), ["CAMREPAIR.dat", "CAMREPAIR.src"])
+        with open(target, newline="") as fh:                        # KRL's CRLF lines, as rendered
+            self.assertEqual(fh.read(), program.Source)
 
     def test_job_as_objects_gives_the_engines_numbers(self):
         doc = self.new_job()

@@ -204,11 +204,14 @@ class RemanuGuiCase(unittest.TestCase):
         self.assertTrue(all(residuals), residuals)
         self.assertIn("TCP X 350.0", panel.w("result").text())
         window = Gui.getMainWindow()
-        combo = window.findChild(QtGui.QDockWidget, "Combo View")
-        window.resizeDocks([combo], [640], QtCore.Qt.Horizontal)
+        dock = panel.form                               # the dock showing the task panel: the dock view in
+        while dock is not None and not isinstance(dock, QtGui.QDockWidget):     # 0.20, "Tasks" in 1.x
+            dock = dock.parentWidget()
+        self.assertIsNotNone(dock, "the task panel is in no dock")
+        window.resizeDocks([dock], [640], QtCore.Qt.Orientation.Horizontal)
         panel.w("poses").resizeColumnsToContents()
         settle()
-        combo.grab().save(os.path.join(self.images, "tcp_panel.png"))
+        dock.grab().save(os.path.join(self.images, "tcp_panel.png"))
         self.assertTrue(panel.accept())
         tool = doc.getObject("Tool")
         self.assertAlmostEqual(tool.X.Value, 350.0, delta=0.1)
@@ -246,6 +249,8 @@ class RemanuGuiCase(unittest.TestCase):
         self.assertIsNone(panels.active())
         self.assertEqual([o.Name for o in doc.Objects if "Invalid" in o.State], [])
 
+        self.check_cam_post(doc)
+
         self.save_view("beads.png", {"Beads", "Defect1", "Defect2"}, tilt_deg=25.0, zoom=1.5)
         self.check_robot(simulation)
 
@@ -275,6 +280,37 @@ class RemanuGuiCase(unittest.TestCase):
         self.assertEqual(len(simulation.Axes), 6)
         self.assertViewFollows(simulation)
         self.check_crop_box(doc)
+
+    def check_cam_post(self, doc):
+        """Remanu > CAM Job for the program, then CAM's own Post Process command, as a CAM user
+        presses it with the Job selected: the KRL pair is written (0.20: by the post, given the
+        file name; 1.x: the .src by CAM from the text the post returns, the .dat by the post) and
+        passes the checker; it is the Program's own rendering."""
+        from RemanuWorkbench.cad import compat
+        from RemanuWorkbench.engine.post import krl_check
+
+        program = doc.getObject("Program")
+        folder = os.path.join(self.tmp, "cam")
+        program.OutputFolder = folder
+        doc.recompute()
+        Gui.runCommand("Remanu_CamJob")
+        settle()
+        job = Gui.Selection.getSelection()[0]
+        self.assertEqual((job.PostProcessor, job.PostProcessorOutputFile),
+                         ("remanu_krl", os.path.join(folder, "PLATE.src")))
+        Gui.activateWorkbench(compat.cam_workbench())    # registers CAM's commands
+        settle()
+        Gui.Selection.clearSelection()
+        Gui.Selection.addSelection(job)
+        Gui.runCommand(compat.cam_post_command())
+        settle()
+        self.assertEqual(sorted(os.listdir(folder)), ["PLATE.dat", "PLATE.src"])
+        report = krl_check.check_file(os.path.join(folder, "PLATE.src"))
+        self.assertTrue(report.ok, report.errors)
+        with open(os.path.join(folder, "PLATE.src"), newline="") as fh:
+            self.assertEqual(fh.read(), program.Source)
+        Gui.activateWorkbench("RemanuWorkbench")
+        settle()
 
     def check_crop_box(self, doc):
         """The Scan's crop box: typed in, drawn as a wireframe while UseCrop is on (also with the

@@ -20,4 +20,7 @@ def import_freecad():
         import FreeCAD  # noqa: F401
     except ImportError:
         return None
+    from .compat import settle_pyside
+
+    settle_pyside()
     return sys.modules["FreeCAD"]

@@ -68,6 +68,10 @@ COMMANDS = (
     Stage("Remanu_Post", "post.svg", QT_TRANSLATE_NOOP("Remanu_Post", "KRL post..."),
           QT_TRANSLATE_NOOP("Remanu_Post", "Write the KUKA KRL program (.src/.dat) of a plan that is safe to run"),
           needs="Simulation", creates=("Program",), panel="PostPanel"),
+    Stage("Remanu_CamJob", "post.svg", QT_TRANSLATE_NOOP("Remanu_CamJob", "CAM Job for the program"),
+          QT_TRANSLATE_NOOP("Remanu_CamJob", "A FreeCAD CAM Job posting the repair program with the remanu_krl "
+                                             "post: select it, CAM > Post Process writes the .src/.dat pair"),
+          needs="Program", run="cam_job"),
     Stage("Remanu_PlanAll", "remanu.svg", QT_TRANSLATE_NOOP("Remanu_PlanAll", "Plan all stages"),
           QT_TRANSLATE_NOOP("Remanu_PlanAll", "Add every missing stage after the scan and compute the job"),
           needs="Scan", creates=("Nominal", "Deviation", "Defects", "Layers", "Beads", "Simulation", "Program")),
@@ -79,7 +83,7 @@ COMMANDS = (
 TOOLBAR = ("Remanu_Job", "Remanu_Nominal", "Remanu_Deviation", "Remanu_Defects", "Remanu_Layers",
            "Separator", "Remanu_CalibrateTcp", "Remanu_CalibrateFrame", "Separator", "Remanu_Simulate",
            "Remanu_Animate", "Remanu_Post")
-MENU = TOOLBAR + ("Separator", "Remanu_PlanAll", "Remanu_Demo")
+MENU = TOOLBAR + ("Remanu_CamJob", "Separator", "Remanu_PlanAll", "Remanu_Demo")
 
 
 def active_job():
@@ -154,6 +158,23 @@ def run_demo():
         Gui.SendMsgToActiveView("ViewFit")
     FreeCAD.Console.PrintMessage(translate("Remanu", "Remanu demo: exit status {status}, files in {folder}")
                                  .format(status=outcome.exit_status, folder=out) + "\n")
+
+
+def cam_job():
+    """A CAM Job posting the active repair job's Program (gui/cam.py), selected for Post Process."""
+    from ..engine.errors import RemanuError
+    from . import cam
+
+    try:
+        job = cam.make_cam_job(active_job())
+    except (RemanuError, RuntimeError) as exc:
+        FreeCAD.Console.PrintError(f"Remanu: {exc}\n")
+        return None
+    Gui.Selection.clearSelection()
+    Gui.Selection.addSelection(job)
+    FreeCAD.Console.PrintMessage(translate("Remanu", "Remanu: {label} made; CAM's Post Process writes {file}")
+                                 .format(label=job.Label, file=job.PostProcessorOutputFile) + "\n")
+    return job
 
 
 def animate():

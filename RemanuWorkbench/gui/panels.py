@@ -22,6 +22,7 @@ import FreeCADGui
 from PySide import QtCore, QtGui
 
 from .. import RESOURCES
+from ..cad import compat
 from ..engine.errors import RemanuError
 from .base import Defaults, translate
 from .objects import CellFrame, RepairJob, Scan, Tool, build_job, find_job
@@ -204,7 +205,7 @@ class TaskPanel:
 
     # task dialog protocol ----------------------------------------------------------------------
     def getStandardButtons(self):
-        return int(QtGui.QDialogButtonBox.Ok | QtGui.QDialogButtonBox.Cancel)
+        return compat.button_flags(QtGui.QDialogButtonBox.StandardButton.Ok, QtGui.QDialogButtonBox.StandardButton.Cancel)
 
     def apply(self) -> None:
         """OK: store the widgets and recompute what depends on them."""
@@ -313,7 +314,7 @@ class JobPanel(TaskPanel):
 
 class wait_cursor:
     def __enter__(self):
-        QtGui.QApplication.setOverrideCursor(QtCore.Qt.WaitCursor)
+        QtGui.QApplication.setOverrideCursor(QtCore.Qt.CursorShape.WaitCursor)
 
     def __exit__(self, *exc):
         QtGui.QApplication.restoreOverrideCursor()
@@ -363,7 +364,7 @@ class DefectsPanel(TaskPanel):
         for row, d in enumerate(found):
             for col, text in enumerate((str(d.id), f"{d.volume_mm3:.1f}", f"{d.max_depth_mm:.3f}", f"{d.area_mm2:.1f}")):
                 item = QtGui.QTableWidgetItem(text)
-                item.setFlags(QtCore.Qt.ItemIsEnabled | QtCore.Qt.ItemIsSelectable)
+                item.setFlags(QtCore.Qt.ItemFlag.ItemIsEnabled | QtCore.Qt.ItemFlag.ItemIsSelectable)
                 table.setItem(row, col, item)
         total = sum(d.volume_mm3 for d in found)
         self.message("summary", translate("Remanu", "{count} defect(s), {volume:.0f} mm³ missing in all")
@@ -469,7 +470,7 @@ class TablePanel(TaskPanel):
             for col in range(self.COLUMNS + 1):
                 item = QtGui.QTableWidgetItem(str(values[col]) if col < len(values) else "")
                 if col == self.COLUMNS:
-                    item.setFlags(QtCore.Qt.ItemIsEnabled)
+                    item.setFlags(QtCore.Qt.ItemFlag.ItemIsEnabled)
                 table.setItem(row, col, item)
         self._updating = False
         self.recalculate()

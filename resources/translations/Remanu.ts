@@ -4,587 +4,587 @@
 <context>
     <name>App::Property</name>
     <message>
-        <location filename="../../RemanuWorkbench/gui/base.py" line="110"/>
+        <location filename="../../RemanuWorkbench/gui/base.py" line="137"/>
         <source>Empty when the last recompute worked, else what went wrong</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="71"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="223"/>
         <source>Scan file: PLY, PCD, XYZ/ASC/CSV/TXT/PTS point lists, STL or OBJ meshes</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="71"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="223"/>
         <source>Length unit of the file (auto: mm unless the format or the part&apos;s size says else)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="71"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="223"/>
         <source>Diameter of the cell&apos;s tooling balls, whose points are left out (0: none)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="71"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="223"/>
         <source>Outlier removal: neighbours whose mean distance is compared</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="71"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="223"/>
         <source>Outlier removal: standard deviations above the mean that make an outlier</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="71"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="223"/>
         <source>Points in the file</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="71"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="223"/>
         <source>How the units were decided</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="71"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="223"/>
         <source>Tooling balls found and left out</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="131"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="326"/>
         <source>The scan the nominal is fitted to</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="132"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="328"/>
         <source>RMS distance of the inliers from the fit</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="132"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="328"/>
         <source>Share of the points used in the fit</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="132"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="328"/>
         <source>Origin of the part frame (scanner frame, mm)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="132"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="328"/>
         <source>Outward normal (out of the material)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="166"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="393"/>
         <source>The fitted nominal</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="167"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="394"/>
         <source>Edge of the deviation map&apos;s cells</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="167"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="394"/>
         <source>Deviation drawn at full colour (0: the deepest defect&apos;s depth)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="167"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="394"/>
         <source>Deviations smaller than this are drawn grey</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="167"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="394"/>
         <source>Lowest cell of the map</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="167"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="394"/>
         <source>Highest cell of the map</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="167"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="394"/>
         <source>Colour of each drawn point</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="203"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="430"/>
         <source>The deviation map</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="204"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="431"/>
         <source>Depth below the nominal that is a defect</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="204"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="431"/>
         <source>Smaller regions are not defects</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="204"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="431"/>
         <source>Rim around each region counted in its volume (the shallow edge)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="204"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="431"/>
         <source>Defects found</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="204"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="431"/>
         <source>Missing material of all defects</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="204"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="431"/>
         <source>One line per defect</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="259"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="495"/>
         <source>The defects this one is taken from</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="260"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="496"/>
         <source>Number of the defect (1: the largest)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="260"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="496"/>
         <source>Missing material (integral of the depth)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="260"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="496"/>
         <source>Depth at the bottom</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="260"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="496"/>
         <source>Area below the nominal</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="260"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="496"/>
         <source>Centroid (scanner frame)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="297"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="593"/>
         <source>The defects to fill</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="298"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="595"/>
         <source>Process preset: a bundled name or a JSON file</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="298"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="595"/>
         <source>Height of one deposition layer</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="298"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="595"/>
         <source>Material left above the nominal to machine off</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="298"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="595"/>
         <source>even: equal layers; remainder: the last takes what is left; full: all full height</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="298"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="595"/>
         <source>Layers of all defects</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="298"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="595"/>
         <source>Height of each layer (mm)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="331"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="639"/>
         <source>The layers to fill with beads</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="332"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="640"/>
         <source>Raster along the defect&apos;s long axis (else RasterAngle)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="332"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="640"/>
         <source>Pass direction from the part&apos;s u axis</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="332"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="640"/>
         <source>Distance between neighbouring bead centres</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="332"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="640"/>
         <source>Bead overlap (w - L) / w</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="332"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="640"/>
         <source>Welding travel speed</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="332"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="640"/>
         <source>Beads of all layers</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="332"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="640"/>
         <source>Welded length</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="332"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="640"/>
         <source>Metal laid (length x bead area)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="332"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="640"/>
         <source>Predicted peak-to-valley of the repaired surface (worst defect)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="332"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="640"/>
         <source>Predicted lowest point of the repair above the nominal</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="332"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="640"/>
         <source>Predicted area left below the nominal</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="834"/>
         <source>Arc-on time (s)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="404"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="713"/>
         <source>TCP in the flange frame (KUKA X, Y, Z mm, A, B, C deg); calibrated when Poses are given</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="405"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="714"/>
         <source>Flange poses touching the tip: JSON [[x, y, z, a, b, c], ...] (robot base frame)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="405"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="714"/>
         <source>Flange pose with the torch perpendicular to base XY: [x, y, z, a, b, c] or empty</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="405"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="714"/>
         <source>RMS residual of the poses used</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="405"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="714"/>
         <source>Largest residual of the poses used</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="405"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="714"/>
         <source>Residual of each pose (mm)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="405"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="714"/>
         <source>Pose left out as bad (1-based; 0: none)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="405"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="714"/>
         <source>How well the poses fix the TCP</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="457"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="766"/>
         <source>Defects: the expected error is given at the largest</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="459"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="768"/>
         <source>Scanner frame in robot base coordinates (KUKA X, Y, Z mm, A, B, C deg); calibrated when Markers are given</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="461"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="770"/>
         <source>Marker centres: JSON {&quot;scanner&quot;: {id: [x, y, z]}, &quot;robot&quot;: {id: [x, y, z]}}</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="461"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="770"/>
         <source>Marker localisation error if known (0: estimated from the residuals)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="461"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="770"/>
         <source>RMS marker residual</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="461"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="770"/>
         <source>Expected error at the target (RMS)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="461"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="770"/>
         <source>Markers left out as wrong</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="461"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="770"/>
         <source>Residual of each marker</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="519"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="828"/>
         <source>The beads to weld</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="519"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="828"/>
         <source>Torch TCP (empty: the robot model&apos;s default tool)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="519"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="828"/>
         <source>Scanner-to-robot frame (empty: part at the robot&apos;s work position)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="834"/>
         <source>Robot model</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="834"/>
         <source>Every pass reachable within limits and speeds</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="834"/>
         <source>Safe to run: the post writes a program</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="834"/>
         <source>Smallest distance of an axis from its limit</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="834"/>
         <source>Largest axis speed over its maximum</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="834"/>
         <source>Cycle time (s, a lower bound)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="834"/>
         <source>Air moves (s)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="834"/>
         <source>Arc on/off and interpass dwells (s)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="834"/>
         <source>No contact of torch, links and obstacles</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="834"/>
         <source>Smallest distance of torch and links from the obstacles (0: not checked)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="834"/>
         <source>Smallest clearance of each body and where</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="834"/>
         <source>Weld passes</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="834"/>
         <source>Which base frame the program uses</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="834"/>
         <source>Why the plan is not safe to run</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="834"/>
         <source>Motion sample the robot is shown at: 0 is home, then every move in the order it runs (Remanu: Animate steps through them)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="834"/>
         <source>Motion samples advanced per frame of the animation (25 frames a second)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="834"/>
         <source>Motion samples (the simulation checked each)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="834"/>
         <source>What the robot does at Step</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="834"/>
         <source>Axis angles A1..A6 at Step (deg)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="834"/>
         <source>The robot base in the document&apos;s (scanner) frame</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="834"/>
         <source>The torch TCP in the flange frame (KUKA $TOOL) the program uses</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="834"/>
         <source>The robot&apos;s links, base first, flange last</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="834"/>
         <source>Pose of each link at Step in robot base coordinates (forward kinematics)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="666"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="975"/>
         <source>The simulated plan</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="667"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="977"/>
         <source>KRL program name (the .src/.dat file names)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="667"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="977"/>
         <source>TOOL_DATA number the program selects</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="667"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="977"/>
         <source>BASE_DATA number the program selects</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="667"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="977"/>
         <source>Arc switching: digital outputs with waits, or KUKA.ArcTech</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="667"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="977"/>
         <source>$OUT number that starts the arc</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="667"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="977"/>
         <source>$IN number waited for after arc on (0: no wait)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="667"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="977"/>
         <source>Folder the program is written to (empty: the document&apos;s folder)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="667"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="977"/>
         <source>Files of the program</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="667"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="977"/>
         <source>The main .src file</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="667"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="977"/>
         <source>The plan passed simulation and prediction</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="332"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="640"/>
         <source>Passes in a layer: zigzag (every other pass backwards), one_way (all the same way), contour (rings along the walls) or contour_raster (one ring, then raster passes inside it)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="332"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="640"/>
         <source>Between layers: reverse the start side, cross (also turn 90 deg), offset (reverse, passes shifted half a spacing) or none</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="667"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="977"/>
         <source>Seconds the arc-ok input is waited for before the arc goes off and the program halts at the bead&apos;s start (0: no limit)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="241"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="223"/>
         <source>auto: leave out the table or fixture the part stands on, clamps and stray returns; none: keep every point (in the crop box)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="245"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="223"/>
         <source>Keep only the points inside the box CropMin..CropMax (drawn in the 3D view)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="249"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="223"/>
         <source>Crop box: lowest corner (scanner frame)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="252"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="223"/>
         <source>Crop box: highest corner (scanner frame)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="257"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="223"/>
         <source>Points of the part after outlier removal</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="264"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="223"/>
         <source>Points left out of the part and why (crop box, table, clamps, tooling balls, strays)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="324"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="328"/>
         <source>Nominal surface: plane, cylinder, sphere, cone, freeform, auto (the simplest that fits) or model (the CAD face or mesh in Model)</source>
         <translation type="unfinished"></translation>
     </message>
@@ -594,65 +594,75 @@
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="430"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="431"/>
         <source>Empty when the nominal explains the scan; else why it does not (the Layers then plan nothing)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="517"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="535"/>
         <source>The inspection whose material above the nominal is shown (its threshold and least area)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="521"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="537"/>
         <source>Regions above the nominal</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="523"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="537"/>
         <source>Material above the nominal, all regions</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="525"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="537"/>
         <source>Highest point above the nominal</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="526"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="537"/>
         <source>One line per region</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="547"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="565"/>
         <source>The deviation map whose scan (and cell) is meshed</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="551"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="567"/>
         <source>The scan is thinned to one point per voxel of this edge first (0: the deviation map&apos;s cell)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="555"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="567"/>
         <source>Poisson octree depth: finer detail, more triangles and time</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="558"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="567"/>
         <source>Triangles of the mesh</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="559"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="567"/>
         <source>Area of the mesh</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/cam.py" line="32"/>
+        <source>The Remanu Program this operation posts</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/cam.py" line="34"/>
+        <source>Make False, to prevent the operation from generating code</source>
         <translation type="unfinished"></translation>
     </message>
 </context>
 <context>
     <name>QObject</name>
     <message>
-        <location filename="../../InitGui.py" line="41"/>
+        <location filename="../../InitGui.py" line="51"/>
         <source>Remanu</source>
         <translation type="unfinished"></translation>
     </message>
@@ -670,77 +680,77 @@
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/base.py" line="102"/>
+        <location filename="../../RemanuWorkbench/gui/base.py" line="129"/>
         <source>Remanu: preferred preset {preset}: {error}; using paw-a3</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/base.py" line="240"/>
+        <location filename="../../RemanuWorkbench/gui/base.py" line="267"/>
         <source>no {link} object is linked (property {link})</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/base.py" line="244"/>
+        <location filename="../../RemanuWorkbench/gui/base.py" line="271"/>
         <source>{link} links {label}, which is not a Remanu object</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/base.py" line="267"/>
+        <location filename="../../RemanuWorkbench/gui/base.py" line="294"/>
         <source>input {label} failed: {error}</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/base.py" line="307"/>
+        <location filename="../../RemanuWorkbench/gui/base.py" line="339"/>
         <source>Remanu: {label}: added {names} (file of an older version)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="241"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="254"/>
         <source>Remanu: close the open task panel first</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/commands.py" line="153"/>
+        <location filename="../../RemanuWorkbench/gui/commands.py" line="159"/>
         <source>Remanu demo: exit status {status}, files in {folder}</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="123"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="314"/>
         <source>no scan file given (property File)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="281"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="517"/>
         <source>defect {id} is not found any more ({count} defects)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="727"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="1037"/>
         <source>no weld pass</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="728"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="1038"/>
         <source>{label}: the plan is not safe to run, no program: {why}</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="750"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="1060"/>
         <source>{what} is not JSON: {error}</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="758"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="1068"/>
         <source>{label}: its repair job has no Program (add one with KRL post...)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="269"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="282"/>
         <source>Scan file</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="269"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="282"/>
         <source>Scans ({patterns})</source>
         <translation type="unfinished"></translation>
     </message>
@@ -750,124 +760,174 @@
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="283"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="296"/>
         <source>no scan file {file}: choose one with …</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="357"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="370"/>
         <source>{count} defect(s), {volume:.0f} mm³ missing in all</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="421"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="437"/>
         <source>{layers} layers, {beads} beads, {length:.0f} mm of weld, arc time {arc:.0f} s
 predicted flatness {flatness:.3f} mm; lowest point {lowest:.3f} mm above the nominal; underfill {underfill:.1f} mm²</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="531"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="547"/>
         <source>Flange poses</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="627"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="636"/>
         <source>CSV (*.csv)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="551"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="567"/>
         <source>the plane pose is six numbers x, y, z, a, b, c</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="561"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="577"/>
         <source>{count} complete pose(s): at least 3 are needed</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="576"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="592"/>
         <source> (orientation not calibrated)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="579"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="595"/>
         <source>RMS {rms:.4f} mm, max {max:.4f} mm over {count} poses</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="583"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="599"/>
         <source>pose {number} looks bad: left out</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="589"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="605"/>
         <source>TCP calibration needs at least 3 complete poses</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="624"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="633"/>
         <source>Scanner markers</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="627"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="636"/>
         <source>Robot markers</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="678"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="687"/>
         <source>{count} complete marker(s): at least 3 are needed</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="694"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="703"/>
         <source>RMS {rms:.4f} mm over {count} markers</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="696"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="705"/>
         <source>; left out as wrong: {markers}</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="699"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="708"/>
         <source>expected error at defect {number}: {error:.4f} mm RMS</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="705"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="714"/>
         <source>frame calibration needs at least 3 markers measured in both</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="755"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="756"/>
         <source>not safe to run, no program: {problems}</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="758"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="759"/>
         <source>{files}: {passes} passes, cycle time {cycle:.0f} s, joint margin {margin:.1f} deg</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="771"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="772"/>
         <source>Remanu: wrote {files}</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="774"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="775"/>
         <source>Remanu: the plan is not safe to run: no program written</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/view_providers.py" line="243"/>
+        <location filename="../../RemanuWorkbench/gui/view_providers.py" line="246"/>
         <source>Remanu: {label}: the robot cannot be drawn: {error}</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="348"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="354"/>
         <source>Kind is model but no model file is given (property Model)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/cam.py" line="48"/>
+        <source>{label}: no Program linked</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/cam.py" line="69"/>
+        <source>{label} has no Program: add one with KRL post... first</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/cam.py" line="74"/>
+        <source>{label} has no defect solid for CAM&apos;s model</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/cam.py" line="80"/>
+        <source>{label} (KRL)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/cam.py" line="88"/>
+        <source>{label} CAM</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/commands.py" line="175"/>
+        <source>Remanu: {label} made; CAM&apos;s Post Process writes {file}</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/dependencies.py" line="125"/>
+        <source>Every Python package the workbench uses can be imported.</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/dependencies.py" line="128"/>
+        <source>Installing {names}</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/dependencies.py" line="128"/>
+        <source>Cancel</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/dependencies.py" line="149"/>
+        <source>Installed into {folder}. Restart FreeCAD to load the workbench.</source>
         <translation type="unfinished"></translation>
     </message>
 </context>
@@ -1657,6 +1717,19 @@ predicted flatness {flatness:.3f} mm; lowest point {lowest:.3f} mm above the nom
     </message>
 </context>
 <context>
+    <name>Remanu_CamJob</name>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/commands.py" line="39"/>
+        <source>CAM Job for the program</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/commands.py" line="39"/>
+        <source>A FreeCAD CAM Job posting the repair program with the remanu_krl post: select it, CAM &gt; Post Process writes the .src/.dat pair</source>
+        <translation type="unfinished"></translation>
+    </message>
+</context>
+<context>
     <name>Remanu_Defects</name>
     <message>
         <location filename="../../RemanuWorkbench/gui/commands.py" line="39"/>
@@ -1692,6 +1765,19 @@ predicted flatness {flatness:.3f} mm; lowest point {lowest:.3f} mm above the nom
     <message>
         <location filename="../../RemanuWorkbench/gui/commands.py" line="39"/>
         <source>The scan&apos;s deviation from the nominal, shown as colours</source>
+        <translation type="unfinished"></translation>
+    </message>
+</context>
+<context>
+    <name>Remanu_InstallDependencies</name>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/dependencies.py" line="110"/>
+        <source>Install Python dependencies...</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/dependencies.py" line="111"/>
+        <source>Install the Python packages the workbench needs (open3d, python-fcl, ...) with FreeCAD&apos;s own Python, into FreeCAD&apos;s AdditionalPythonPackages</source>
         <translation type="unfinished"></translation>
     </message>
 </context>
@@ -1776,7 +1862,7 @@ predicted flatness {flatness:.3f} mm; lowest point {lowest:.3f} mm above the nom
 <context>
     <name>Workbench</name>
     <message>
-        <location filename="../../InitGui.py" line="40"/>
+        <location filename="../../InitGui.py" line="49"/>
         <source>Remanu</source>
         <translation type="unfinished"></translation>
     </message>
@@ -1786,8 +1872,8 @@ predicted flatness {flatness:.3f} mm; lowest point {lowest:.3f} mm above the nom
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../InitGui.py" line="34"/>
-        <source>Remanu: cannot load the workbench: {error}. Install its Python packages (make install in the Remanu checkout, or pip install numpy scipy open3d trimesh shapely matplotlib plyfile pyyaml)</source>
+        <location filename="../../InitGui.py" line="43"/>
+        <source>Remanu: cannot load the workbench: {error}. Reinstall its Python packages (Remanu &gt; Install Python dependencies, or make install in the Remanu checkout)</source>
         <translation type="unfinished"></translation>
     </message>
 </context>

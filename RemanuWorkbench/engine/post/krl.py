@@ -708,20 +708,15 @@ def _robot_program(item) -> RobotProgram | None:
     return adapter(item) if callable(adapter) else None
 
 
-def _cam_setup_item(item) -> bool:
-    """True for what FreeCAD CAM puts around the operations it posts: tool controllers and the
-    work-offset (fixture) objects it makes for the job (G54, G55, ...)."""
-    return hasattr(item, "ToolNumber") or re.fullmatch(r"G5[4-9](\.[1-9])?", str(getattr(item, "Label", ""))) is not None
-
-
-def export(objectslist, filename, argstring):
-    """FreeCAD CAM post entry point: post the one program in ``objectslist`` to ``filename`` (its
-    stem becomes the program name; ``"-"`` writes nothing). Returns the main .src text.
+def post_files(objectslist, name: str | None, argstring: str = "", passed_over=lambda item: False) -> dict[str, str]:
+    """The files (``{"NAME.src": text, ...}``, main .src first) of the one program in
+    ``objectslist``, named ``name`` (None: the program's own name).
 
     An item is a RobotProgram or a document object whose proxy has ``robot_program(obj)`` (the
     Remanu workbench's Program, Beads, Simulation or RepairJob: that job's program, only when it
-    passed simulation); items standing for the same program count once. CAM's tool controllers and
-    fixtures are passed over; anything else raises RemanuError, as do two different programs."""
+    passed simulation); items standing for the same program count once; items for which
+    ``passed_over(item)`` is true are left out (a CAM face passes its tool controllers and
+    fixtures). Anything else raises RemanuError, as do two different programs."""
     options = parse_arguments(argstring)
     programs, others = [], []
     for item in objectslist:
@@ -729,7 +724,7 @@ def export(objectslist, filename, argstring):
         if program is not None:
             if all(program is not known for known in programs):
                 programs.append(program)
-        elif not _cam_setup_item(item):
+        elif not passed_over(item):
             others.append(item)
     if others:
         what = getattr(others[0], "Label", None) or type(others[0]).__name__
@@ -738,9 +733,16 @@ def export(objectslist, filename, argstring):
     if len(programs) != 1:
         raise RemanuError(f"KRL post: expected one robot program, got {len(programs)}")
     program = programs[0]
-    if filename != "-":
-        program = replace(program, name=krl_name(Path(filename).stem, "file name"))
-    files = render_files(program, options)
+    if name is not None:
+        program = replace(program, name=krl_name(name, "file name"))
+    return render_files(program, options)
+
+
+def export(objectslist, filename, argstring, passed_over=lambda item: False):
+    """Post-processor entry point (FreeCAD CAM's script contract): post the one program in
+    ``objectslist`` (see :func:`post_files`) to ``filename``, whose stem becomes the program name,
+    writing the .src/.dat set atomically; ``"-"`` writes nothing. Returns the main .src text."""
+    files = post_files(objectslist, None if filename == "-" else Path(filename).stem, argstring, passed_over)
     if filename != "-":
         _write_rendered(Path(filename).parent, files)
     return next(iter(files.values()))
