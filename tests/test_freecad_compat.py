@@ -67,3 +67,41 @@ def test_repair_restores_every_function_and_class_the_renaming_moved():
     proc = subprocess.run([sys.executable, "-c", RENAME], capture_output=True, text=True, cwd=REPO, timeout=120)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert int(proc.stdout.split("RESTORED")[1]) >= 5
+
+
+def test_button_flags_work_with_qt5_ints_and_qt6_enum_flags():
+    """Qt5 (PySide2) button flags convert with int(); Qt6's are Python enum.Flag, which int()
+    rejects (FreeCAD 1.1's bundles): both give the combined value."""
+    import enum
+
+    from RemanuWorkbench.cad import compat
+
+    class Qt5(enum.IntFlag):
+        Ok = 0x400
+        Cancel = 0x400000
+
+    class Qt6(enum.Flag):
+        Ok = 0x400
+        Cancel = 0x400000
+
+    try:
+        int(Qt6.Ok | Qt6.Cancel)
+        raise AssertionError("enum.Flag converted with int(): the Qt6 case is not what it stands for")
+    except TypeError:
+        pass
+    assert compat.button_flags(Qt5.Ok, Qt5.Cancel) == 0x400400
+    assert compat.button_flags(Qt6.Ok, Qt6.Cancel) == 0x400400
+
+
+def test_cam_setup_items_are_told_from_programs():
+    """Both labels CAM gives its work-offset placeholder (0.20: "G54"...; 1.x: "Fixture"), and tool
+    controllers, are passed over by the post; a document object named like one is not."""
+    from types import SimpleNamespace
+
+    from RemanuWorkbench.cad import compat
+
+    for label in ("G54", "G59.3", "Fixture"):
+        assert compat.is_cam_setup_item(SimpleNamespace(Label=label, Path=None))
+    assert compat.is_cam_setup_item(SimpleNamespace(Label="TC: 5mm Endmill", ToolNumber=1))
+    assert not compat.is_cam_setup_item(SimpleNamespace(Label="Fixture", Proxy=object()))
+    assert not compat.is_cam_setup_item(SimpleNamespace(Label="Program"))

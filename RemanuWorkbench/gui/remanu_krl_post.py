@@ -39,6 +39,10 @@ def export(objectslist, filename, argstring):
                     "Remanu KRL post: CAM asks for the file name after posting, so the .dat cannot be written "
                     "beside it: set the CAM output policy to overwrite or append a unique ID\n")
             return krl.export(objectslist, "-", argstring, passed_over=compat.is_cam_setup_item)
+        if target.suffix.lower() != ".src":
+            FreeCAD.Console.PrintWarning(
+                f"Remanu KRL post: CAM writes the program to {target.name}; a KUKA controller loads it only as "
+                f"{target.stem}.src: set the Job's output file to end in .src (Remanu > CAM Job for the program does)\n")
         files = krl.post_files(objectslist, target.stem, argstring, passed_over=compat.is_cam_setup_item)
         (main, text), *others = files.items()
         target.parent.mkdir(parents=True, exist_ok=True)
