@@ -22,7 +22,8 @@ try:
     commands = set(Gui.listCommands())
     missing = [c for c in ("Remanu_Job", "Remanu_PlanAll", "Remanu_CamJob", "Remanu_InstallDependencies")
                if c not in commands]
-    result = "WORKBENCH_LOADED" if not missing and Gui.activeWorkbench().name() == "RemanuWorkbench" else "NOT %s" % missing
+    active = Gui.activeWorkbench().name() == "RemanuWorkbench"
+    result = "WORKBENCH_LOADED" if not missing and active else "NOT %s" % missing
 except Exception as exc:
     result = "FAILED %r" % exc
 open("RESULT", "w").write(result)
@@ -67,12 +68,14 @@ def check_fresh_profile():
     assert f"INSTALLED={HOME}/.local/share/FreeCAD/AdditionalPythonPackages/py313" in out, out[-3000:]
 
     code, out = run(["freecadcmd", "-c", "from RemanuWorkbench.gui import dependencies as d; "
-                     "import RemanuWorkbench.gui.objects, RemanuWorkbench.engine.job, RemanuWorkbench.engine.robot.collision; "
+                     "import RemanuWorkbench.gui.objects, RemanuWorkbench.engine.job; "
+                     "import RemanuWorkbench.engine.robot.collision; "
                      "print('STILL_MISSING=[%s]' % ','.join(p.pip for p in d.missing(optional=True)))"])
     assert "STILL_MISSING=[]" in out, out[-3000:]
 
     FREECAD1.host_path(HOME + "/check.py").write_text(GUI_CHECK.replace("RESULT", HOME + "/gui_result.txt"))
-    code, out = run(["env", "QTWEBENGINE_DISABLE_SANDBOX=1", "xvfb-run", "-a", "freecad", HOME + "/check.py"], timeout=300)
+    code, out = run(["env", "QTWEBENGINE_DISABLE_SANDBOX=1", "xvfb-run", "-a", "freecad", HOME + "/check.py"],
+                    timeout=300)
     result = FREECAD1.host_path(HOME + "/gui_result.txt")
     assert result.is_file(), out[-3000:]
     assert result.read_text() == "WORKBENCH_LOADED", result.read_text() + out[-3000:]

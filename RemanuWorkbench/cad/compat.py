@@ -1,13 +1,15 @@
 """Where FreeCAD 0.20, 1.0 and 1.1 differ, and nowhere else.
 
-Everything here is read from FreeCAD's own sources (see the issue notes in the README's install
-section): 0.20's ``PathScripts`` CAM became ``Path`` (0.21) and the CAM workbench (1.0); CAM's
-post command calls a script post as ``export(objects, "-", args)`` since 1.0 and writes the
-returned text itself, where 0.20 passed the file name and let the post write; the work-offset
-placeholder CAM hands the post is labelled "G54" (0.20) or "Fixture" (1.0); Qt6 builds (1.1
-bundles) reject ``int()`` of a button flag combination; 1.1 keeps user data in versioned folders (``.../FreeCAD/v1-1``), which
-``FreeCAD.getUserAppDataDir()`` names; the Addon Manager installs pip packages into
-``AdditionalPythonPackages`` (0.20) or ``AdditionalPythonPackages/py<XY>`` (1.0 and later).
+Read from FreeCAD's own sources (1.0.0's, and the main branch's for 1.1):
+- CAM: 0.20's ``PathScripts`` became ``Path`` (0.21) inside the CAM workbench (1.0). CAM's Post
+  Process calls a script post as ``export(objects, "-", args)`` since 1.0 and writes the returned
+  text itself; 0.20 passed the file name and let the post write. The work-offset placeholder CAM
+  hands the post is labelled "G54" (0.20) or "Fixture" (1.0).
+- Qt: Qt6 builds (1.1's bundles) reject ``int()`` of a button flag combination.
+- Folders: 1.1 keeps user data in versioned folders (``.../FreeCAD/v1-1``), which
+  ``FreeCAD.getUserAppDataDir()`` names; the Addon Manager installs pip packages into
+  ``AdditionalPythonPackages`` (0.20) or ``AdditionalPythonPackages/py<XY>`` (1.0 and later).
+- Python: PySide2 5.15 renames ``typing``'s names, which breaks isinstance checks on 3.12+.
 
 FreeCAD is imported inside the functions: :func:`repair_typing_names` also serves a plain Python
 that loaded FreeCAD (the ``remanu`` command line).

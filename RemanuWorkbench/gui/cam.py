@@ -71,7 +71,8 @@ def make_cam_job(repair_job):
     doc = repair_job.Document
     models = [o for o in doc.Objects if isinstance(getattr(o, "Proxy", None), Defect) and find_job(o) is repair_job]
     if not models:
-        raise RemanuError(translate("Remanu", "{label} has no defect solid for CAM's model").format(label=repair_job.Label))
+        raise RemanuError(translate("Remanu", "{label} has no defect solid for CAM's model")
+                          .format(label=repair_job.Label))
     if FreeCAD.ActiveDocument is not doc:
         FreeCAD.setActiveDocument(doc.Name)
     job = compat.create_cam_job(models)

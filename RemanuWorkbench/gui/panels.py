@@ -205,7 +205,8 @@ class TaskPanel:
 
     # task dialog protocol ----------------------------------------------------------------------
     def getStandardButtons(self):
-        return compat.button_flags(QtGui.QDialogButtonBox.StandardButton.Ok, QtGui.QDialogButtonBox.StandardButton.Cancel)
+        buttons = QtGui.QDialogButtonBox.StandardButton
+        return compat.button_flags(buttons.Ok, buttons.Cancel)
 
     def apply(self) -> None:
         """OK: store the widgets and recompute what depends on them."""
@@ -335,7 +336,7 @@ class DefectsPanel(TaskPanel):
         for b in self.BINDINGS:
             self.w(b.widget).valueChanged.connect(self.changed)
         table = self.w("defects")
-        table.horizontalHeader().setSectionResizeMode(QtGui.QHeaderView.ResizeToContents)
+        table.horizontalHeader().setSectionResizeMode(QtGui.QHeaderView.ResizeMode.ResizeToContents)
         self.show_defects()
 
     def changed(self, *args):
@@ -453,7 +454,7 @@ class TablePanel(TaskPanel):
 
     def setup(self):
         table = self.w(self.TABLE)
-        table.horizontalHeader().setSectionResizeMode(QtGui.QHeaderView.Stretch)
+        table.horizontalHeader().setSectionResizeMode(QtGui.QHeaderView.ResizeMode.Stretch)
         table.itemChanged.connect(self.edited)
         self.w("addRow").clicked.connect(lambda: self.add_rows([[""] * self.COLUMNS]))
         self.w("removeRows").clicked.connect(self.remove_selected)

@@ -42,7 +42,8 @@ def export(objectslist, filename, argstring):
         if target.suffix.lower() != ".src":
             FreeCAD.Console.PrintWarning(
                 f"Remanu KRL post: CAM writes the program to {target.name}; a KUKA controller loads it only as "
-                f"{target.stem}.src: set the Job's output file to end in .src (Remanu > CAM Job for the program does)\n")
+                f"{target.stem}.src: set the Job's output file to end in .src (Remanu > CAM Job for the program "
+                f"does)\n")
         files = krl.post_files(objectslist, target.stem, argstring, passed_over=compat.is_cam_setup_item)
         (main, text), *others = files.items()
         target.parent.mkdir(parents=True, exist_ok=True)

@@ -41,12 +41,13 @@ run() {
     mkdir -p "$root$checkout" "$root/etc/ssl/certs" "$root/opt"
     mount --bind "$checkout" "$root$checkout"
     if [ -d "$shared" ]; then mkdir -p "$root$shared"; mount --bind -o ro "$shared" "$root$shared"; fi
-    [ -d /etc/ssl/certs ] && mount --bind -o ro /etc/ssl/certs "$root/etc/ssl/certs"
+    # the host'"'"'s CA bundle (a proxy'"'"'s CA among them), copied: the root'"'"'s ca-certificates must stay writable
+    [ -f /etc/ssl/certs/ca-certificates.crt ] && cp /etc/ssl/certs/ca-certificates.crt "$root/etc/ssl/certs/"
     [ -d /opt ] && mount --bind -o ro /opt "$root/opt"
     [ -f /etc/pip.conf ] && cp /etc/pip.conf "$root/etc/pip.conf"
     cp /etc/resolv.conf "$root/etc/resolv.conf" 2>/dev/null || true
     n=$1; shift; envs=("${@:1:$n}"); shift "$n"
-    exec chroot "$root" env -i HOME=/root PATH=/usr/local/bin:/usr/bin:/bin LANG=C.UTF-8 "${envs[@]}" \
+    exec chroot "$root" env -i HOME=/root PATH=/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin LANG=C.UTF-8 "${envs[@]}" \
       ${REMANU_DISPLAY:+DISPLAY=$REMANU_DISPLAY} "$@"
   ' bash "$ROOT" "$CHECKOUT" "$SHARED" "${#envs[@]}" "${envs[@]}" "$@"
 }
@@ -65,8 +66,8 @@ build() {
     touch "$ROOT/.debootstrap-done"
   fi
   echo "installing FreeCAD 1.0 and its companions in the root"
-  "$0" run bash -c "apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq \
-      --no-install-recommends $PACKAGES >/dev/null"
+  "$0" run bash -c "export DEBIAN_FRONTEND=noninteractive; dpkg --configure -a && apt-get update -qq \
+      && apt-get install -y -qq --no-install-recommends $PACKAGES >/dev/null"
   "$0" run freecadcmd --version | grep -q "FreeCAD 1\." \
     || { echo "the root's freecadcmd is not FreeCAD 1.x" >&2; exit 1; }
   touch "$ROOT/.remanu-ready"
