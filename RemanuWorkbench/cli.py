@@ -144,9 +144,12 @@ def _cmd_markers(args) -> int:
 def _cmd_krl_check(args) -> int:
     from .engine.post import krl_check
 
-    report = krl_check.check_file(Path(args.src))
-    for line in report.lines():
-        print(line)
+    report = krl_check.check_path(Path(args.path))      # RemanuError for a PATH that is no KRL
+    if args.json:
+        _print_json(report.as_json())
+    else:
+        for line in report.lines():
+            print(line)
     return 0 if report.ok else 2
 
 
@@ -302,8 +305,9 @@ def build_parser() -> argparse.ArgumentParser:
     krl = sub.add_parser("krl", help="KUKA KRL tools")
     krlsub = krl.add_subparsers(dest="what", metavar="WHAT")
     krlsub.required = True
-    sp = krlsub.add_parser("check", help="validate a KRL program (.src with its .dat beside it)")
-    sp.add_argument("src", metavar="FILE.src")
+    sp = krlsub.add_parser("check", help="validate KRL: a .src with its .dat beside it, or a controller backup folder")
+    sp.add_argument("path", metavar="PATH", help="a .src/.sub/.dat file or a folder (every module under it)")
+    sp.add_argument("--json", action="store_true", help="print the verdicts as JSON")
     sp.set_defaults(func=_cmd_krl_check)
     return p
 

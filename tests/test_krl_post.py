@@ -8,6 +8,7 @@ import pytest
 
 from RemanuWorkbench.engine.errors import RemanuError
 from RemanuWorkbench.engine.frames import Frame
+from RemanuWorkbench.engine.krl import syntax
 from RemanuWorkbench.engine.post import krl, krl_check
 from RemanuWorkbench.engine.program import Configuration, RobotProgram, WeldIO, WeldPass
 
@@ -45,10 +46,17 @@ def repair_program(name="REPAIR", passes=None, **kwargs):
 
 
 def write_and_check(program, out_dir, options=None):
-    """Write the program, parse it back, demand a clean check; returns (paths, report)."""
+    """Write the program, parse it back, demand a clean check; returns (paths, report). The
+    checker's grammar must read every line the post wrote (one KRL model for both), and the
+    program must resolve without a warning: every name it uses is declared or KUKA's."""
     paths = krl.write_program(program, out_dir, options)
+    for path in paths:
+        module = syntax.parse_module(path.read_text(encoding="latin-1"), str(path))
+        unread = [line.text for line in module.lines if line.kind != "header" and line.tree is None]
+        assert unread == [] and module.problems == [], (unread, module.problems)
     report = krl_check.check_file(paths[0])
     assert report.ok, "\n".join(report.errors)
+    assert report.warnings == [], "\n".join(report.warnings)
     return paths, report
 
 

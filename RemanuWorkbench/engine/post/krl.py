@@ -40,9 +40,9 @@ import numpy as np
 from ..errors import RemanuError
 from ..frames import TOOL_DIRECTIONS, Frame, tool_direction_turn
 from ..program import Configuration, RobotProgram, WeldPass
-from .krl_check import (BUILTIN_TYPES, CONTEXT_WORDS, KEYWORDS, KNOWN_GLOBAL_POSITIONS,
-                        MAX_IO_INDEX, MAX_NAME_LENGTH, MAX_TIMER_INDEX, MAX_VEL_CP_M_S, REAL_MAX,
-                        SYSTEM_SUBPROGRAMS)
+from ..krl.language import (BUILTIN_TYPES, CONTEXT_WORDS, KEYWORDS, KNOWN_GLOBAL_POSITIONS,
+                             MAX_IO_INDEX, MAX_NAME_LENGTH, MAX_TIMER_INDEX, MAX_VEL_CP_M_S,
+                             REAL_MAX, SYSTEM_SUBPROGRAMS)
 
 TOOLTIP = """KUKA KRL post-processor (KR C4 / KSS 8): writes NAME.src and NAME.dat for a Remanu weld
 repair program: BAS tool/base (or explicit $TOOL/$BASE), home PTP, per bead a PTP approach with S/T,
