@@ -89,6 +89,16 @@ def _cmd_plan(args) -> int:
     return job.run_job(spec, report=print, document_writer=write_repair_document, brep_reader=read_face).exit_status
 
 
+def _cmd_replan(args) -> int:
+    from .engine import replan
+
+    return replan.run_replan(
+        Path(args.jobdir), Path(args.scan), out=None if args.out is None else Path(args.out), report=print,
+        document_writer=write_repair_document, process=args.process, robot=args.robot,
+        marker_diameter_mm=args.marker_diameter, part_thickness_mm=args.part_thickness,
+        **({} if args.flatness_target is None else {"flatness_target_mm": args.flatness_target})).exit_status
+
+
 # --- calibration ---------------------------------------------------------------------------------
 def _cmd_calibrate_tcp(args) -> int:
     from .engine import calibration
@@ -268,6 +278,22 @@ def build_parser() -> argparse.ArgumentParser:
                          "that give no underfill and this predicted flatness with the least metal")
     sp.add_argument("--out", default="remanu-out", metavar="DIR")
     sp.set_defaults(func=_cmd_plan)
+
+    sp = sub.add_parser("replan", help="closed loop: an as-built scan after some layers -> the bead measured, "
+                                       "the rest re-planned")
+    sp.add_argument("jobdir", metavar="JOBDIR", help="the folder `plan`, `run` or `demo` wrote")
+    sp.add_argument("--scan", required=True, metavar="AS_BUILT", help="the part scanned after some layers")
+    sp.add_argument("--process", default=None, metavar="PRESET|FILE", help="default: the job's")
+    sp.add_argument("--robot", default="kr5_arc", metavar="MODEL|FILE")
+    sp.add_argument("--marker-diameter", type=float, default=None, metavar="MM",
+                    help="tooling balls of this diameter: found in the as-built scan and, when the job lists "
+                         "the first scan's, registered on")
+    sp.add_argument("--part-thickness", type=float, default=20.0, metavar="MM")
+    sp.add_argument("--flatness-target", type=float, default=None, metavar="MM",
+                    help="tune the rest's layers and speed to this predicted flatness (default 0.3; the speed "
+                         "within the process's window, else 25 %% either way of its speed)")
+    sp.add_argument("--out", default=None, metavar="DIR", help="default JOBDIR/replan-1, -2, ...")
+    sp.set_defaults(func=_cmd_replan)
 
     cal = sub.add_parser("calibrate", help="cell calibration: torch TCP and scanner-to-robot frame")
     calsub = cal.add_subparsers(dest="what", metavar="WHAT")

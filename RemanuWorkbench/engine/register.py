@@ -224,3 +224,62 @@ def _check_constrained(points, surface: MeshSurface, frame: Frame, source: str) 
         raise DegenerateInputError(f"{source}: the scanned part of the nominal does not fix the scan's "
                                    "pose (a plane, a cylinder or a sphere alone can slide or turn): "
                                    "give the pose (markers) or a nominal with more faces")
+
+
+@dataclass(frozen=True, eq=False)
+class RescanRegistration:
+    """A later scan of the same part brought into the first scan's frame: ``later_to_first`` maps
+    the later scanner's coordinates to the first's (mm); ``method`` how ("markers": the tooling
+    balls seen in both; "icp": global search and trimmed ICP on the first scan's surface);
+    ``rms_mm`` the RMS distance to that surface of the later scan's points that lie on it (the
+    sound surface: trimmed at ``k_sigma`` robust sigmas, so what was deposited is left out) and
+    ``kept`` their share; ``marker_rms_mm`` the markers' fit residual (None without markers)."""
+
+    later_to_first: Frame
+    method: str
+    rms_mm: float
+    kept: float
+    marker_rms_mm: float | None
+    markers: int
+
+    def to_json(self) -> dict:
+        return {"method": self.method, "rms_mm": round(self.rms_mm, 5), "kept_share": round(self.kept, 4),
+                "marker_rms_mm": None if self.marker_rms_mm is None else round(self.marker_rms_mm, 5),
+                "markers": self.markers,
+                "later_to_first": [[round(float(x), 9) for x in row] for row in self.later_to_first.matrix]}
+
+
+def surface_residual(points: np.ndarray, surface, frame: Frame, k_sigma: float = 3.0) -> tuple[float, float]:
+    """(RMS mm, share) of ``points`` moved by ``frame`` that lie on ``surface`` (a
+    :class:`MeshSurface` or ``trimesh.Trimesh``): within ``k_sigma`` robust sigmas of it (the
+    sigma from the lower quartile of the distances, as the trimmed ICP takes it)."""
+    surface = surface if isinstance(surface, MeshSurface) else MeshSurface.from_trimesh(surface)
+    moved = frame.apply(np.asarray(points, float))
+    foot, _, _ = surface.closest(moved)
+    distance = np.linalg.norm(moved - foot, axis=1)
+    kept = distance < k_sigma * np.quantile(distance, 0.25) / 0.3186
+    return float(np.sqrt(np.mean(distance[kept] ** 2))), float(kept.mean())
+
+
+def register_rescan(points: np.ndarray, first_surface, later_markers=(), first_markers=None,
+                    max_points: int = 20_000, source: str = "scan", seed: int = 0) -> RescanRegistration:
+    """Register a later scan ``points`` ((n, 3), its scanner frame, mm) of a part to its first scan,
+    given as that scan's surface (``first_surface``: a :class:`MeshSurface` or ``trimesh.Trimesh``,
+    first scanner frame): on the tooling balls when at least three were found in the later scan
+    (``later_markers``, :class:`markers.Marker`) and the first scan's centres ``first_markers``
+    ((k, 3)) are known (the markers pin the pose where the surface would let a plate slide in its
+    plane, and ICP on a surface that changed between the scans would); else by :func:`register`'s
+    global search and trimmed ICP, which leaves out what changed (metal deposited in the defects):
+    the sound surface around them carries the fit. ``max_points``: of the later scan, used for
+    the ICP and the residual."""
+    from .calibration import calibrate_frame, match_markers
+
+    points = np.asarray(points, float)
+    subset = points[np.random.default_rng(seed).choice(len(points), min(max_points, len(points)), replace=False)]
+    if first_markers is not None and len(later_markers) >= 3 and len(first_markers) == len(later_markers):
+        fit = calibrate_frame(later_markers, match_markers(later_markers, np.asarray(first_markers, float)))
+        rms, kept = surface_residual(subset, first_surface, fit.frame)
+        return RescanRegistration(fit.frame, "markers", rms, kept, float(fit.rms_mm), len(fit.ids))
+    icp = register(points, first_surface, max_points=max_points, source=source, seed=seed)
+    rms, kept = surface_residual(subset, first_surface, icp.scan_to_nominal)
+    return RescanRegistration(icp.scan_to_nominal, "icp", rms, kept, None, 0)

@@ -481,3 +481,171 @@ def scanner_at(eye, target=(0.0, 0.0, 0.0), roll_deg: float = 0.0) -> Frame:
     x /= np.linalg.norm(x)
     axes = np.column_stack([x, np.cross(z, x), z]) @ Rotation.from_euler("z", roll_deg, degrees=True).as_matrix()
     return Frame.from_rt(axes, eye).inverse()
+
+
+# --- as-built scans: beads of a "true" process laid on the planned tracks -----------------------------
+# For testing the closed loop (engine/replan.py) against a process that is NOT the planner's: a
+# bead of its own height, width and cross-section shape, growing by ``drift`` per layer (heat
+# build-up), each cross-section of the track filling what lies under it on its own (a level per
+# station along the track that holds the bead's area: a short pool, round at the ends), laid on a fine
+# height field of the plate (plate frame). Its surface, scanned with noise in another pose, is the
+# as-built scan.
+
+@dataclass(frozen=True)
+class TrueProcess:
+    """The process as it really welds: beads ``width_mm`` wide and ``height_mm`` high on the first
+    layer of a defect, of cross-section ``kind`` (a :data:`beads.PROFILES` name), ``drift`` the
+    relative growth of the height per layer above the first."""
+
+    width_mm: float
+    height_mm: float
+    kind: str = "cosine"
+    drift: float = 0.0
+    pool_mm: float | None = None
+
+    @property
+    def pool_length_mm(self) -> float:
+        """``pool_mm``, else one bead width (a round pool)."""
+        return self.pool_mm or self.width_mm
+
+    def height_at(self, level: int) -> float:
+        return self.height_mm * (1.0 + self.drift * level)
+
+    def area_at(self, level: int) -> float:
+        from .beads import bead_area
+
+        return bead_area(self.kind, self.width_mm, self.height_at(level))
+
+
+@dataclass(eq=False)
+class PlateField:
+    """The plate's top face as a height field (plate frame, mm; 0 = the top face, negative below):
+    cell centres ``x`` (nx,), ``y`` (ny,), heights ``z`` (ny, nx), changed in place as beads are
+    laid; ``grooves``: what lies outside the field."""
+
+    x: np.ndarray
+    y: np.ndarray
+    z: np.ndarray
+    cell_mm: float
+    grooves: tuple
+
+    @classmethod
+    def of(cls, grooves, lower, upper, cell_mm: float = 0.25) -> "PlateField":
+        x = np.arange(lower[0], upper[0], cell_mm) + cell_mm / 2
+        y = np.arange(lower[1], upper[1], cell_mm) + cell_mm / 2
+        xx, yy = np.meshgrid(x, y)
+        xy = np.column_stack([xx.ravel(), yy.ravel()])
+        depth = np.max([g.depth_at(xy) for g in grooves], axis=0) if grooves else np.zeros(len(xy))
+        return cls(x, y, -depth.reshape(xx.shape), cell_mm, tuple(grooves))
+
+    def heights_at(self, xy: np.ndarray) -> np.ndarray:
+        """(n,) the surface height under plate points ``xy`` (n, 2): the field's (bilinear) where
+        it reaches, else the grooves'."""
+        from scipy.interpolate import RegularGridInterpolator
+
+        xy = np.asarray(xy, float)
+        inside = ((xy[:, 0] >= self.x[0]) & (xy[:, 0] <= self.x[-1]) & (xy[:, 1] >= self.y[0])
+                  & (xy[:, 1] <= self.y[-1]))
+        out = -(np.max([g.depth_at(xy) for g in self.grooves], axis=0) if self.grooves else np.zeros(len(xy)))
+        out[inside] = RegularGridInterpolator((self.y, self.x), self.z)(xy[inside][:, ::-1])
+        return out
+
+    def lay(self, path_xy: np.ndarray, process: TrueProcess, level: int, area_scale: float = 1.0) -> float:
+        """Lay one bead of ``process`` (its ``level``-th layer) along the polyline ``path_xy``
+        ((k, 2) plate mm), round at its ends, ``area_scale`` times its area (welded slower or
+        faster). Each station of the track (about
+        ``process.pool_length_mm`` long) holds the bead's area times its length: its level b solves sum over the station's
+        cells of max(0, b + y(r) − z) = area·length (r a cell's distance from the centre line;
+        bisection, all stations at once); the level then runs linearly between the stations'
+        middles (moved as a whole to keep the volume), and z becomes max(z, b + y(r)). Returns
+        the volume laid (mm³)."""
+        from .beads import profile
+
+        area, height = process.area_at(level) * area_scale, process.height_at(level) * area_scale
+        half = process.width_mm / 2.0
+        cell = self.cell_mm
+        laid = 0.0
+        for a, b in zip(path_xy[:-1], path_xy[1:]):
+            length = float(np.hypot(*(b - a)))
+            if length <= 0:
+                continue
+            along = (b - a) / length
+            j0, j1 = np.searchsorted(self.x, [min(a[0], b[0]) - half - cell, max(a[0], b[0]) + half + cell])
+            i0, i1 = np.searchsorted(self.y, [min(a[1], b[1]) - half - cell, max(a[1], b[1]) + half + cell])
+            xx, yy = np.meshgrid(self.x[j0:j1], self.y[i0:i1])
+            du, dv = xx - a[0], yy - a[1]
+            s = du * along[0] + dv * along[1]
+            r = np.hypot(dv * along[0] - du * along[1], s - np.clip(s, 0.0, length))
+            near = r < half
+            if not near.any():
+                continue
+            rows, cols = np.nonzero(near)
+            stations = max(1, int(round(length / process.pool_length_mm)))
+            station = np.clip((s[near] / length * stations).astype(np.int64), 0, stations - 1)
+            crown = profile(process.kind, r[near], process.width_mm, height)
+            below = self.z[i0:i1, j0:j1][rows, cols]
+            target = area * length / stations
+            lo = np.full(stations, below.min() - height)
+            hi = np.full(stations, below.max() + target / cell ** 2)
+            for _ in range(40):
+                mid = (lo + hi) / 2
+                held = np.bincount(station, np.maximum(mid[station] + crown - below, 0.0), stations) * cell * cell
+                low = held < target
+                lo, hi = np.where(low, mid, lo), np.where(low, hi, mid)
+            # The pool's level runs smoothly along the track between the stations' middles, moved
+            # as a whole so that the bead still holds its area times its length.
+            along_s = np.clip(s[near], 0.0, length)
+            level = np.interp(along_s, (np.arange(stations) + 0.5) * length / stations, (lo + hi) / 2)
+            lo1, hi1 = np.array(-height - area), np.array(height + area)
+            for _ in range(40):
+                mid = (lo1 + hi1) / 2
+                low = np.sum(np.maximum(level + mid + crown - below, 0.0)) * cell * cell < area * length
+                lo1, hi1 = (mid, hi1) if low else (lo1, mid)
+            new = np.maximum(below, level + (lo1 + hi1) / 2 + crown)
+            laid += float(np.sum(new - below)) * cell * cell
+            self.z[i0 + rows, j0 + cols] = new
+        return laid
+
+
+def plan_tracks(the_plan, levels=None, level_offset: int = 0) -> list:
+    """The bead tracks of ``the_plan`` (a :class:`job.Plan`) as the true process welds them:
+    [(centre line (k, 3) scanner mm, level, area scale)], in welding order; ``level`` the bead's
+    layer within its defect (bottom first, plus ``level_offset``: the layers welded before the
+    plan), ``area scale`` the metal it lays relative to the plan's bead (a bead with its own
+    ``area_mm2`` is welded slower or faster with the same wire feed); only the layers whose level
+    (before the offset) is in ``levels`` (default all)."""
+    from .beads import centre_line, process_bead
+
+    nominal_area = process_bead(the_plan.process).area_mm2
+    tracks = []
+    for dp in the_plan.defect_plans:
+        nominal = the_plan.inspection.map_of(dp.defect).nominal
+        level_of = {layer.index: layer.level for layer in dp.layers}
+        for bead in dp.beads:
+            level = level_of[bead.layer]
+            if levels is None or level in levels:
+                scale = 1.0 if bead.area_mm2 is None else bead.area_mm2 / nominal_area
+                tracks.append((nominal.from_surface(centre_line(bead)), level + level_offset, scale))
+    return tracks
+
+
+def lay_tracks(field: PlateField, tracks, plate_in_scanner: Frame, process: TrueProcess) -> float:
+    """Lay ``tracks`` (:func:`plan_tracks`) in order with ``process`` onto ``field``. Returns the
+    volume laid (mm³)."""
+    to_plate = plate_in_scanner.inverse()
+    return sum(field.lay(to_plate.apply(points)[:, :2], process, level, scale) for points, level, scale in tracks)
+
+
+def scan_as_built(field: PlateField, scanner_pose: Frame, n_points: int = 300_000, noise_mm: float = 0.03,
+                  seed: int = 7, balls=None, ball_diameter_mm: float = 20.0) -> np.ndarray:
+    """What the scanner records of the plate with ``field``'s surface: points uniform over the top
+    face (plate frame) at its height, Gaussian noise ``noise_mm``, tooling balls at ``balls``
+    ((k, 3) plate-frame centres, e.g. the cell's) when given; in the frame of a scanner whose view
+    of the plate is ``scanner_pose`` (plate -> scanner)."""
+    rng = np.random.default_rng(seed)
+    lx, ly = PLATE_SIZE_MM[:2]
+    xy = rng.uniform([-lx / 2 + 0.5, -ly / 2 + 0.5], [lx / 2 - 0.5, ly / 2 - 0.5], size=(n_points, 2))
+    points = np.column_stack([xy, field.heights_at(xy)]) + rng.normal(0.0, noise_mm, (n_points, 3))
+    if balls is not None:
+        points = np.vstack([points, scan_tooling_balls(np.asarray(balls, float), ball_diameter_mm / 2, noise_mm, rng)])
+    return scanner_pose.apply(points[rng.permutation(len(points))])

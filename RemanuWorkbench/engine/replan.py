@@ -1,0 +1,475 @@
+"""Closed loop between layers: a job folder + a scan of the part after some layers -> the rest re-planned.
+
+In: ``JOBDIR`` as ``plan``/``run``/``demo`` wrote it (summary.json: the nominal, the defects, the
+planned layers and beads in scanner coordinates, tool and base; surface.ply: the first scan's
+surface) and an as-built scan, in whatever pose the scanner had then. Out: a :class:`job.Plan`
+of what is left, planned with the bead as measured, and the ``"as_built"`` record of
+INTERFACE.md (``remanu replan``), written by :func:`job.write_outputs`.
+
+1. Register the as-built scan to the first one (:func:`register.register_rescan`): tooling balls
+   seen in both when the job lists them, else a global search; then trimmed ICP on the first
+   scan's surface, which leaves out the metal deposited since.
+2. Measure per defect on the nominal's grid what was deposited (as-built minus first scan):
+   how many of the planned layers are done (the deposit's top over the deepest layer's region
+   against the planned layer tops), the elevation gained per layer, and the deposit along each
+   track of the top layer done.
+3. Fit the real bead to the layers done: its area from the volume (the deposition model keeps
+   volume), its width by laying the done beads with the model (:func:`beads.predict_deposition`)
+   and matching the measured surface; the height follows through the profile, and with it the
+   flat-layer height A/L and the overlap ratio (w − L)/w the planner works with.
+4. Find what is still missing on the as-built map and plan it with the corrected process: as many
+   layers as the remaining depth needs, the last one adapted (the planner's own rules,
+   :func:`job.plan_defects` or :func:`job.tune_defects`); a defect already filled above the
+   nominal gets no layers, its overbuild is reported.
+"""
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from . import beads as beads_mod
+from . import defect as defect_mod
+from . import job as job_mod
+from .errors import InputFileError, RemanuError
+from .frames import Frame
+from .nominal import PlaneNominal
+from .process import load_process
+from .toolpath import Bead
+
+
+# --- the job that was planned ------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class JobRecord:
+    """What ``JOBDIR`` holds of the first plan: its ``summary`` (summary.json), the ``nominal``,
+    the first scan's ``surface`` (trimesh, first scanner frame) and its deviation map ``before``,
+    the planned ``defects`` (found again on that map, with the summary's ids), the planned
+    ``beads`` (part frame, per defect, with their layer's level within it) and ``layers``
+    ({index: (defect, level, base_mm, top_mm)}), the tool, the base (None: the part was placed at
+    the robot's work position), the program name and the first scan's tooling balls."""
+
+    folder: Path
+    summary: dict
+    nominal: PlaneNominal
+    surface: object
+    before: defect_mod.DeviationMap
+    defects: list
+    beads: dict
+    layers: dict
+    tool: Frame
+    base: Frame | None
+    name: str
+    marker_centres: np.ndarray | None
+
+
+def load_job(folder, process, surface_samples: int = 600_000) -> JobRecord:
+    """The first plan of ``folder`` (see :class:`JobRecord`; a folder ``replan`` wrote is one
+    too: its scan is then the first); ``process`` gives the defect threshold and map cell the
+    defects are found with again."""
+    from . import cloud as cloud_mod
+
+    folder = Path(folder)
+    path = folder / "summary.json"
+    try:
+        summary = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise InputFileError(path, "no such file: JOBDIR is the folder `remanu plan`, `run` or `demo` wrote") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputFileError(path, f"not a Remanu summary (JSON): {exc}") from None
+    try:
+        nominal_json, layers_json, robot = summary["nominal"], summary["layers"], summary["robot"]
+        kind = nominal_json["type"]
+    except (KeyError, TypeError):
+        raise InputFileError(path, "not a Remanu plan summary (no nominal, layers or robot)") from None
+    if kind != "plane" or "frame" not in nominal_json:
+        raise InputFileError(path, f"replan needs a plane nominal for now; this job's is a {kind}")
+    if not (folder / "surface.ply").is_file():
+        raise InputFileError(folder / "surface.ply", "no such file: the first scan's surface, which replan "
+                                                     "registers the as-built scan to")
+    try:
+        nominal = PlaneNominal(Frame(np.array(nominal_json["frame"], float)), float(nominal_json.get("rms_mm", 0.0)),
+                               1.0)
+        tool = Frame.from_kuka(*(float(robot["tool"][k]) for k in "xyzabc"))
+        base = (Frame.from_kuka(*(float(robot["base"][k]) for k in "xyzabc"))
+                if str(robot.get("placement", "")).startswith("calibrated") else None)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InputFileError(path, f"unreadable nominal frame, tool or base: {exc}") from None
+    surface = cloud_mod.read_mesh(folder / "surface.ply")
+    import trimesh
+
+    samples, _ = trimesh.sample.sample_surface(surface, surface_samples, seed=0)
+    before = defect_mod.deviation_map(samples, nominal, process.map_cell_mm)
+    found = defect_mod.find_defects(before, process.defect_threshold_mm, process.min_defect_area_mm2)
+    defects = []
+    for d in summary.get("defects", []):
+        centre = np.asarray(d["centroid"], float)
+        best = min(found, key=lambda f: np.linalg.norm(f.centroid - centre), default=None)
+        if best is not None and np.linalg.norm(best.centroid - centre) < 10.0:
+            defects.append(replace(best, id=int(d["id"])))
+    beads, layers, levels = {}, {}, {}
+    for layer in layers_json:
+        d = int(layer["defect"])
+        level = levels.setdefault(d, 0)
+        levels[d] += 1
+        layers[int(layer["index"])] = (d, level, float(layer["base_mm"]), float(layer["base_mm"] + layer["height_mm"]))
+        for i, b in enumerate(layer["beads"], start=1):
+            path_uvw = None if b.get("path") is None else nominal.to_surface(np.asarray(b["path"], float))
+            start, end = nominal.to_surface(np.array([b["start"], b["end"]], float))
+            beads.setdefault(d, []).append((level, Bead(layer=int(layer["index"]), defect=d, index=i, start=start,
+                                                        end=end, path=path_uvw)))
+    src = [f for f in summary.get("files", []) if str(f).lower().endswith(".src")]
+    # The first scan's tooling balls: the demo lists them with its calibration, a re-plan with its scan.
+    markers = (summary.get("calibration", {}).get("frame", {}).get("markers")
+               or summary.get("as_built", {}).get("markers"))
+    centres = None if not markers else np.array([m["centre_scanner"] for m in markers], float)
+    return JobRecord(folder=folder, summary=summary, nominal=nominal, surface=surface, before=before,
+                     defects=defects, beads=beads, layers=layers, tool=tool, base=base,
+                     name=Path(src[0]).stem if src else "REPAIR", marker_centres=centres)
+
+
+def next_out(folder) -> Path:
+    """``folder``/replan-1, or the first of -2, -3, ... not yet there."""
+    k = 1
+    while (Path(folder) / f"replan-{k}").exists():
+        k += 1
+    return Path(folder) / f"replan-{k}"
+
+
+# --- what was deposited --------------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class DefectProgress:
+    """One planned defect on the as-built scan: ``layers_done`` of its planned layers,
+    ``deposit_mm`` the median metal gained over its deepest layer's region, ``rise_per_layer_mm``
+    that over the layers done, ``tracks`` the deposit along each bead of the top layer done
+    ([{"layer", "bead", "deposit_mm"}]), ``overbuild_mm`` the highest point of its footprint
+    over the nominal."""
+
+    defect: object
+    layers_done: int
+    deposit_mm: float
+    rise_per_layer_mm: float | None
+    tracks: list
+    overbuild_mm: float
+    done_beads: list
+
+    def to_json(self) -> dict:
+        return {"defect": self.defect.id, "layers_done": self.layers_done, "deposit_mm": round(self.deposit_mm, 4),
+                "rise_per_layer_mm": None if self.rise_per_layer_mm is None else round(self.rise_per_layer_mm, 4),
+                "max_height_mm": round(self.overbuild_mm, 4), "tracks": self.tracks}
+
+
+def sample_map(dmap, uv: np.ndarray) -> np.ndarray:
+    """(n,) the map's plain cell means (``raw``, mm) at surface points ``uv`` (n, 2); NaN off it."""
+    rows, cols = dmap.cell_index(uv)
+    out = np.full(len(rows), np.nan)
+    on = rows >= 0
+    out[on] = dmap.raw[rows[on], cols[on]]
+    return out
+
+
+def measure_progress(record: JobRecord, after: defect_mod.DeviationMap) -> list[DefectProgress]:
+    """How far each planned defect of ``record`` is filled on the as-built map ``after`` (see
+    :class:`DefectProgress`)."""
+    out = []
+    before = record.before
+    for d in record.defects:
+        planned = sorted((lvl, base, top) for dd, lvl, base, top in record.layers.values() if dd == d.id)
+        floor = planned[0][1] if planned else -d.max_depth_mm
+        tops = np.array([floor] + [top for _, _, top in planned])     # the planned surface after k layers
+        uv = before.cell_centres(d.rows, d.cols)
+        # The deepest layer's region: every layer done covers it, so the metal gained there is theirs.
+        deepest = d.core & (d.depth > d.max_depth_mm - (tops[1] - tops[0] if len(tops) > 1 else 0.0))
+        rise = sample_map(after, uv) - before.raw[d.rows, d.cols]
+        gained = float(np.nanmedian(rise[deepest])) if deepest.any() else 0.0
+        done = int(np.argmin(np.abs(tops - (floor + gained))))
+        level_done = [b for lvl, b in record.beads.get(d.id, []) if lvl < done]
+        tracks = []
+        if done:
+            for lvl, b in record.beads.get(d.id, []):
+                if lvl == done - 1:
+                    line = b.points[:, :2]
+                    s = np.linspace(0.1, 0.9, 9)
+                    pts = line[0] + np.outer(s, line[-1] - line[0]) if len(line) == 2 else line
+                    gain = sample_map(after, pts) - sample_map(before, pts)
+                    tracks.append({"layer": b.layer, "bead": b.index,
+                                   "deposit_mm": round(float(np.nanmedian(gain)), 4)})
+        height_now = np.nanmax(sample_map(after, uv[d.core])) if d.core.any() else 0.0
+        out.append(DefectProgress(defect=d, layers_done=done, deposit_mm=gained,
+                                  rise_per_layer_mm=gained / done if done else None, tracks=tracks,
+                                  overbuild_mm=float(height_now), done_beads=level_done))
+    return out
+
+
+@dataclass(frozen=True)
+class BeadFit:
+    """The bead fitted to the layers done: ``area_mm2``, ``width_mm``, ``height_mm`` (its
+    ``kind`` of profile), ``rms_mm`` of the fitted prediction against the measured surface."""
+
+    kind: str
+    area_mm2: float
+    width_mm: float
+    height_mm: float
+    rms_mm: float
+
+    def process(self, process):
+        """``process`` with this bead (a measured single bead), spaced at the process's overlap
+        ratio, L = w (1 − η), and the flat layer it then builds, A/L, as its layer height; a
+        deposition efficiency, when the process gives one, set to what the bead shows (so that the
+        wire's deposit at another travel speed, :func:`toolpath.tune`, starts from this bead)."""
+        spacing = beads_mod.spacing_from_overlap(self.width_mm, process.overlap_ratio)
+        efficiency = process.deposition_efficiency
+        if efficiency > 0:
+            efficiency *= self.area_mm2 / beads_mod.wire_bead_area(
+                process.wire_diameter_mm, process.wire_feed_speed_m_min, process.travel_speed_m_min, efficiency)
+        return replace(process, measured_bead_width_mm=self.width_mm, measured_bead_height_mm=self.height_mm,
+                       centre_spacing_mm=spacing, layer_height_mm=self.area_mm2 / spacing,
+                       deposition_efficiency=efficiency)
+
+
+def fit_bead(record: JobRecord, after, progress: list, process, width_range=(0.6, 1.6),
+             max_slope: float = 0.5) -> BeadFit | None:
+    """Fit the real bead to the layers done (see the module docstring, step 3); None when no
+    layer is done."""
+    from scipy.optimize import minimize_scalar
+
+    done = [p for p in progress if p.done_beads]
+    if not done:
+        return None
+    model = beads_mod.process_bead(process)
+
+    def predictions(width: float, area: float):
+        variant = replace(process, measured_bead_width_mm=width,
+                          measured_bead_height_mm=beads_mod.bead_height_for_area(model.kind, width, area))
+        return [beads_mod.predict_deposition(record.before, p.defect, p.done_beads, variant) for p in done]
+
+    def measured(pred):
+        uu, vv = np.meshgrid(pred.u, pred.v)
+        return sample_map(after, np.column_stack([uu.ravel(), vv.ravel()])).reshape(uu.shape)
+
+    def cell_means(pred, heights, where):
+        """The as-built map's cells under ``where`` of ``pred``'s grid: (``heights`` averaged over
+        each, as the map averages the scan, the map's own mean)."""
+        uu, vv = np.meshgrid(pred.u, pred.v)
+        rows, cols = after.cell_index(np.column_stack([uu[where], vv[where]]))
+        on = rows >= 0
+        flat = rows[on] * after.shape[1] + cols[on]
+        cells, index, count = np.unique(flat, return_inverse=True, return_counts=True)
+        mean = np.bincount(index, heights[where][on]) / count
+        return mean, after.raw.reshape(-1)[cells]
+
+    first = predictions(model.width_mm, model.area_mm2)
+    laid = sum(float(np.nansum(p.predicted - p.scanned)) * p.cell_mm ** 2 for p in first)
+    found = 0.0
+    for p in first:
+        rise = measured(p) - p.scanned
+        found += float(np.nansum(np.where(np.isfinite(rise), rise, 0.0))) * p.cell_mm ** 2
+    # The deposition model keeps volume: the area scales with the metal found over the metal laid.
+    area = model.area_mm2 * found / laid if laid > 0 else model.area_mm2
+
+    def judged(pred) -> np.ndarray:
+        # The footprint less its steep walls, where a map cell's mean straddles the wall's height.
+        dv, du = np.gradient(np.nan_to_num(pred.scanned), pred.cell_mm)
+        return pred.inside & (np.hypot(du, dv) < max_slope)
+
+    def misfit(width: float) -> float:
+        r = []
+        for pred in predictions(width, area):
+            model_cells, seen = cell_means(pred, pred.predicted, judged(pred))
+            r.append(model_cells - seen)
+        r = np.concatenate(r)
+        r = r[np.isfinite(r)]
+        return float(np.sqrt(np.mean(r * r)))
+
+    best = minimize_scalar(misfit, bounds=(width_range[0] * model.width_mm, width_range[1] * model.width_mm),
+                           method="bounded", options={"xatol": 0.05})
+    width = float(best.x)
+    return BeadFit(kind=model.kind, area_mm2=float(area), width_mm=width,
+                   height_mm=float(beads_mod.bead_height_for_area(model.kind, width, area)), rms_mm=float(best.fun))
+
+
+# --- the rest, re-planned ---------------------------------------------------------------------------
+#: The rest is tuned to the flatness the paper's result is asked to beat by a margin.
+FLATNESS_TARGET_MM = 0.3
+#: Without a window of its own, the rest may be welded this much slower or faster than the
+#: process's speed (same wire feed): the loop sets the deposit rate to the bead it measured.
+SPEED_FACTOR = 1.25
+
+
+def with_speed_window(process, factor: float):
+    """``process`` with a travel-speed window of ``factor`` about its speed (slower and faster),
+    unless it has a window of its own (or ``factor`` is 1)."""
+    if factor <= 1.0 or 0 < process.min_travel_speed_m_min < process.max_travel_speed_m_min:
+        return process
+    return replace(process, min_travel_speed_m_min=process.travel_speed_m_min / factor,
+                   max_travel_speed_m_min=process.travel_speed_m_min * factor)
+
+
+def _assign_ids(remaining: list, record: JobRecord, after) -> list:
+    """The remaining defects numbered after the planned defect each lies in (the one it shares
+    most cells with); a second piece of one, or a new one, gets the next free number."""
+    owner = {}
+    for d in record.defects:
+        rows, cols = after.cell_index(record.before.cell_centres(d.rows[d.core], d.cols[d.core]))
+        owner.update({(r, c): d.id for r, c in zip(rows, cols) if r >= 0})
+    taken, out = set(), []
+    spare = max([d.id for d in record.defects] + [0]) + 1
+    for d in remaining:
+        votes = [owner.get((r, c)) for r, c in zip(d.rows[d.core], d.cols[d.core])]
+        votes = [v for v in votes if v is not None]
+        ident = max(set(votes), key=votes.count) if votes else None
+        if ident is None or ident in taken:
+            ident, spare = spare, spare + 1
+        taken.add(ident)
+        out.append(replace(d, id=ident))
+    return out
+
+
+def replan(jobdir, scan, out=None, process=None, robot: str = "kr5_arc", marker_diameter_mm: float | None = None,
+           flatness_target_mm: float | None = FLATNESS_TARGET_MM, pattern: str = "zigzag", alternate: str = "reverse",
+           part_thickness_mm: float = 20.0, speed_factor: float = SPEED_FACTOR, report=lambda s: None):
+    """Register ``scan`` (the as-built part) to the job of ``jobdir``, measure what was deposited,
+    fit the bead and plan what is left (module docstring). ``process``: the job's preset (default
+    the one its summary names); ``marker_diameter_mm``: the tooling balls' diameter, to find them
+    in the as-built scan (registration from them when the job lists the first scan's);
+    ``flatness_target_mm``: the rest is tuned to it (:func:`job.tune_defects`; None: planned with
+    the process's own heights), its travel speed within the process's window or, when it gives
+    none, within ``speed_factor`` of its speed either way (:func:`with_speed_window`); the rest as
+    ``plan`` takes them. Returns (the :class:`job.Plan` of the rest, its ``{"as_built": ...}``
+    summary record); nothing is written."""
+    from .register import register_rescan
+    from .robot.model import load_robot
+
+    t0 = time.perf_counter()
+    timings: dict = {}
+    jobdir = Path(jobdir)
+    if not jobdir.is_dir():
+        raise RemanuError(f"{jobdir}: no such job folder")
+    out = next_out(jobdir) if out is None else Path(out)
+    job_mod.check_bead_options(pattern, alternate)
+    job_mod.check_flatness_target(flatness_target_mm)
+    summary_process = _summary_process(jobdir)
+    the_process = load_process(process or summary_process or "paw-a3")
+    robot_model = load_robot(robot)
+    with job_mod._timer(timings, "read"):
+        record = load_job(jobdir, the_process)
+    cleaned, points_read, markers, segmentation = job_mod.read_part(
+        scan, marker_diameter_mm=marker_diameter_mm, resolution_mm=job_mod.GRID_SHARE * the_process.map_cell_mm,
+        timings=timings)
+    with job_mod._timer(timings, "register"):
+        registration = register_rescan(cleaned.points, record.surface, markers, record.marker_centres,
+                                       source=str(scan))
+    if registration.method != "markers":
+        # Safety: on a plate the sound surface alone does not pin the pose (a search locked onto a
+        # pose 324 mm off with an RMS of 0.03 mm on the demo plate), and a program planned in a
+        # wrong pose would weld beside the defect. Until the surface registration can tell, the
+        # tooling balls are required.
+        raise InputFileError(Path(scan), "cannot register it to the first scan on tooling balls (at least 3 found "
+                                         "in both scans are needed; give --marker-diameter, and a job whose "
+                                         "summary.json lists the first scan's balls): not re-planned")
+    report(f"{scan}: registered to the first scan ({registration.method}"
+           f"{f', {registration.markers} markers' if registration.markers else ''}): "
+           f"RMS {registration.rms_mm:.3f} mm")
+    moved = registration.later_to_first
+    cloud = replace(cleaned, points=moved.apply(cleaned.points),
+                    normals=None if cleaned.normals is None else moved.apply_vector(cleaned.normals))
+    nominal = record.nominal
+    with job_mod._timer(timings, "defects"):
+        after = job_mod.map_part(nominal, cloud, the_process.map_cell_mm)
+        progress = measure_progress(record, after)
+    with job_mod._timer(timings, "bead_fit"):
+        fit = fit_bead(record, after, progress, the_process)
+    corrected = with_speed_window(the_process if fit is None else fit.process(the_process), speed_factor)
+    model_before, model_after = beads_mod.process_bead(the_process), beads_mod.process_bead(corrected)
+    for p in progress:
+        report(f"defect {p.defect.id}: {p.layers_done} of its planned layers done, {p.deposit_mm:.2f} mm deposited")
+    if fit is not None:
+        report(f"bead measured: width {fit.width_mm:.2f} mm, height {fit.height_mm:.2f} mm, area "
+               f"{fit.area_mm2:.2f} mm2 (model: {model_before.width_mm:.2f} x {model_before.height_mm:.2f} mm, "
+               f"{model_before.area_mm2:.2f} mm2); flat layer {corrected.layer_height_mm:.3f} mm")
+    with job_mod._timer(timings, "defects"):
+        remaining, overbuild, fit_check = job_mod.findings(after, nominal, cloud, corrected.defect_threshold_mm,
+                                                           corrected.min_defect_area_mm2)
+        remaining = _assign_ids(remaining, record, after)
+    inspection = job_mod.Inspection(source=str(scan), cloud=cloud, nominal=nominal, deviation=after,
+                                    defects=remaining, points_read=points_read, timings=timings, markers=markers,
+                                    overbuild=overbuild, fit=fit_check, segmentation=segmentation)
+    # The as-built surface (first scanner frame) beside the planning, as `plan` builds it: the
+    # output folder is then a job folder itself, which the next re-scan is registered to.
+    surface = job_mod._beside(timings, "surface", job_mod.reconstruct_surface, cloud, nominal, after.cell_mm)
+    with job_mod._timer(timings, "layers_beads_prediction"):
+        if flatness_target_mm is None:
+            defect_plans = job_mod.plan_defects(inspection, corrected, pattern=pattern, alternate=alternate)
+        else:
+            defect_plans = job_mod.tune_defects(inspection, corrected, flatness_target_mm, pattern=pattern,
+                                                alternate=alternate)
+    for dp in defect_plans:
+        report(dp.summary_line())
+    spec = job_mod.JobSpec(scan=Path(scan), process=the_process.name if process is None else str(process),
+                           robot=robot, tool=record.tool, base=record.base, out=out, name=record.name,
+                           marker_diameter_mm=marker_diameter_mm, part_thickness_mm=part_thickness_mm,
+                           pattern=pattern, alternate=alternate, flatness_target_mm=flatness_target_mm)
+    with job_mod._timer(timings, "robot"):
+        program, placement, simulation, problems = job_mod.robot_program(
+            inspection, defect_plans, corrected, robot_model, tool=record.tool, base=record.base, name=record.name,
+            source=Path(scan).name, part_thickness_mm=part_thickness_mm)
+    the_plan = job_mod.Plan(spec=spec, inspection=inspection, process=corrected, defect_plans=defect_plans,
+                            program=program, simulation=simulation, placement=placement, problems=problems,
+                            timings=timings, surface=surface.result())
+    planned = {dp.defect.id: dp for dp in defect_plans}
+    per_defect = []
+    for p in progress:
+        rest = [dp for i, dp in planned.items() if i == p.defect.id]
+        row = {"defect": p.defect.id, "layers_done": p.layers_done,
+               "remaining_volume_mm3": round(sum(dp.defect.volume_mm3 for dp in rest), 1),
+               "remaining_max_depth_mm": round(max([dp.defect.max_depth_mm for dp in rest], default=0.0), 4),
+               "layers_planned": sum(len(dp.layers) for dp in rest), "measured": p.to_json()}
+        if not rest:
+            row["overbuild_mm"] = round(p.overbuild_mm, 4)
+            report(f"defect {p.defect.id}: filled (highest point {p.overbuild_mm:+.2f} mm over the nominal): no layers")
+        per_defect.append(row)
+    # The layer height as REFERENCE.md defines it, A/L: the measured bead's area over the spacing
+    # the done layers were welded at (the model's own layer height, the model's area over it).
+    as_built = {
+        "scan": str(scan), "job": str(jobdir), "registration_rms_mm": round(registration.rms_mm, 5),
+        "registration": registration.to_json(),
+        "layers_done": max((p.layers_done for p in progress), default=0),
+        "measured_layer_height_mm": None if fit is None else round(fit.area_mm2 / the_process.centre_spacing_mm, 4),
+        "measured_bead_width_mm": None if fit is None else round(fit.width_mm, 4),
+        "measured_bead": None if fit is None else {"width_mm": round(fit.width_mm, 4), "height_mm": round(fit.height_mm, 4),
+                                                   "area_mm2": round(fit.area_mm2, 4), "profile": fit.kind,
+                                                   "fit_rms_mm": round(fit.rms_mm, 4)},
+        "model": {"before": _model_json(the_process, model_before), "after": _model_json(corrected, model_after)},
+        "remaining_volume_mm3": round(sum(dp.defect.volume_mm3 for dp in defect_plans), 1),
+        "travel_speed_window_m_min": [round(corrected.min_travel_speed_m_min, 4),
+                                      round(corrected.max_travel_speed_m_min, 4)],
+        "per_defect": per_defect,
+        # The tooling balls of this scan in the first scan's frame: what the next re-scan registers on.
+        "markers": [{"id": m.id, "centre_scanner": [round(float(v), 4) for v in moved.apply(m.centre)]}
+                    for m in markers],
+        "seconds": round(time.perf_counter() - t0, 3)}
+    return the_plan, {"as_built": as_built}
+
+
+def _model_json(process, bead) -> dict:
+    return {"layer_height_mm": round(process.layer_height_mm, 4), "bead_width_mm": round(bead.width_mm, 4),
+            "deposition_efficiency": round(process.deposition_efficiency, 4),
+            "bead_height_mm": round(bead.height_mm, 4), "bead_area_mm2": round(bead.area_mm2, 4),
+            "centre_spacing_mm": round(process.centre_spacing_mm, 4),
+            "overlap_ratio": round(beads_mod.overlap_ratio(bead.width_mm, process.centre_spacing_mm), 4)}
+
+
+def _summary_process(jobdir: Path) -> str | None:
+    try:
+        return json.loads((jobdir / "summary.json").read_text()).get("process")
+    except (OSError, ValueError, AttributeError):
+        return None
+
+
+def run_replan(jobdir, scan, out=None, report=lambda s: None, document_writer=None, **options):
+    """:func:`replan`, then everything ``plan`` writes (:func:`job.write_outputs`) into ``out``
+    (default ``jobdir``/replan-N) with the ``"as_built"`` record in summary.json."""
+    the_plan, extra = replan(jobdir, scan, out=out, report=report, **options)
+    return job_mod.write_outputs(the_plan, report, extra, document_writer=document_writer)

@@ -1,0 +1,235 @@
+"""The closed loop (engine/replan.py, `remanu replan`): re-scan after layers, bead measured, rest re-planned.
+
+The part is the bundled sample (two grooves, tooling balls), planned as `plan` plans it. What the
+robot lays is simulated by a "true" process that is not the planner's model (engine/sample.py:
+its own bead, 20 % taller and 10 % narrower than the model, a growth per layer, each short stretch
+of the track filling what lies under it), and the as-built scan is taken of that in another pose
+with scanner noise.
+"""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from RemanuWorkbench.engine import beads, cloud, job, replan, sample
+from RemanuWorkbench.engine.errors import RemanuError
+
+MODEL = beads.process_bead(job.load_process("paw-a3"))
+TRUE = sample.TrueProcess(width_mm=0.9 * MODEL.width_mm, height_mm=1.2 * MODEL.height_mm, kind="parabola",
+                          drift=0.03)
+FIELD_BOX = ((-115.0, -70.0), (100.0, 60.0))        # plate frame, mm: both grooves and their rims
+LATER_VIEW = sample.scanner_at([-80.0, 120.0, 420.0], roll_deg=40.0)   # not the first scan's pose
+
+
+def footprints(case, field):
+    """Each groove's footprint on ``field`` (cells more than 0.2 mm deep in the milled plate)."""
+    xx, yy = np.meshgrid(field.x, field.y)
+    xy = np.column_stack([xx.ravel(), yy.ravel()])
+    return [(g.depth_at(xy) > 0.2).reshape(xx.shape) for g in case.grooves]
+
+
+def surface_figures(field, inside):
+    """(flatness from the best-fit plane, lowest, highest, mean height over the nominal) mm."""
+    z = field.z[inside]
+    return beads.flatness(field.x, field.y, field.z, inside), float(z.min()), float(z.max()), float(z.mean())
+
+
+@pytest.fixture(scope="module")
+def loop(tmp_path_factory):
+    """The first plan, 2 layers of it welded by the true process, the re-scan, the re-plan, and
+    the rest welded by the same true process; and the open-loop plan welded by it all through."""
+    root = tmp_path_factory.mktemp("replan")
+    case = sample.make_sample(n_points=300_000, with_cell=True)
+    jobdir = root / "job"
+    jobdir.mkdir()
+    cloud.write_ply(jobdir / "scan.ply", case.points)
+    calibration = job.calibrate_sample_cell(case)
+    first = job.plan(job.JobSpec(scan=jobdir / "scan.ply", tool=calibration["tool_frame"],
+                                 base=calibration["base_frame"], out=jobdir, marker_diameter_mm=20.0))
+    markers = [{"id": m.id, "centre_scanner": m.centre.tolist()} for m in first.inspection.markers]
+    job.write_outputs(first, extra_summary={"calibration": {"frame": {"markers": markers}}})
+    tracks = sample.plan_tracks(first)
+    field = sample.PlateField.of(case.grooves, *FIELD_BOX)
+    laid_two = sample.lay_tracks(field, [t for t in tracks if t[1] < 2], case.plate_in_scanner, TRUE)
+    before_rest = field.z.copy()
+    scan = root / "as_built.ply"
+    cloud.write_ply(scan, sample.scan_as_built(field, LATER_VIEW, balls=case.cell.ball_centres_plate))
+    outcome = replan.run_replan(jobdir, scan, marker_diameter_mm=20.0)
+    rest = outcome.plan
+    sample.lay_tracks(field, sample.plan_tracks(rest, level_offset=2), case.plate_in_scanner, TRUE)
+    open_loop = sample.PlateField.of(case.grooves, *FIELD_BOX)
+    sample.lay_tracks(open_loop, tracks, case.plate_in_scanner, TRUE)
+    return {"case": case, "jobdir": jobdir, "first": first, "tracks": tracks, "scan": scan, "outcome": outcome,
+            "summary": json.loads((jobdir / "replan-1" / "summary.json").read_text()), "closed": field,
+            "open": open_loop, "before_rest": before_rest, "laid_two": laid_two, "root": root}
+
+
+def test_summary_has_the_as_built_record(loop):
+    s = loop["summary"]
+    a = s["as_built"]
+    for key in ("registration_rms_mm", "layers_done", "measured_layer_height_mm", "measured_bead_width_mm",
+                "model", "remaining_volume_mm3", "per_defect"):
+        assert key in a
+    assert set(a["model"]) == {"before", "after"}
+    assert {"layer_height_mm", "bead_width_mm"} <= set(a["model"]["after"])
+    assert sorted(p["defect"] for p in a["per_defect"]) == sorted(d["id"] for d in loop["first"].summary([])["defects"])
+    for p in a["per_defect"]:
+        assert {"defect", "remaining_volume_mm3", "remaining_max_depth_mm", "layers_done"} <= set(p)
+    # "layers" only for what is left: numbered from 1, every one of a defect still open.
+    assert [L["index"] for L in s["layers"]] == list(range(1, len(s["layers"]) + 1))
+    assert s["layers"] and len(s["layers"]) < len(loop["first"].summary([])["layers"])
+    assert loop["outcome"].exit_status == 0
+
+
+def test_registered_on_the_markers_to_scanner_noise(loop):
+    a = loop["summary"]["as_built"]
+    assert a["registration"]["method"] == "markers" and a["registration"]["markers"] == 5
+    assert a["registration_rms_mm"] < 2 * loop["case"].noise_mm
+    # The registration maps the later scanner to the first: compare with the poses the scans were taken in.
+    later_to_first = np.array(a["registration"]["later_to_first"])
+    truth = (loop["case"].plate_in_scanner @ LATER_VIEW.inverse()).matrix
+    corners = np.array([[-150, -100, 0, 1], [150, -100, 0, 1], [150, 100, 0, 1], [-150, 100, 0, 1.0]])
+    moved = (later_to_first @ LATER_VIEW.matrix @ corners.T).T[:, :3]
+    assert np.abs(moved - (truth @ LATER_VIEW.matrix @ corners.T).T[:, :3]).max() < 0.1
+
+
+def test_layers_done_and_the_bead_measured(loop):
+    a = loop["summary"]["as_built"]
+    assert [p["layers_done"] for p in a["per_defect"]] == [2, 2]
+    assert a["layers_done"] == 2
+    # The true layer height of the two layers (A/L at the spacing they were welded at), with its growth.
+    spacing = loop["first"].process.centre_spacing_mm
+    true_area = np.mean([TRUE.area_at(0), TRUE.area_at(1)])
+    assert a["measured_layer_height_mm"] == pytest.approx(true_area / spacing, rel=0.05)
+    assert a["measured_bead"]["area_mm2"] == pytest.approx(true_area, rel=0.05)
+    assert a["measured_bead_width_mm"] == pytest.approx(TRUE.width_mm, rel=0.08)
+    assert a["model"]["before"]["bead_width_mm"] == pytest.approx(MODEL.width_mm, abs=1e-3)
+    # The model learnt the narrower, taller bead: the spacing follows the width at the process's overlap.
+    after = a["model"]["after"]
+    assert after["bead_width_mm"] < 0.96 * MODEL.width_mm and after["bead_height_mm"] > 1.08 * MODEL.height_mm
+    assert after["overlap_ratio"] == pytest.approx(loop["first"].process.overlap_ratio, abs=1e-3)
+
+
+def test_remaining_volume_is_what_the_true_process_left(loop):
+    a = loop["summary"]["as_built"]
+    first_volume = sum(d["volume_mm3"] for d in loop["first"].summary([])["defects"])
+    # What is left is the first volume less the metal laid into the grooves, give or take their rims.
+    assert a["remaining_volume_mm3"] == pytest.approx(first_volume - loop["laid_two"], rel=0.1)
+
+
+def test_the_rest_welded_ends_without_underfill_and_nearer_the_target_than_open_loop(loop):
+    case, overbuild = loop["case"], loop["first"].process.overbuild_mm
+    for inside in footprints(case, loop["closed"]):
+        closed = surface_figures(loop["closed"], inside)
+        open_ = surface_figures(loop["open"], inside)
+        assert closed[1] >= 0.0                         # no underfill
+        # Open loop, the taller bead overfills by more than 0.5 mm beyond the allowance.
+        assert open_[2] - overbuild > 0.5
+        # Closed loop: the surface ends nearer the allowance, and flatter.
+        assert abs(closed[3] - overbuild) < abs(open_[3] - overbuild) - 0.2
+        assert closed[0] < open_[0]
+
+
+def test_the_rest_is_a_checked_krl_pair(loop):
+    from RemanuWorkbench.engine.post import krl_check
+
+    out = loop["jobdir"] / "replan-1"
+    assert {"REPAIR.src", "REPAIR.dat"} <= set(loop["summary"]["files"])
+    assert krl_check.check_file(out / "REPAIR.src").ok
+
+
+def test_a_filled_defect_gets_no_layers(loop):
+    """All the first plan's layers welded by the true process: both grooves stand above the
+    nominal, nothing is planned, the overbuild is reported and no program is written."""
+    case = loop["case"]
+    scan = loop["root"] / "filled.ply"
+    cloud.write_ply(scan, sample.scan_as_built(loop["open"], LATER_VIEW, balls=case.cell.ball_centres_plate, seed=3))
+    the_plan, extra = replan.replan(loop["jobdir"], scan, marker_diameter_mm=20.0)
+    assert the_plan.defect_plans == [] and not the_plan.program.passes
+    for p in extra["as_built"]["per_defect"]:
+        assert p["layers_done"] == max(dp.layers[-1].level for dp in loop["first"].defect_plans
+                                       if dp.defect.id == p["defect"]) + 1
+        assert p["remaining_volume_mm3"] == 0 and p["overbuild_mm"] > 0.3
+
+
+def test_next_out_counts_up(tmp_path):
+    assert replan.next_out(tmp_path) == tmp_path / "replan-1"
+    (tmp_path / "replan-1").mkdir()
+    assert replan.next_out(tmp_path) == tmp_path / "replan-2"
+
+
+def test_cli_bad_input_is_one_line_and_writes_nothing(loop, tmp_path, capsys):
+    from RemanuWorkbench.cli import main
+
+    empty = tmp_path / "notajob"
+    empty.mkdir()
+    assert main(["replan", str(empty), "--scan", str(loop["scan"])]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "summary.json" in err[0]
+    assert list(empty.iterdir()) == []
+    bad = tmp_path / "bad.ply"
+    bad.write_text("ply\nformat ascii 1.0\nelement vertex 3\nend_header\n1 2\n")
+    before = sorted(p.name for p in loop["jobdir"].iterdir())
+    assert main(["replan", str(loop["jobdir"]), "--scan", str(bad)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "bad.ply" in err[0]
+    assert sorted(p.name for p in loop["jobdir"].iterdir()) == before
+
+
+def test_engine_refuses_a_folder_that_is_no_job(tmp_path):
+    with pytest.raises(RemanuError, match="no such job folder"):
+        replan.replan(tmp_path / "missing", tmp_path / "scan.ply")
+
+
+def test_the_replan_folder_is_a_job_for_the_next_rescan(loop):
+    """What replan writes is registered to and measured against by the next re-scan: its
+    surface, its tooling balls (in the first scan's frame), its layers and defects."""
+    out = loop["jobdir"] / "replan-1"
+    assert "surface.ply" in loop["summary"]["files"]
+    record = replan.load_job(out, loop["first"].process)
+    first = np.array([m["centre_scanner"] for m in
+                      json.loads((loop["jobdir"] / "summary.json").read_text())["calibration"]["frame"]["markers"]])
+    assert len(record.marker_centres) == 5
+    # The same balls, brought into the first frame by the registration.
+    gaps = np.linalg.norm(record.marker_centres[:, None] - first[None], axis=2).min(axis=1)
+    assert gaps.max() < 0.05
+    assert sorted(d.id for d in record.defects) == sorted(d["id"] for d in loop["summary"]["defects"])
+    assert sum(len(b) for b in record.beads.values()) == sum(len(L["beads"]) for L in loop["summary"]["layers"])
+
+
+def test_the_true_process_keeps_its_area_and_its_shape():
+    """One bead of the true process on a flat plate: it lays its area times its length, its
+    cross-section away from the ends is its own profile, and a second layer grows by the drift."""
+    field = sample.PlateField.of((), (-40.0, -20.0), (40.0, 20.0))
+    path = np.array([[-25.0, 0.0], [25.0, 0.0]])
+    laid = field.lay(path, TRUE, 0)
+    assert laid == pytest.approx(TRUE.area_at(0) * 50.0, rel=1e-3)
+    row = field.z[np.argmin(np.abs(field.y))]
+    across = field.z[:, np.argmin(np.abs(field.x))]
+    assert row[np.abs(field.x) < 15.0] == pytest.approx(TRUE.height_at(0), abs=0.02)
+    assert across.max() == pytest.approx(TRUE.height_at(0), abs=0.02)
+    assert np.count_nonzero(across > 0) * field.cell_mm == pytest.approx(TRUE.width_mm, abs=2 * field.cell_mm)
+    assert TRUE.area_at(1) == pytest.approx(TRUE.area_at(0) * 1.03)
+    # Twice the area for a bead welded at half the speed.
+    again = sample.PlateField.of((), (-40.0, -20.0), (40.0, 20.0))
+    assert again.lay(path, TRUE, 0, area_scale=2.0) == pytest.approx(2 * laid, rel=1e-3)
+
+
+def test_without_tooling_balls_nothing_is_replanned(loop, tmp_path):
+    """A job whose summary lists no tooling balls of the first scan: the surface alone would have
+    to pin the pose (on the demo plate a search locked 324 mm off at 0.03 mm RMS), so replan
+    refuses with a one-line error naming the scan and writes nothing."""
+    import shutil
+
+    from RemanuWorkbench.engine.errors import InputFileError
+
+    jobdir = tmp_path / "job"
+    shutil.copytree(loop["jobdir"], jobdir, ignore=shutil.ignore_patterns("replan-*"))
+    summary = json.loads((jobdir / "summary.json").read_text())
+    summary.pop("calibration")
+    (jobdir / "summary.json").write_text(json.dumps(summary))
+    with pytest.raises(InputFileError, match="tooling balls"):
+        replan.replan(jobdir, loop["scan"], marker_diameter_mm=20.0)
+    assert not (jobdir / "replan-1").exists()
