@@ -56,8 +56,18 @@ freecad1:
 demo: setup
 	$(VENV)/bin/remanu demo --out remanu-demo
 
-test: install freecad1
-	$(PY) -m pytest -q tests
+# The suite in two streams on the machine's cores: the tests in the FreeCAD 1.0 root (marked freecad1;
+# their time is the root's FreeCAD processes), after building the root, beside all the others.
+FREECAD1_LOG := .freecad1/tests.log
+test: install
+	@mkdir -p .freecad1; \
+	( $(MAKE) -s freecad1 && $(PY) -m pytest -q -p no:cacheprovider -m freecad1 tests ) > $(FREECAD1_LOG) 2>&1 & root=$$!; \
+	$(PY) -m pytest -q -m "not freecad1" tests; others=$$?; \
+	wait $$root; in_root=$$?; \
+	echo "--- FreeCAD 1.0 root (make freecad1, then pytest -m freecad1), from $(FREECAD1_LOG):"; \
+	grep -v "WARNING: Location\|^ *$$" $(FREECAD1_LOG) | tail -60; \
+	echo "--- exit status: the others $$others, in the FreeCAD 1.0 root $$in_root"; \
+	exit $$(( others != 0 || in_root != 0 ))
 
 bench: setup
 	$(PY) benches/bench_demo.py

@@ -7,6 +7,8 @@ import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
+import pytest
+
 REPO = Path(__file__).resolve().parent.parent
 ROOT_SCRIPT = REPO / "tests" / "freecad1" / "root.sh"
 ROOT = REPO / ".freecad1" / "root"
@@ -37,3 +39,12 @@ class FreeCADVersion:
 
 
 VERSIONS = (FreeCADVersion("0.20"), FreeCADVersion("1.0", ROOT))
+
+#: Tests that run in the FreeCAD 1.0 root carry this mark: `make test` runs them beside the others
+#: (they spend their time in the root's FreeCAD processes).
+IN_ROOT = pytest.mark.freecad1
+
+
+def parametrized():
+    """VERSIONS as pytest parameters ``freecad-0.20``, ``freecad-1.0``, the latter marked :data:`IN_ROOT`."""
+    return [pytest.param(v, id=f"freecad-{v.name}", marks=IN_ROOT if v.root is not None else ()) for v in VERSIONS]

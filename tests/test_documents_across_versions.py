@@ -8,7 +8,9 @@ import subprocess
 
 import pytest
 
-from freecad_versions import REPO, VERSIONS
+from freecad_versions import IN_ROOT, REPO, VERSIONS
+
+pytestmark = IN_ROOT
 
 EXCHANGE = REPO / ".freecad1" / "documents"      # in the checkout: both FreeCADs see it at this path
 

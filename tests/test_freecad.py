@@ -5,10 +5,10 @@ import subprocess
 
 import pytest
 
-from freecad_versions import VERSIONS
+from freecad_versions import parametrized
 
 
-@pytest.mark.parametrize("freecad", VERSIONS, ids=lambda v: f"freecad-{v.name}")
+@pytest.mark.parametrize("freecad", parametrized())
 def test_freecadcmd_suite_passes(freecad, tmp_path):
     assert freecad.missing() is None, freecad.missing()
     work = "/tmp" if freecad.root is not None else str(tmp_path)

@@ -5,7 +5,7 @@ check against Sized raise), and the repair is checked to restore exactly what th
 import subprocess
 import sys
 
-from freecad_versions import REPO, VERSIONS
+from freecad_versions import IN_ROOT, REPO, VERSIONS
 
 FREECAD1 = next(v for v in VERSIONS if v.root is not None)
 
@@ -29,6 +29,7 @@ check("after")
 """
 
 
+@IN_ROOT
 def test_pyside2_breaks_sized_checks_on_python313_and_the_repair_mends_them():
     assert FREECAD1.missing() is None, FREECAD1.missing()
     proc = subprocess.run(FREECAD1.command(["python3", "-c", SIZED_CHECK.format(repo=REPO)], "/tmp"),

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from freecad_versions import VERSIONS
+from freecad_versions import parametrized
 
 REPO = Path(__file__).resolve().parent.parent
 TIMEOUT_S = 420
@@ -39,7 +39,7 @@ USER_CFG = """<?xml version="1.0" encoding="UTF-8" standalone="no" ?>
 """
 
 
-@pytest.mark.parametrize("freecad", VERSIONS, ids=lambda v: f"freecad-{v.name}")
+@pytest.mark.parametrize("freecad", parametrized())
 def test_gui_suite_passes(freecad, tmp_path):
     """0.20 writes the README's screenshots into docs/images; 1.0 writes its own into a folder of
     its root (checked the same way, not kept)."""

@@ -7,7 +7,7 @@ import subprocess
 import tomllib
 import xml.etree.ElementTree as ET
 
-from freecad_versions import REPO, VERSIONS
+from freecad_versions import IN_ROOT, REPO, VERSIONS
 from RemanuWorkbench.gui import dependencies
 
 NS = "{https://wiki.freecad.org/Package_Metadata}"
@@ -49,6 +49,7 @@ print("METADATA=" + json.dumps({{"name": md.name, "python": sorted(d.package for
 """
 
 
+@IN_ROOT
 def test_freecad1_addon_manager_reads_the_metadata():
     """FreeCAD 1.0's own Addon Manager metadata reader (in the Debian 13 root) on package.xml."""
     assert FREECAD1.missing() is None, FREECAD1.missing()

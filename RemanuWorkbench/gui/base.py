@@ -364,6 +364,25 @@ def describe(exc: Exception) -> str:
     return str(exc) if isinstance(exc, RemanuError) else f"{type(exc).__name__}: {exc}"
 
 
+class TypedState:
+    """A proxy whose saved state is its type and version only (JSON-safe; ``dumps/loads`` for
+    FreeCAD 1.x, ``__getstate__/__setstate__`` for 0.20): everything else is in properties."""
+
+    STATE_VERSION = 1
+
+    def __getstate__(self):
+        return {"type": type(self).__name__, "version": self.STATE_VERSION}
+
+    def __setstate__(self, state):
+        pass
+
+    def dumps(self):
+        return self.__getstate__()
+
+    def loads(self, state):
+        self.__setstate__(state)
+
+
 def attach_view(obj) -> None:
     """Give ``obj`` its view provider when the GUI is up (new objects and files written headless)."""
     if FreeCAD.GuiUp:

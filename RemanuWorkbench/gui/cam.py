@@ -16,13 +16,13 @@ import FreeCAD
 
 from ..cad import compat
 from ..engine.errors import RemanuError
-from .base import QT_TRANSLATE_NOOP, attach_view, translate
+from .base import QT_TRANSLATE_NOOP, TypedState, attach_view, translate
 from .objects import Beads, Defect, Program, find_job, stage
 
 POST_NAME = "remanu_krl"
 
 
-class CamProgram:
+class CamProgram(TypedState):
     """A CAM operation standing for a Remanu Program: ``Program`` links it; the post asks its
     ``robot_program`` (only a plan that passed simulation has one)."""
 
@@ -47,18 +47,6 @@ class CamProgram:
         if obj.Program is None:
             raise RemanuError(translate("Remanu", "{label}: no Program linked").format(label=obj.Label))
         return obj.Program.Proxy.robot_program(obj.Program)
-
-    def __getstate__(self):
-        return {"type": "CamProgram", "version": 1}
-
-    def __setstate__(self, state):
-        pass
-
-    def dumps(self):
-        return self.__getstate__()
-
-    def loads(self, state):
-        self.__setstate__(state)
 
 
 def make_cam_job(repair_job):

@@ -22,7 +22,7 @@ import FreeCAD
 from ..cad import shapes, stages
 from ..engine.errors import RemanuError
 from ..engine.frames import Frame
-from .base import (QT_TRANSLATE_NOOP, Defaults, Input, Prop, StageObject, attach_view, describe,
+from .base import (QT_TRANSLATE_NOOP, Defaults, Input, Prop, StageObject, TypedState, attach_view, describe,
                    file_stamp, translate)
 
 FRAME_KEYS = ("X", "Y", "Z", "A", "B", "C")
@@ -1075,7 +1075,7 @@ STAGES = (Scan, Nominal, Deviation, Surface, Defects, Defect, Overbuild, Layers,
 
 
 # --- the job -----------------------------------------------------------------------------------------
-class RepairJob:
+class RepairJob(TypedState):
     """A repair job: the group holding one object per stage (like CAM's Job)."""
 
     ICON = "job.svg"
@@ -1114,18 +1114,6 @@ class RepairJob:
 
     def onDocumentRestored(self, obj):
         attach_view(obj)
-
-    def __getstate__(self):
-        return {"type": "RepairJob", "version": 1}
-
-    def __setstate__(self, state):
-        pass
-
-    def dumps(self):
-        return self.__getstate__()
-
-    def loads(self, state):
-        self.__setstate__(state)
 
 
 def is_job(obj) -> bool:
