@@ -154,9 +154,11 @@ def degenerate_files(folder: Path) -> list[Path]:
 
 
 def real_scans(shared_data: Path) -> list[Path]:
-    """The real scans and meshes of tests/data and ../shared/data/scans (not the licence texts)."""
+    """The real scans and meshes of tests/data and ../shared/data/scans (not the licence texts, nor
+    the KRL corpus's verdict table)."""
     return sorted(p for folder in (DATA, shared_data / "scans") if folder.is_dir()
-                  for p in folder.rglob("*") if p.suffix.lower() in SCAN_SUFFIXES and "licenses" not in p.parts)
+                  for p in folder.rglob("*") if p.suffix.lower() in SCAN_SUFFIXES
+                  and not {"licenses", "krl"} & set(p.relative_to(folder).parts))
 
 
 @pytest.fixture(scope="module")
