@@ -47,8 +47,8 @@ run() {
     [ -f /etc/pip.conf ] && cp /etc/pip.conf "$root/etc/pip.conf"
     cp /etc/resolv.conf "$root/etc/resolv.conf" 2>/dev/null || true
     n=$1; shift; envs=("${@:1:$n}"); shift "$n"
-    exec chroot "$root" env -i HOME=/root PATH=/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin LANG=C.UTF-8 "${envs[@]}" \
-      ${REMANU_DISPLAY:+DISPLAY=$REMANU_DISPLAY} "$@"
+    exec chroot "$root" env -i HOME=/root PATH=/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin \
+      LANG=C.UTF-8 "${envs[@]}" "$@"
   ' bash "$ROOT" "$CHECKOUT" "$SHARED" "${#envs[@]}" "${envs[@]}" "$@"
 }
 
