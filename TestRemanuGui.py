@@ -205,7 +205,7 @@ class RemanuGuiCase(unittest.TestCase):
         self.assertIn("TCP X 350.0", panel.w("result").text())
         window = Gui.getMainWindow()
         dock = panel.form                               # the dock showing the task panel: the Combo View
-        while dock is not None and not isinstance(dock, QtGui.QDockWidget):     # 0.20, "Tasks" in 1.x
+        while dock is not None and not isinstance(dock, QtGui.QDockWidget):     # in 0.20, its own in 1.x
             dock = dock.parentWidget()
         self.assertIsNotNone(dock, "the task panel is in no dock")
         window.resizeDocks([dock], [640], QtCore.Qt.Orientation.Horizontal)
