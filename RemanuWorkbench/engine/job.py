@@ -477,15 +477,11 @@ def fit_part_nominal(cleaned: cloud_mod.Cloud, kind: str, segmentation=None, seg
                      source: str = "scan", brep_reader: BrepReader | None = None):
     """The nominal ``kind`` fitted (or a model registered) to the part's points, its material
     side decided by the scene (:func:`nominal.orient_material`), and for a model nominal the
-    points far from it left out: (nominal, material side, cloud, segmentation report). A model
-    (a CAD face, read with ``brep_reader``, or a mesh) is registered by
-    :func:`mesh_nominal.fit_mesh_nominal`, every other kind fitted by :func:`nominal.fit_nominal`."""
+    points far from it left out: (nominal, material side, cloud, segmentation report). A CAD face
+    is read with ``brep_reader`` (:func:`nominal.fit_nominal`)."""
     model = mesh_nominal.is_mesh_or_cad_reference(kind)
-    if model:
-        nominal = mesh_nominal.fit_mesh_nominal(cleaned.points, str(kind), normals=cleaned.normals, source=source,
-                                                brep_reader=brep_reader)
-    else:
-        nominal = nominal_mod.fit_nominal(cleaned.points, kind, source=source, normals=cleaned.normals)
+    nominal = nominal_mod.fit_nominal(cleaned.points, kind, source=source, normals=cleaned.normals,
+                                      brep_reader=brep_reader)
     nominal, material = nominal_mod.orient_material(nominal, cleaned.normals is not None,
                                                     air_direction=getattr(segmentation, "up", None))
     if model and segment == "auto":

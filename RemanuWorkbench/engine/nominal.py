@@ -441,10 +441,11 @@ def _material(sense: int) -> str:
 # --------------------------------------------------------------------------- choosing a fit
 
 def fit_nominal(points: np.ndarray, kind: str = "plane", source: str = "scan",
-                normals: np.ndarray | None = None) -> Nominal:
+                normals: np.ndarray | None = None, brep_reader=None) -> Nominal:
     """Fit the nominal surface ``kind`` (one of :data:`FITTERS`: plane, cylinder, sphere, cone,
-    freeform, auto) to (n, 3) points (mm, scanner frame); ``normals`` (n, 3), when the scan has
-    them, only decide which side is the material."""
+    freeform, auto) to (n, 3) points (mm, scanner frame), or register a model (a mesh file, or a
+    CAD face read with ``brep_reader``: :func:`mesh_nominal.read_reference`); ``normals`` (n, 3),
+    when the scan has them, only decide which side is the material."""
     key = str(kind).strip().lower()
     if key in FITTERS:
         return FITTERS[key](points, source=source, normals=normals)
@@ -452,7 +453,7 @@ def fit_nominal(points: np.ndarray, kind: str = "plane", source: str = "scan",
         from .mesh_nominal import fit_mesh_nominal
 
         # The kind is a file path: pass it as given, not lower-cased.
-        return fit_mesh_nominal(points, str(kind), normals=normals, source=source)
+        return fit_mesh_nominal(points, str(kind), normals=normals, source=source, brep_reader=brep_reader)
     raise RemanuError(f"--nominal {kind}: unknown kind (known: {', '.join(FITTERS)}, a CAD face "
                       "part.step#Face6 or a mesh good.stl)")
 

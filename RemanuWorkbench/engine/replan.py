@@ -65,20 +65,29 @@ class JobRecord:
     marker_centres: np.ndarray | None
 
 
-def load_job(folder, process, surface_samples: int = 600_000) -> JobRecord:
-    """The first plan of ``folder`` (see :class:`JobRecord`; a folder ``replan`` wrote is one
-    too: its scan is then the first); ``process`` gives the defect threshold and map cell the
-    defects are found with again."""
-    from . import cloud as cloud_mod
-
-    folder = Path(folder)
-    path = folder / "summary.json"
+def read_summary(folder) -> dict:
+    """``folder``/summary.json as written by ``plan``, ``run``, ``demo`` or ``replan``."""
+    path = Path(folder) / "summary.json"
     try:
         summary = json.loads(path.read_text())
     except FileNotFoundError:
         raise InputFileError(path, "no such file: JOBDIR is the folder `remanu plan`, `run` or `demo` wrote") from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise InputFileError(path, f"not a Remanu summary (JSON): {exc}") from None
+    if not isinstance(summary, dict):
+        raise InputFileError(path, "not a Remanu plan summary (no nominal, layers or robot)")
+    return summary
+
+
+def load_job(folder, process, surface_samples: int = 600_000, summary: dict | None = None) -> JobRecord:
+    """The first plan of ``folder`` (see :class:`JobRecord`; a folder ``replan`` wrote is one
+    too: its scan is then the first); ``process`` gives the defect threshold and map cell the
+    defects are found with again; ``summary``: its summary.json when already read."""
+    from . import cloud as cloud_mod
+
+    folder = Path(folder)
+    path = folder / "summary.json"
+    summary = read_summary(folder) if summary is None else summary
     try:
         nominal_json, layers_json, robot = summary["nominal"], summary["layers"], summary["robot"]
         kind = nominal_json["type"]
@@ -350,11 +359,11 @@ def replan(jobdir, scan, out=None, process=None, robot: str = "kr5_arc", marker_
     out = next_out(jobdir) if out is None else Path(out)
     job_mod.check_bead_options(pattern, alternate)
     job_mod.check_flatness_target(flatness_target_mm)
-    summary_process = _summary_process(jobdir)
-    the_process = load_process(process or summary_process or "paw-a3")
+    summary = read_summary(jobdir)
+    the_process = load_process(process or summary.get("process") or "paw-a3")
     robot_model = load_robot(robot)
     with job_mod._timer(timings, "read"):
-        record = load_job(jobdir, the_process)
+        record = load_job(jobdir, the_process, summary=summary)
     cleaned, points_read, markers, segmentation = job_mod.read_part(
         scan, marker_diameter_mm=marker_diameter_mm, resolution_mm=job_mod.GRID_SHARE * the_process.map_cell_mm,
         timings=timings)
@@ -459,13 +468,6 @@ def _model_json(process, bead) -> dict:
             "bead_height_mm": round(bead.height_mm, 4), "bead_area_mm2": round(bead.area_mm2, 4),
             "centre_spacing_mm": round(process.centre_spacing_mm, 4),
             "overlap_ratio": round(beads_mod.overlap_ratio(bead.width_mm, process.centre_spacing_mm), 4)}
-
-
-def _summary_process(jobdir: Path) -> str | None:
-    try:
-        return json.loads((jobdir / "summary.json").read_text()).get("process")
-    except (OSError, ValueError, AttributeError):
-        return None
 
 
 def run_replan(jobdir, scan, out=None, report=lambda s: None, document_writer=None, **options):
