@@ -7,10 +7,10 @@ def _remanu_python_path():
     - a venv in the checkout made by `make install` for this Python (``.venv`` for Debian 12's
       3.11, ``.venv-freecad1`` for the FreeCAD 1.0 root's 3.13: ``.venv*/lib/pythonX.Y``), whose
       numpy/scipy/open3d must win over the system's, so it goes first;
-    - FreeCAD's ``AdditionalPythonPackages`` (``py<XY>`` inside it since 1.0, in 1.1's versioned
-      user folder too: getUserAppDataDir() names it), where the Addon Manager and the workbench's
-      "Install Python dependencies" command put packages; appended, as FreeCAD itself does, so
-      FreeCAD's bundled packages win;
+    - FreeCAD's ``AdditionalPythonPackages`` (cad/compat.py's dependency_folders: ``py<XY>``
+      inside it since 1.0, in 1.1's versioned user folder too), where the Addon Manager and the
+      workbench's "Install Python dependencies" command put packages; appended, as FreeCAD itself
+      does, so FreeCAD's bundled packages win;
     - otherwise FreeCAD's own path (a bundle or the system's packages)."""
     import glob
     import os
@@ -24,12 +24,13 @@ def _remanu_python_path():
     for site in sorted(glob.glob(os.path.join(here, ".venv*", "lib", version, "site-packages"))):
         if site not in sys.path:
             sys.path.insert(0, site)
-    extra = os.path.join(FreeCAD.getUserAppDataDir(), "AdditionalPythonPackages")
-    for folder in (os.path.join(extra, "py%d%d" % sys.version_info[:2]), extra):
-        if os.path.isdir(folder) and folder not in sys.path:
-            sys.path.append(folder)
     if here not in sys.path:
         sys.path.append(here)
+    from RemanuWorkbench.cad import compat
+
+    for folder in compat.dependency_folders():
+        if os.path.isdir(folder) and folder not in sys.path:
+            sys.path.append(folder)
 
 
 _remanu_python_path()

@@ -39,6 +39,7 @@ class FreeCADVersion:
 
 
 VERSIONS = (FreeCADVersion("0.20"), FreeCADVersion("1.0", ROOT))
+FREECAD1 = VERSIONS[1]
 
 #: Tests that run in the FreeCAD 1.0 root carry this mark: `make test` runs them beside the others
 #: (they spend their time in the root's FreeCAD processes).

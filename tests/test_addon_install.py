@@ -8,11 +8,10 @@ stage, and the GUI activates the workbench with all its commands."""
 import shutil
 import subprocess
 
-from freecad_versions import IN_ROOT, REPO, VERSIONS
+from freecad_versions import FREECAD1, IN_ROOT, REPO
 
 pytestmark = IN_ROOT
 
-FREECAD1 = next(v for v in VERSIONS if v.root is not None)
 HOME = "/var/tmp/remanu-fresh"
 MOD = HOME + "/.local/share/FreeCAD/Mod/Remanu"
 

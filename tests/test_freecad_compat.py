@@ -5,9 +5,8 @@ check against Sized raise), and the repair is checked to restore exactly what th
 import subprocess
 import sys
 
-from freecad_versions import IN_ROOT, REPO, VERSIONS
+from freecad_versions import FREECAD1, IN_ROOT, REPO
 
-FREECAD1 = next(v for v in VERSIONS if v.root is not None)
 
 SIZED_CHECK = """
 import collections.abc, typing, sys

@@ -7,7 +7,7 @@ import subprocess
 import tomllib
 import xml.etree.ElementTree as ET
 
-from freecad_versions import IN_ROOT, REPO, VERSIONS
+from freecad_versions import FREECAD1, IN_ROOT, REPO
 from RemanuWorkbench.gui import dependencies
 
 NS = "{https://wiki.freecad.org/Package_Metadata}"
@@ -36,7 +36,6 @@ def test_package_xml_gui_installer_and_pyproject_list_the_same_python_packages()
     assert {p.pip.lower() for p in dependencies.PACKAGES} <= pip_names
 
 
-FREECAD1 = next(v for v in VERSIONS if v.root is not None)
 
 READ = """
 import json, addonmanager_metadata as m

@@ -202,8 +202,9 @@ def cam_job_of(items):
     ``InList``; operations are found through CAM's own lookup), or None."""
     find = cam_module("PathUtils").findParentJob
     for item in items:
-        if not is_cam_setup_item(item) and hasattr(item, "Document") and find(item) is not None:
-            return find(item)
+        job = find(item) if not is_cam_setup_item(item) and hasattr(item, "Document") else None
+        if job is not None:
+            return job
     for item in items:                   # 1.x's placeholders share one InList: the newest job is last
         jobs = [o for o in getattr(item, "InList", []) if hasattr(o, "PostProcessorOutputFile")] \
             if is_cam_fixture(item) else []
