@@ -705,6 +705,154 @@ class ModelNominalCase(PlanChecks, unittest.TestCase):
         self.assertGreater(doc.getObject("Layers").Path.Size, 0)
 
 
+class RescanCase(unittest.TestCase):
+    """The closed loop in the document (Remanu: Re-scan): the demo job (the paper's plate, tooling
+    balls, calibrated cell) as objects, two of its layers welded by the sample's true process
+    (a bead 10 % narrower and 20 % taller than the planner's model, tests/test_replan.py), the
+    part scanned again in another pose; the AsBuilt registers that scan, measures what was laid
+    and the job's Layers, Beads, Simulation and Program plan the rest."""
+
+    @classmethod
+    def setUpClass(cls):
+        from RemanuWorkbench.engine import beads, cloud, job, sample
+
+        cls.tmp = tempfile.mkdtemp(prefix="remanu-fc-rescan-")
+        cls.case = sample.make_sample(n_points=300_000, with_cell=True)
+        cls.scan = os.path.join(cls.tmp, "sample_scan.ply")
+        cloud.write_ply(cls.scan, cls.case.points)
+        calibration = job.calibrate_sample_cell(cls.case)
+        cls.spec = job.JobSpec(scan=cls.scan, tool=calibration["tool_frame"], base=calibration["base_frame"],
+                               out=os.path.join(cls.tmp, "out"), marker_diameter_mm=cls.case.cell.ball_diameter_mm)
+        cls.plan = job.plan(cls.spec)
+        model = beads.process_bead(cls.plan.process)
+        cls.true_process = sample.TrueProcess(width_mm=0.9 * model.width_mm, height_mm=1.2 * model.height_mm,
+                                              kind="parabola", drift=0.03)
+
+    @classmethod
+    def tearDownClass(cls):
+        shutil.rmtree(cls.tmp, ignore_errors=True)
+
+    def new_job(self):
+        from RemanuWorkbench.gui.objects import build_job
+
+        doc = FreeCAD.newDocument("RemanuRescan")
+        name = doc.Name
+        self.addCleanup(lambda: FreeCAD.closeDocument(name) if name in FreeCAD.listDocuments() else None)
+        job = build_job(doc, self.spec, plan=self.plan)
+        doc.recompute()
+        self.assertEqual({o.Name: o.Status for o in doc.Objects if "Invalid" in o.State}, {})
+        return doc, job
+
+    def as_built_scan(self, name, levels=2, balls=True):
+        """The plate after the first ``levels`` layers of the plan (the documents' plan: they are
+        built from it), welded by the true process, scanned from another pose (with the cell's
+        tooling balls unless ``balls`` is False)."""
+        from RemanuWorkbench.engine import cloud, sample
+
+        tracks = sample.plan_tracks(self.plan, levels=range(levels))
+        field = sample.PlateField.of(self.case.grooves, (-115.0, -70.0), (100.0, 60.0))
+        sample.lay_tracks(field, tracks, self.case.plate_in_scanner, self.true_process)
+        view = sample.scanner_at([-80.0, 120.0, 420.0], roll_deg=40.0)
+        path = os.path.join(self.tmp, name)
+        cloud.write_ply(path, sample.scan_as_built(field, view, balls=self.case.cell.ball_centres_plate
+                                                   if balls else None))
+        return path
+
+    def test_rescan_plans_the_rest_and_removing_it_the_whole(self):
+        from RemanuWorkbench.gui.objects import add_as_built
+
+        doc, job = self.new_job()
+        layers, beads = doc.getObject("Layers"), doc.getObject("Beads")
+        simulation, program = doc.getObject("Simulation"), doc.getObject("Program")
+        full = (layers.LayerCount, beads.BeadCount)
+        self.assertEqual(full, (self.plan.totals()["layers"], self.plan.totals()["beads"]))
+        scan = self.as_built_scan("as_built.ply")
+
+        as_built = add_as_built(job, scan)
+        self.assertEqual((layers.AsBuilt, beads.AsBuilt), (as_built, as_built))
+        self.assertIn(as_built, job.Group)
+        folder = as_built.JobFolder
+        self.assertRegex(os.path.basename(folder), r"^as-planned-\d+$")      # in the job's output folder
+        self.assertEqual(os.path.dirname(folder), str(self.spec.out))
+        self.assertEqual(sorted(os.listdir(folder)), ["process.json", "summary.json", "surface.ply"])
+        doc.recompute()
+        self.assertEqual({o.Name: o.Status for o in doc.Objects if "Invalid" in o.State}, {})
+        self.assertEqual(as_built.Status, "")
+        self.assertLess(as_built.RegistrationRms.Value, 0.1)
+        self.assertIn("markers", as_built.Registration)
+        self.assertEqual(as_built.LayersDone, 2)
+        # The bead measured is the true process's: narrower and taller than the model's.
+        self.assertLess(as_built.MeasuredBeadWidth.Value, 0.96 * as_built.ModelBeadWidth.Value)
+        self.assertGreater(as_built.MeasuredBeadHeight.Value, 1.08 * as_built.ModelBeadHeight.Value)
+        self.assertEqual(sorted(as_built.DefectIds), sorted(d.id for d in self.plan.inspection.defects))
+        for measured, predicted in zip(as_built.MeasuredHeights, as_built.PredictedHeights):
+            self.assertGreater(predicted, 1.0)          # two planned layers, about 0.85 mm each
+            self.assertLess(abs(measured - predicted), 0.4)
+        self.assertEqual(len(as_built.Progress), len(as_built.DefectIds))
+        self.assertIn("2 of", as_built.Progress[0])
+        self.assertEqual(as_built.Points.CountPoints, len(as_built.Colors))
+
+        # The rest: fewer layers and beads, the engine's re-plan, checked on the robot and posted.
+        rest = as_built.Proxy.result(as_built).plan
+        self.assertLess(layers.LayerCount, full[0])
+        self.assertLess(beads.BeadCount, full[1])
+        self.assertEqual((layers.LayerCount, beads.BeadCount), (rest.totals()["layers"], rest.totals()["beads"]))
+        self.assertAlmostEqual(as_built.RemainingVolume.Value, rest.totals()["defect_volume_mm3"], places=0)
+        self.assertTrue(simulation.Safe, list(simulation.Problems))
+        self.assertTrue(simulation.Reachable and simulation.CollisionFree)
+        self.assertTrue(program.Safe)
+        self.assertEqual(program.Files, [f"{program.ProgramName}.src", f"{program.ProgramName}.dat"])
+        self.assertEqual(simulation.Passes, len(rest.program.passes))
+
+        # Saved, the scan and the frozen plan are named relative to the document's folder.
+        doc.saveAs(os.path.join(self.tmp, "rescan.FCStd"))
+        self.assertEqual(as_built.JobFolder, os.path.join("out", os.path.basename(folder)))
+        self.assertEqual(as_built.File, "as_built.ply")
+
+        # Removed: the job plans the whole defect again.
+        doc.removeObject(as_built.Name)
+        self.assertIsNone(layers.AsBuilt)
+        doc.recompute()
+        self.assertEqual({o.Name: o.Status for o in doc.Objects if "Invalid" in o.State}, {})
+        self.assertEqual((layers.LayerCount, beads.BeadCount), full)
+        self.assertTrue(program.Safe)
+
+    def test_bad_rescan_is_invalid_with_one_line(self):
+        from RemanuWorkbench.engine.errors import RemanuError
+        from RemanuWorkbench.gui.objects import add_as_built
+
+        doc, job = self.new_job()
+        missing = os.path.join(self.tmp, "no-such-scan.ply")
+        as_built = add_as_built(job, missing)
+        doc.recompute()
+        self.assertIn("Invalid", as_built.State)
+        self.assertIn("no-such-scan.ply", as_built.Status)
+        self.assertEqual(len(as_built.Status.splitlines()), 1)
+        # Nothing downstream is recomputed (FreeCAD skips the dependents of a failed object), and
+        # the Program of the whole defect it still shows cannot be written or posted.
+        for name in ("Layers", "Beads"):
+            self.assertTrue({"Invalid", "Touched"} & set(doc.getObject(name).State), name)
+        program = doc.getObject("Program")
+        with self.assertRaises(RemanuError):
+            program.Proxy.write(program)
+        with self.assertRaises(RemanuError):
+            program.Proxy.robot_program(program)
+        # A scan without the tooling balls cannot be registered safely: said as such.
+        as_built.File = self.as_built_scan("no_balls.ply", balls=False)
+        doc.recompute()
+        self.assertIn("Invalid", as_built.State)
+        self.assertIn("tooling balls", as_built.Status)
+        self.assertIn("no_balls.ply", as_built.Status)
+        self.assertEqual(len(as_built.Status.splitlines()), 1)
+        # A second re-scan while one plans the rest is refused (change the first one's file instead).
+        with self.assertRaises(RemanuError) as raised:
+            add_as_built(job, missing)
+        self.assertIn("already", str(raised.exception))
+        doc.removeObject(as_built.Name)
+        doc.recompute()
+        self.assertEqual({o.Name: o.Status for o in doc.Objects if "Invalid" in o.State}, {})
+
+
 class DefectShapeCase(unittest.TestCase):
     """Defect solids (cad.shapes.defect_shape) of exactly known deviation maps, on a plane and all
     round a shaft, and the thinning of a scanned surface (cad.shapes.thin_out)."""

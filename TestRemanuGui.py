@@ -250,6 +250,7 @@ class RemanuGuiCase(unittest.TestCase):
         self.assertEqual([o.Name for o in doc.Objects if "Invalid" in o.State], [])
 
         self.check_cam_post(doc)
+        self.check_rescan_cancelled(doc)
 
         self.save_view("beads.png", {"Beads", "Defect1", "Defect2"}, tilt_deg=25.0, zoom=1.5)
         self.check_robot(simulation)
@@ -311,6 +312,42 @@ class RemanuGuiCase(unittest.TestCase):
             self.assertEqual(fh.read(), program.Source)
         Gui.activateWorkbench("RemanuWorkbench")
         settle()
+
+    def check_rescan_cancelled(self, doc):
+        """Remanu > Re-scan: the panel takes the Scan's tooling balls (none here); Measure freezes
+        the job's plan into a job folder and adds the AsBuilt, linked by the Layers and Beads; a
+        scan without tooling balls is refused in one line in the panel; Cancel removes the
+        AsBuilt and the folder, and the job is its whole plan again (TestRemanu.RescanCase
+        welds two layers and re-plans the rest)."""
+        from RemanuWorkbench.gui import panels
+
+        layers, beads = doc.getObject("Layers"), doc.getObject("Beads")
+        before = (layers.LayerCount, beads.BeadCount)
+        Gui.runCommand("Remanu_Rescan")
+        panel = panels.active()
+        self.assertIsInstance(panel, panels.RescanPanel)
+        self.assertEqual(panel.w("markerDiameter").value(), 0.0)
+        self.assertIn("Measure", panel.w("message").text())
+        panel.w("scanFile").setText(self.scan)
+        panel.w("markerDiameter").setValue(20.0)
+        panel.measure()
+        as_built = panel.objects["AsBuilt"]
+        name = as_built.Name
+        self.assertEqual((layers.AsBuilt, beads.AsBuilt), (as_built, as_built))
+        folder = as_built.JobFolder
+        self.assertTrue(os.path.isfile(os.path.join(folder, "summary.json")))
+        self.assertIn("Invalid", as_built.State)
+        message = panel.w("message").text()
+        self.assertIn("tooling balls", message)
+        self.assertEqual(len(message.splitlines()), 1)
+        self.assertEqual(panel.w("heights").rowCount(), 0)
+        self.assertTrue(panel.reject())
+        settle()
+        self.assertIsNone(doc.getObject(name))
+        self.assertFalse(os.path.exists(folder))
+        self.assertIsNone(layers.AsBuilt)
+        self.assertEqual((layers.LayerCount, beads.BeadCount), before)
+        self.assertEqual([o.Name for o in doc.Objects if "Invalid" in o.State], [])
 
     def check_crop_box(self, doc):
         """The Scan's crop box: typed in, drawn as a wireframe while UseCrop is on (also with the

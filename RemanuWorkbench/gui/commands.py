@@ -85,6 +85,16 @@ TOOLBAR = ("Remanu_Job", "Remanu_Nominal", "Remanu_Deviation", "Remanu_Defects",
            "Remanu_Animate", "Remanu_Post")
 MENU = TOOLBAR + ("Remanu_CamJob", "Separator", "Remanu_PlanAll", "Remanu_Demo")
 
+# --- the closed loop (issue 15): a re-scan after some layers, the rest re-planned ----------------------
+RESCAN = Stage("Remanu_Rescan", "asbuilt.svg", QT_TRANSLATE_NOOP("Remanu_Rescan", "Re-scan..."),
+               QT_TRANSLATE_NOOP("Remanu_Rescan", "Import a scan taken after some layers were welded: the layers "
+                                                  "done and the bead measured, and the job's layers, beads and "
+                                                  "program re-planned for the rest"),
+               needs="Simulation", panel="RescanPanel")
+COMMANDS += (RESCAN,)
+MENU = TOOLBAR + ("Separator", RESCAN.name) + MENU[len(TOOLBAR):]
+TOOLBAR += ("Separator", RESCAN.name)
+
 
 def active_job():
     """The repair job of the selection, else the active document's first."""

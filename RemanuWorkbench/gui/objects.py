@@ -1,7 +1,8 @@
 """The Remanu document objects: a RepairJob group and one object per pipeline stage.
 
 Scan -> Nominal -> Deviation (-> Surface) -> Defects (-> Defect solids, Overbuild) -> Layers -> Beads ->
-Simulation (<- Tool, Base) -> Program. Each links its input with a PropertyLink, so FreeCAD recomputes
+Simulation (<- Tool, Base) -> Program; an AsBuilt (a re-scan after some layers were welded) gives the
+Layers and Beads the rest of the job to plan. Each links its input with a PropertyLink, so FreeCAD recomputes
 what depends on a changed parameter and nothing else; each maps its properties to one call of
 :mod:`..cad.stages` (the engine's pipeline cut at these boundaries) and shows the result through
 :mod:`..cad.shapes`. Coordinates are the scanner's (the scan file's frame), mm. The files a job
@@ -586,11 +587,21 @@ class Surface(StageObject):
         self.put(obj, Triangles=len(result.faces), Area=float(result.area))
 
 
+#: The Layers and Beads take the rest of the job from an AsBuilt (closed loop, issue 15) when one is linked.
+AS_BUILT_INPUT = Input("AsBuilt", QT_TRANSLATE_NOOP("App::Property", "The as-built scan whose rest is planned "
+                                                                    "here (empty: the whole defect, planned with "
+                                                                    "this object's parameters)"),
+                       required=False)
+
+
 class Layers(FileInputs, StageObject):
-    """Deposition layers parallel to the nominal; drawn as each layer's outline at its top."""
+    """Deposition layers parallel to the nominal; drawn as each layer's outline at its top. With
+    an AsBuilt linked, the layers of what is left after the layers welded so far, as the engine
+    re-planned them with the bead measured (:class:`AsBuilt`; this object's parameters then do
+    not apply)."""
 
     TYPE, NAME, ICON = "Path::FeaturePython", "Layers", "layers.svg"
-    INPUTS = (Input("Defects", QT_TRANSLATE_NOOP("App::Property", "The defects to fill")),)
+    INPUTS = (Input("Defects", QT_TRANSLATE_NOOP("App::Property", "The defects to fill")), AS_BUILT_INPUT)
     FILES = ("Preset",)
     PROPERTIES = (
         Prop("App::PropertyString", "Preset",
@@ -611,7 +622,9 @@ class Layers(FileInputs, StageObject):
              default=[], output=True),
     )
 
-    def compute(self, obj, args, Defects):
+    def compute(self, obj, args, Defects, AsBuilt=None):
+        if AsBuilt is not None:
+            return AsBuilt.layers
         return stages.slice_layers(Defects, **args)
 
     def names_file(self, obj, name):
@@ -633,10 +646,11 @@ def preset_is_file(preset: str) -> bool:
 
 class Beads(StageObject):
     """Weld beads of every layer, planned against the predicted surface; drawn as the torch's
-    path (A, B, C: its orientation), with the predicted flatness of the repaired surface."""
+    path (A, B, C: its orientation), with the predicted flatness of the repaired surface. With an
+    AsBuilt linked, the beads of the rest as the engine re-planned them (:class:`AsBuilt`)."""
 
     TYPE, NAME, ICON = "Path::FeaturePython", "Beads", "beads.svg"
-    INPUTS = (Input("Layers", QT_TRANSLATE_NOOP("App::Property", "The layers to fill with beads")),)
+    INPUTS = (Input("Layers", QT_TRANSLATE_NOOP("App::Property", "The layers to fill with beads")), AS_BUILT_INPUT)
     PROPERTIES = (
         Prop("App::PropertyEnumeration", "Pattern",
              QT_TRANSLATE_NOOP("App::Property", "Passes in a layer: zigzag (every other pass backwards), one_way (all "
@@ -680,7 +694,9 @@ class Beads(StageObject):
              QT_TRANSLATE_NOOP("App::Property", "Arc-on time (s)"), default=0.0, output=True),
     )
 
-    def compute(self, obj, args, Layers):
+    def compute(self, obj, args, Layers, AsBuilt=None):
+        if AsBuilt is not None:
+            return AsBuilt.beads
         auto, angle = args.pop("auto_angle"), args.pop("angle_deg")
         return stages.plan_beads(Layers, angle_deg=None if auto else angle, **args)
 
@@ -1176,3 +1192,273 @@ def build_job(doc, spec, plan=None, defaults: Defaults | None = None):
             surface.Proxy.seed(surface, seeded["surface"])
     defects.Proxy.sync(defects)
     return job
+
+
+# --- the closed loop (issue 15): a re-scan after some layers, the rest re-planned -------------------------
+AS_PLANNED = "as-planned"    # job folders the present plan is frozen into for a re-scan: as-planned-1, -2, ...
+
+
+def _flatness_target(defaults) -> float:
+    from ..engine.replan import FLATNESS_TARGET_MM
+
+    return FLATNESS_TARGET_MM
+
+
+class AsBuiltResult:
+    """What :class:`AsBuilt` computed: ``plan`` (the engine's :class:`job.Plan` of the rest),
+    ``record`` (its ``"as_built"`` summary record, INTERFACE.md), ``planned`` (the frozen job's
+    summary.json: the layers that were welded from) and the rest as the Layers and Beads stages
+    take it (``layers``, ``beads``: :class:`cad.stages.Stage`)."""
+
+    def __init__(self, plan, record: dict, planned: dict):
+        self.plan, self.record, self.planned = plan, record, planned
+        seeded = stages.from_plan(plan)
+        self.layers, self.beads = seeded["layers"], seeded["beads"]
+
+    def planned_heights(self) -> dict[int, list[float]]:
+        """{defect id: [0, height after 1 layer, after 2, ...]}: the metal the planned layers of
+        each defect lay on its deepest region (mm), as ``replan.measure_progress`` compares it."""
+        tops: dict[int, list[float]] = {}
+        floors: dict[int, float] = {}
+        for layer in self.planned.get("layers", []):
+            d = int(layer["defect"])
+            floors.setdefault(d, float(layer["base_mm"]))
+            tops.setdefault(d, [0.0]).append(float(layer["base_mm"]) + float(layer["height_mm"]) - floors[d])
+        return tops
+
+    def per_defect(self) -> list[dict]:
+        """One row per planned defect: id, layers done of layers planned, the deposit measured and
+        the one the plan predicted for the layers done (mm), layers left and volume left."""
+        heights = self.planned_heights()
+        rows = []
+        for p in self.record["per_defect"]:
+            planned = heights.get(int(p["defect"]), [0.0])
+            done = int(p["layers_done"])
+            rows.append({"defect": int(p["defect"]), "layers_done": done, "layers_planned": len(planned) - 1,
+                         "measured_mm": float(p["measured"]["deposit_mm"]),
+                         "predicted_mm": planned[min(done, len(planned) - 1)],
+                         "layers_left": int(p["layers_planned"]), "remaining_mm3": float(p["remaining_volume_mm3"]),
+                         "overbuild_mm": p.get("overbuild_mm")})
+        return rows
+
+
+class AsBuilt(FileInputs, StageObject):
+    """A scan of the part taken after some layers were welded (closed loop): registered to the
+    job's first scan on the tooling balls, the layers done and the real bead measured against the
+    plan that was welded (frozen in ``JobFolder``, a job folder as ``remanu plan`` writes it), and
+    the rest re-planned with the bead measured (``remanu replan``'s engine,
+    :func:`engine.replan.replan`). The job's Layers and Beads link it and show that rest, so the
+    Simulation and the Program check and write the program of what is left; remove it and they
+    plan the whole defect again. Drawn as the as-built points in the first scan's frame, coloured
+    by their height over the nominal."""
+
+    TYPE, NAME, ICON = "Points::FeaturePython", "AsBuilt", "asbuilt.svg"
+    FILES = ("File", "JobFolder")
+    PROPERTIES = (
+        Prop("App::PropertyFile", "File",
+             QT_TRANSLATE_NOOP("App::Property", "As-built scan file, taken after some layers were welded (any pose "
+                                                "of the scanner: the tooling balls register it)"),
+             default="", arg="scan"),
+        Prop("App::PropertyLength", "MarkerDiameter",
+             QT_TRANSLATE_NOOP("App::Property", "Diameter of the tooling balls the as-built scan is registered on"),
+             default=0.0, arg="marker_diameter_mm"),
+        Prop("App::PropertyLength", "FlatnessTarget",
+             QT_TRANSLATE_NOOP("App::Property", "The rest is tuned to this flatness (0: planned with the measured "
+                                                "bead's own layer height)"),
+             default=_flatness_target, arg="flatness_target_mm"),
+        Prop("App::PropertyEnumeration", "Pattern",
+             QT_TRANSLATE_NOOP("App::Property", "Passes of the rest's layers (the Beads' pattern when the re-scan "
+                                                "was added)"),
+             default="zigzag", arg="pattern", choices=_patterns),
+        Prop("App::PropertyEnumeration", "Alternate",
+             QT_TRANSLATE_NOOP("App::Property", "Between the rest's layers (the Beads' alternation when the re-scan "
+                                                "was added)"),
+             default="reverse", arg="alternate", choices=_alternations),
+        Prop("App::PropertyPath", "JobFolder",
+             QT_TRANSLATE_NOOP("App::Property", "The plan that was welded, as a job folder (summary.json, "
+                                                "surface.ply): written by Re-scan from the job, or one remanu plan "
+                                                "wrote"),
+             default="", arg="jobdir"),
+        Prop("App::PropertyString", "Robot",
+             QT_TRANSLATE_NOOP("App::Property", "Robot model the engine checks the rest on (the job's Simulation "
+                                                "checks it again)"),
+             default=lambda d: d.robot, arg="robot", hidden=True),
+        Prop("App::PropertyLength", "RegistrationRms",
+             QT_TRANSLATE_NOOP("App::Property", "RMS residual of the registration to the first scan"),
+             default=0.0, output=True),
+        Prop("App::PropertyString", "Registration",
+             QT_TRANSLATE_NOOP("App::Property", "How the scan was registered (method, tooling balls)"),
+             default="", output=True),
+        Prop("App::PropertyInteger", "LayersDone",
+             QT_TRANSLATE_NOOP("App::Property", "Planned layers found welded (the most of any defect)"),
+             default=0, output=True),
+        Prop("App::PropertyLength", "MeasuredBeadWidth",
+             QT_TRANSLATE_NOOP("App::Property", "Bead width fitted to the layers done (0: none done)"),
+             default=0.0, output=True),
+        Prop("App::PropertyLength", "MeasuredBeadHeight",
+             QT_TRANSLATE_NOOP("App::Property", "Bead height fitted to the layers done (0: none done)"),
+             default=0.0, output=True),
+        Prop("App::PropertyLength", "ModelBeadWidth",
+             QT_TRANSLATE_NOOP("App::Property", "Bead width of the process model the welded plan was made with"),
+             default=0.0, output=True),
+        Prop("App::PropertyLength", "ModelBeadHeight",
+             QT_TRANSLATE_NOOP("App::Property", "Bead height of the process model the welded plan was made with"),
+             default=0.0, output=True),
+        Prop("App::PropertyLength", "MeasuredLayerHeight",
+             QT_TRANSLATE_NOOP("App::Property", "Layer height the measured bead builds (area over spacing; 0: none "
+                                                "done)"),
+             default=0.0, output=True),
+        Prop("App::PropertyLength", "ModelLayerHeight",
+             QT_TRANSLATE_NOOP("App::Property", "Layer height of the process model the welded plan was made with"),
+             default=0.0, output=True),
+        Prop("App::PropertyIntegerList", "DefectIds",
+             QT_TRANSLATE_NOOP("App::Property", "The planned defects, in the order of the height lists"),
+             default=[], output=True),
+        Prop("App::PropertyFloatList", "MeasuredHeights",
+             QT_TRANSLATE_NOOP("App::Property", "Metal measured on each defect's deepest region since the first "
+                                                "scan (mm)"),
+             default=[], output=True),
+        Prop("App::PropertyFloatList", "PredictedHeights",
+             QT_TRANSLATE_NOOP("App::Property", "Metal the welded plan predicted there for the layers done (mm)"),
+             default=[], output=True),
+        Prop("App::PropertyVolume", "RemainingVolume",
+             QT_TRANSLATE_NOOP("App::Property", "Missing material left, all defects"), default=0.0, output=True),
+        Prop("App::PropertyStringList", "Progress",
+             QT_TRANSLATE_NOOP("App::Property", "One line per defect: layers done, measured against predicted, "
+                                                "what is left"),
+             default=[], output=True),
+        Prop("App::PropertyColorList", "Colors", QT_TRANSLATE_NOOP("App::Property", "Colour of each drawn point"),
+             output=True, hidden=True),
+    )
+
+    def compute(self, obj, args, **inputs):
+        from ..engine import replan
+
+        if not args["scan"]:
+            raise RemanuError(translate("Remanu", "no as-built scan file given (property File)"))
+        if not args["jobdir"]:
+            raise RemanuError(translate("Remanu", "no job folder of the welded plan given (property JobFolder)"))
+        process = Path(args["jobdir"]) / "process.json"
+        the_plan, extra = replan.replan(
+            args["jobdir"], args["scan"], out=Path(args["jobdir"]) / "rest",
+            process=str(process) if process.is_file() else None, robot=args["robot"] or "kr5_arc",
+            marker_diameter_mm=args["marker_diameter_mm"] or None,
+            flatness_target_mm=args["flatness_target_mm"] or None,
+            pattern=args["pattern"], alternate=args["alternate"],
+            report=lambda line: FreeCAD.Console.PrintLog(f"Remanu: {obj.Label}: {line}\n"))
+        return AsBuiltResult(the_plan, extra["as_built"], replan.read_summary(args["jobdir"]))
+
+    def show(self, obj, result, **inputs):
+        import numpy as np
+
+        ins, record = result.plan.inspection, result.record
+        points = shapes.display_points(ins.cloud.points)
+        obj.Points = shapes.point_kernel(points)
+        low = float(np.nanmin(ins.deviation.deviation)) if np.isfinite(ins.deviation.deviation).any() else 0.0
+        obj.Colors = shapes.deviation_colors(ins.nominal.signed_deviation(points), max(-low, 0.5), 0.1)
+        registration = record.get("registration", {})
+        bead, model = record.get("measured_bead") or {}, record["model"]["before"]
+        rows = result.per_defect()
+        self.put(obj, RegistrationRms=float(record["registration_rms_mm"]),
+                 Registration=f"{registration.get('method', '?')}"
+                              + (f", {registration['markers']} tooling balls" if registration.get("markers") else ""),
+                 LayersDone=int(record["layers_done"]), MeasuredBeadWidth=float(bead.get("width_mm", 0.0)),
+                 MeasuredBeadHeight=float(bead.get("height_mm", 0.0)), ModelBeadWidth=float(model["bead_width_mm"]),
+                 ModelBeadHeight=float(model["bead_height_mm"]),
+                 MeasuredLayerHeight=float(record.get("measured_layer_height_mm") or 0.0),
+                 ModelLayerHeight=float(model["layer_height_mm"]), DefectIds=[r["defect"] for r in rows],
+                 MeasuredHeights=[r["measured_mm"] for r in rows], PredictedHeights=[r["predicted_mm"] for r in rows],
+                 RemainingVolume=float(record["remaining_volume_mm3"]), Progress=[progress_line(r) for r in rows])
+
+    def fingerprint(self, obj):
+        return [file_stamp(self.input_file(obj, "File")) if obj.File else None,
+                file_stamp(os.path.join(self.input_file(obj, "JobFolder"), "summary.json")) if obj.JobFolder else None]
+
+    def store_files(self, obj, folder):
+        # The job folder is a folder: relative_input's must_exist looks for a file.
+        before = {}
+        for name, must_exist in (("File", True), ("JobFolder", False)):
+            if getattr(obj, name):
+                value = relative_input(obj.Document, getattr(obj, name), folder, must_exist=must_exist)
+                if value != getattr(obj, name):
+                    before[name] = getattr(obj, name)
+                    _set_untouched(obj, name, value)
+        return before
+
+
+def progress_line(row: dict) -> str:
+    """One defect of :meth:`AsBuiltResult.per_defect` as the AsBuilt's Progress shows it."""
+    line = (f"defect {row['defect']}: {row['layers_done']} of {row['layers_planned']} layers done, "
+            f"{row['measured_mm']:.2f} mm measured, {row['predicted_mm']:.2f} mm predicted; ")
+    if row["overbuild_mm"] is not None:
+        return line + f"filled ({row['overbuild_mm']:+.2f} mm over the nominal), no layers left"
+    return line + f"{row['layers_left']} layers left for {row['remaining_mm3']:.0f} mm3"
+
+
+STAGES += (AsBuilt,)
+
+
+def freeze_plan(job, folder=None) -> Path:
+    """Write the job's present plan (its Simulation's) as a job folder :func:`engine.replan.replan`
+    reads: summary.json (with the first scan's tooling balls, ``calibration.frame.markers``, which
+    the re-scan is registered on), surface.ply (the scan's surface: the job's Surface, else
+    reconstructed as ``plan`` does) and process.json (the process of the Beads, parameters
+    included). ``folder``: default the next free ``as-planned-N`` in the job's output folder.
+    Each file is written atomically; returns the folder."""
+    from ..engine.job import write_json_atomic
+
+    simulation = stage(job, Simulation)
+    if simulation is None:
+        raise RemanuError(translate("Remanu", "{label} has no Simulation: plan the job before a re-scan")
+                          .format(label=job.Label))
+    if any(getattr(o, "AsBuilt", None) is not None for o in job.Group):
+        raise RemanuError(translate("Remanu", "{label} plans the rest of a re-scan already: change that AsBuilt's "
+                                              "file, or remove it first").format(label=job.Label))
+    the_plan = simulation.Proxy.result(simulation).plan
+    surface = stage(job, Surface)
+    if surface is not None:
+        mesh = surface.Proxy.result(surface)
+    else:
+        mesh = stages.reconstruct_surface(simulation.Proxy.result(simulation))
+    folder = Path(folder) if folder is not None else _next_free(Path(job_output_folder(job)) / AS_PLANNED)
+    folder.mkdir(parents=True, exist_ok=True)
+    tmp = folder / ".surface.tmp.ply"
+    mesh.export(tmp)
+    os.replace(tmp, folder / "surface.ply")
+    write_json_atomic(folder / "process.json", the_plan.process.to_json())
+    markers = [{"id": m.id, "centre_scanner": [float(v) for v in m.centre]} for m in the_plan.inspection.markers]
+    summary = the_plan.summary(["surface.ply", "process.json", "summary.json"])
+    summary["calibration"] = {"frame": {"markers": markers}}
+    write_json_atomic(folder / "summary.json", summary)
+    return folder
+
+
+def _next_free(stem: Path) -> Path:
+    k = 1
+    while stem.with_name(f"{stem.name}-{k}").exists():
+        k += 1
+    return stem.with_name(f"{stem.name}-{k}")
+
+
+def job_output_folder(job) -> str:
+    """Where the job writes: its Program's output folder, else the document's folder (the working
+    folder before the document is saved)."""
+    program = stage(job, Program)
+    if program is not None:
+        return program.Proxy.folder(program, program.Proxy.arguments(program)["out"])
+    return document_folder(job.Document) or os.getcwd()
+
+
+def add_as_built(job, scan: str, defaults: Defaults | None = None, **values):
+    """The Re-scan command's work: freeze the job's present plan (:func:`freeze_plan`) and add an
+    AsBuilt of ``scan`` reading it, with ``values`` ({property: value}) over the job's own (the
+    Scan's tooling balls, the Beads' pattern, the Simulation's robot); the job's Layers and Beads
+    then plan the rest. Recompute the document afterwards."""
+    folder = freeze_plan(job)
+    scan_obj, beads, simulation = stage(job, Scan), stage(job, Beads), stage(job, Simulation)
+    own = {"MarkerDiameter": scan_obj.MarkerDiameter.Value if scan_obj is not None else 0.0,
+           "Robot": simulation.Robot}
+    if beads is not None:
+        own.update(Pattern=beads.Pattern, Alternate=beads.Alternate)
+    own.update(values)
+    return AsBuilt.create(job, defaults, File=str(Path(scan).resolve()), JobFolder=str(folder), **own)

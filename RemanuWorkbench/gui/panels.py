@@ -435,12 +435,18 @@ class LayersPanel(TaskPanel):
         if failed is not None:
             self.message("prediction", f"{failed.Label}: {failed.Status}", error=True)
             return
-        self.message("prediction", translate(
+        text = translate(
             "Remanu", "{layers} layers, {beads} beads, {length:.0f} mm of weld, arc time {arc:.0f} s\n"
                       "predicted flatness {flatness:.3f} mm; lowest point {lowest:.3f} mm above the nominal; "
                       "underfill {underfill:.1f} mm²").format(
             layers=layers.LayerCount, beads=beads.BeadCount, length=beads.PathLength.Value, arc=beads.ArcTime,
-            flatness=beads.Flatness.Value, lowest=beads.MinOverbuild.Value, underfill=beads.UnderfillArea.Value))
+            flatness=beads.Flatness.Value, lowest=beads.MinOverbuild.Value, underfill=beads.UnderfillArea.Value)
+        as_built = getattr(layers, "AsBuilt", None)
+        if as_built is not None:     # the closed loop: the rest is planned with the bead measured
+            text = translate("Remanu", "The rest after {label}, re-planned with the bead measured: the values "
+                                       "here do not apply while it is in the job").format(label=as_built.Label) \
+                + "\n" + text
+        self.message("prediction", text)
 
 
 # --- calibration tables --------------------------------------------------------------------------------
@@ -780,6 +786,137 @@ class PostPanel(TaskPanel):
 #: The panel a double-click on an object opens, by the object's class name.
 EDITORS = {"Defects": DefectsPanel, "Layers": LayersPanel, "Beads": LayersPanel, "Tool": TcpPanel,
            "CellFrame": FramePanel, "Program": PostPanel}
+
+
+# --- re-scan (closed loop, issue 15) ---------------------------------------------------------------------
+class RescanPanel(TaskPanel):
+    """An as-built scan into the job: the scan file, its tooling balls and the flatness the rest is
+    tuned to; Measure registers it and shows the layers done, the bead measured against the model
+    and, per defect, the metal measured against the metal predicted; OK re-plans the job's
+    Layers, Beads, Simulation and Program for the rest. The first Measure (or OK) freezes the
+    job's plan into a job folder (:func:`objects.add_as_built`); Cancel removes what it made."""
+
+    UI = "rescan.ui"
+    ROLES = ("AsBuilt",)
+    BINDINGS = (Bind("scanFile", "AsBuilt", "File"), Bind("markerDiameter", "AsBuilt", "MarkerDiameter"),
+                Bind("flatnessTarget", "AsBuilt", "FlatnessTarget"))
+    MESSAGE = "message"
+
+    def prepare(self):
+        from ..engine.replan import FLATNESS_TARGET_MM
+
+        self.frozen = None           # the job folder this panel wrote (removed again on Cancel)
+        if self.objects["AsBuilt"] is None:
+            scan = self.job.Proxy.member(self.job, "Scan") if self.job is not None else None
+            self.w("markerDiameter").setValue(scan.MarkerDiameter.Value if scan is not None else 0.0)
+            self.w("flatnessTarget").setValue(FLATNESS_TARGET_MM)
+
+    def setup(self):
+        from ..engine.cloud import MESH_SUFFIXES, TEXT_SUFFIXES
+
+        pattern = " ".join(f"*{s}" for s in sorted({".ply", ".pcd"} | TEXT_SUFFIXES | MESH_SUFFIXES))
+        self.w("browseScan").clicked.connect(
+            lambda: self.w("scanFile").setText(choose_file(self.form, translate("Remanu", "As-built scan file"),
+                                                           translate("Remanu", "Scans ({patterns})")
+                                                           .format(patterns=pattern))
+                                               or self.w("scanFile").text()))
+        self.w("measure").clicked.connect(self.measure)
+        table = self.w("heights")
+        table.horizontalHeader().setSectionResizeMode(QtGui.QHeaderView.ResizeMode.ResizeToContents)
+        self.show_results()
+
+    def as_built(self):
+        """The job's AsBuilt with the widgets' values: made (the job's plan frozen first) when the
+        job has none yet."""
+        from .objects import add_as_built
+
+        obj = self.objects["AsBuilt"]
+        if obj is not None:
+            self.store()
+            return obj
+        scan = self.w("scanFile").text().strip()
+        if not os.path.isfile(scan):
+            raise RemanuError(translate("Remanu", "no scan file {file}: choose one with …").format(file=repr(scan)))
+        obj = self.objects["AsBuilt"] = add_as_built(self.job, scan, MarkerDiameter=self.w("markerDiameter").value(),
+                                                     FlatnessTarget=self.w("flatnessTarget").value())
+        self.created.append(obj)
+        self.frozen = obj.JobFolder
+        return obj
+
+    def measure(self):
+        """Compute the AsBuilt alone (the job's other objects follow on OK)."""
+        try:
+            obj = self.as_built()
+        except RemanuError as exc:
+            self.message("message", str(exc), error=True)
+            return
+        with wait_cursor():
+            obj.recompute()
+        self.show_results()
+
+    def show_results(self):
+        obj, table = self.objects["AsBuilt"], self.w("heights")
+        table.setRowCount(0)
+        if obj is None:
+            self.message("message", translate("Remanu", "Choose the as-built scan, then Measure"))
+            return
+        result = obj.Proxy.cached()
+        if obj.Status or result is None:
+            self.w("summary").setText("")
+            self.message("message", obj.Status or translate("Remanu", "not measured yet: Measure"),
+                         error=bool(obj.Status))
+            return
+        lines = [translate("Remanu", "registered on {how}: RMS {rms:.3f} mm; {done} layer(s) done")
+                 .format(how=obj.Registration, rms=obj.RegistrationRms.Value, done=obj.LayersDone)]
+        if obj.MeasuredBeadWidth.Value > 0:
+            lines.append(translate("Remanu", "bead measured {width:.2f} x {height:.2f} mm (model {model_width:.2f} "
+                                             "x {model_height:.2f} mm); layer {layer:.3f} mm (model "
+                                             "{model_layer:.3f} mm)")
+                         .format(width=obj.MeasuredBeadWidth.Value, height=obj.MeasuredBeadHeight.Value,
+                                 model_width=obj.ModelBeadWidth.Value, model_height=obj.ModelBeadHeight.Value,
+                                 layer=obj.MeasuredLayerHeight.Value, model_layer=obj.ModelLayerHeight.Value))
+        self.w("summary").setText("\n".join(lines))
+        rows = result.per_defect()
+        table.setRowCount(len(rows))
+        for row, r in enumerate(rows):
+            cells = (str(r["defect"]), f"{r['layers_done']} / {r['layers_planned']}", f"{r['measured_mm']:.3f}",
+                     f"{r['predicted_mm']:.3f}", str(r["layers_left"]))
+            for col, text in enumerate(cells):
+                item = QtGui.QTableWidgetItem(text)
+                item.setFlags(QtCore.Qt.ItemFlag.ItemIsEnabled | QtCore.Qt.ItemFlag.ItemIsSelectable)
+                table.setItem(row, col, item)
+        self.message("message", translate("Remanu", "{volume:.0f} mm³ left to weld; OK plans the rest")
+                     .format(volume=obj.RemainingVolume.Value))
+
+    def apply(self):
+        self.as_built()
+        super().apply()
+        self.show_results()
+        obj = self.objects["AsBuilt"]
+        if obj.Status:
+            raise RemanuError(obj.Status)
+
+    def reject(self):
+        super().reject()             # removes the AsBuilt this panel made
+        _remove_frozen(self.frozen)
+        return True
+
+
+def _remove_frozen(folder) -> None:
+    """Remove a job folder :func:`objects.freeze_plan` wrote (its files only, then the folder)."""
+    if not folder or not os.path.isdir(folder):
+        return
+    for name in ("summary.json", "surface.ply", "process.json"):
+        path = os.path.join(folder, name)
+        if os.path.isfile(path):
+            os.remove(path)
+    try:
+        os.rmdir(folder)
+    except OSError:            # something else was put there: leave it
+        pass
+
+
+EDITORS["AsBuilt"] = RescanPanel
 
 
 def editor_for(obj):

@@ -26,6 +26,7 @@ LOOKS = {
     # the scanned surface would cover the Deviation's coloured points: shown on demand
     "Surface": {"ShapeColor": (0.7, 0.72, 0.75), "DisplayMode": "Shaded", "Visibility": False},
     "Layers": {"LineWidth": 1.0},
+    "AsBuilt": {"PointSize": 2.0},     # the as-built points, coloured by their height over the nominal
 }
 
 #: Torch drawn at the start of each weld pass (mm along the torch axis, from the TCP back).
