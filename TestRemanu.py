@@ -297,6 +297,33 @@ class RepairJobCase(PlanChecks, unittest.TestCase):
         with open(target, newline="") as fh:                        # KRL's CRLF lines, as rendered
             self.assertEqual(fh.read(), program.Source)
 
+    def test_finish_milling_job_mills_the_predicted_deposit_to_the_nominal(self):
+        """Remanu > Finish milling (CAM Job): a CAM Job in the repair's document, in the machining
+        frame, whose stock minus model is the plan's predicted overbuild (FreeCAD's own B-rep
+        volumes against the engine's deposited minus missing metal) and whose G-code, from CAM's
+        linuxcnc post, cuts nowhere below the nominal (read from the G-code's Z words)."""
+        import re
+
+        from RemanuWorkbench.cad import compat
+        from RemanuWorkbench.gui import machining
+
+        doc = self.new_job(plan=self.plan)
+        doc.getObject("Program").OutputFolder = os.path.join(self.tmp, "milling")
+        doc.recompute()
+        job = machining.make_machining_job(doc.getObject("RepairJob"))
+        self.assertEqual([o.Label for o in doc.Objects if "Invalid" in o.State], [])
+        operations = job.Operations.Group
+        self.assertEqual(len(operations), 2 * len(self.plan.defect_plans))
+        self.assertTrue(all(len(op.Path.Commands) > 5 for op in operations))
+        overbuild = sum(dp.prediction.deposited_mm3 - dp.prediction.missing_mm3 for dp in self.plan.defect_plans)
+        removed = job.Stock.Shape.Volume - job.Model.Group[0].Shape.Volume
+        self.assertAlmostEqual(removed / overbuild, 1.0, delta=0.05)
+        gcode = compat.cam_post(job)
+        zs = [float(z) for line in gcode.splitlines() if re.match(r"G[123]\b", line)
+              for z in re.findall(r"Z([-+]?\d*\.?\d+)", line)]
+        self.assertGreater(len(zs), 10)
+        self.assertGreaterEqual(min(zs), -1e-3)
+
     def test_job_as_objects_gives_the_engines_numbers(self):
         doc = self.new_job()
         self.assertTrue(self.plan.safe, self.plan.problems)

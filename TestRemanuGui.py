@@ -251,6 +251,7 @@ class RemanuGuiCase(unittest.TestCase):
 
         self.check_cam_post(doc)
         self.check_rescan_cancelled(doc)
+        self.check_finish_milling(doc)
 
         self.save_view("beads.png", {"Beads", "Defect1", "Defect2"}, tilt_deg=25.0, zoom=1.5)
         self.check_robot(simulation)
@@ -348,6 +349,35 @@ class RemanuGuiCase(unittest.TestCase):
         self.assertIsNone(layers.AsBuilt)
         self.assertEqual((layers.LayerCount, beads.BeadCount), before)
         self.assertEqual([o.Name for o in doc.Objects if "Invalid" in o.State], [])
+
+    def check_finish_milling(self, doc):
+        """Remanu > Finish milling (CAM Job), then CAM's own Post Process with the Job selected:
+        the Job (roughing and finish pockets per defect) recomputes, and the G-code CAM writes cuts
+        nowhere below the nominal (its Z words read here)."""
+        import re
+
+        from RemanuWorkbench.cad import compat
+
+        Gui.runCommand("Remanu_Machining")
+        settle()
+        job = Gui.Selection.getSelection()[0]
+        self.assertEqual(len(job.Operations.Group), 4)
+        self.assertEqual([o.Name for o in doc.Objects if "Invalid" in o.State], [])
+        self.assertTrue(job.PostProcessorOutputFile.endswith(os.path.join("machining", "PLATE.ngc")))
+        Gui.activateWorkbench(compat.cam_workbench())
+        settle()
+        Gui.Selection.clearSelection()
+        Gui.Selection.addSelection(job)
+        Gui.runCommand(compat.cam_post_command())
+        settle()
+        with open(job.PostProcessorOutputFile) as fh:
+            gcode = fh.read()
+        zs = [float(z) for line in gcode.splitlines() if re.match(r"G[123]\b", line)
+              for z in re.findall(r"Z([-+]?\d*\.?\d+)", line)]
+        self.assertGreater(len(zs), 10)
+        self.assertGreaterEqual(min(zs), -1e-3)
+        Gui.activateWorkbench("RemanuWorkbench")
+        settle()
 
     def check_crop_box(self, doc):
         """The Scan's crop box: typed in, drawn as a wireframe while UseCrop is on (also with the

@@ -94,9 +94,27 @@ def _cmd_replan(args) -> int:
 
     return replan.run_replan(
         Path(args.jobdir), Path(args.scan), out=None if args.out is None else Path(args.out), report=print,
-        document_writer=write_repair_document, process=args.process, robot=args.robot,
-        marker_diameter_mm=args.marker_diameter, part_thickness_mm=args.part_thickness,
+        document_writer=write_repair_document, document_beside=True, process=args.process, robot=args.robot,
+        marker_diameter_mm=args.marker_diameter, part_thickness_mm=args.part_thickness, tuning=args.tuning,
         **({} if args.flatness_target is None else {"flatness_target_mm": args.flatness_target})).exit_status
+
+
+def _cmd_machine(args) -> int:
+    from .cad.freecad_env import cam_available, run_in_freecadcmd
+
+    if not cam_available():                  # FreeCAD's CAM modules need FreeCAD's own start-up
+        options = (("scan", args.scan), ("allowance", args.allowance), ("tool-diameter", args.tool_diameter),
+                   ("post", args.post), ("marker-diameter", args.marker_diameter), ("out", args.out))
+        argv = ["machine", str(args.jobdir)] + [w for k, v in options if v is not None for w in (f"--{k}", str(v))]
+        return run_in_freecadcmd(argv + (["--debug"] if getattr(args, "debug", False) else []))
+    from .engine import machining
+    from .gui.machining import write_machining
+
+    return machining.run_machining(
+        Path(args.jobdir), write_machining, scan=None if args.scan is None else Path(args.scan),
+        out=None if args.out is None else Path(args.out), allowance_mm=args.allowance,
+        tool_diameter_mm=args.tool_diameter, post=args.post, marker_diameter_mm=args.marker_diameter,
+        report=print).exit_status
 
 
 # --- calibration ---------------------------------------------------------------------------------
@@ -287,13 +305,31 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--robot", default="kr5_arc", metavar="MODEL|FILE")
     sp.add_argument("--marker-diameter", type=float, default=None, metavar="MM",
                     help="tooling balls of this diameter: found in the as-built scan and, when the job lists "
-                         "the first scan's, registered on")
+                         "the first scan's, registered on (default: the diameter the job's summary lists)")
     sp.add_argument("--part-thickness", type=float, default=20.0, metavar="MM")
     sp.add_argument("--flatness-target", type=float, default=None, metavar="MM",
                     help="tune the rest's layers and speed to this predicted flatness (default 0.3; the speed "
                          "within the process's window, else 25 %% either way of its speed)")
+    sp.add_argument("--tuning", choices=["seeded", "full"], default="seeded",
+                    help="the settings the rest is tuned over: seeded (default: every layer count at the fast end "
+                         "of the speed window) or the full window")
     sp.add_argument("--out", default=None, metavar="DIR", help="default JOBDIR/replan-1, -2, ...")
     sp.set_defaults(func=_cmd_replan)
+
+    sp = sub.add_parser("machine", help="finish milling of the deposit back to the nominal: a FreeCAD CAM Job "
+                                        "and its G-code (runs in freecadcmd)")
+    sp.add_argument("jobdir", metavar="JOBDIR", help="the folder `plan`, `run`, `demo` or `replan` wrote")
+    sp.add_argument("--scan", default=None, metavar="AS_BUILT",
+                    help="the welded part scanned: its measured surface is the stock (default: the predicted deposit)")
+    sp.add_argument("--allowance", type=float, default=0.0, metavar="MM",
+                    help="finish this far above the nominal (default 0)")
+    sp.add_argument("--tool-diameter", type=float, default=None, metavar="MM",
+                    help="the end mill's diameter (default: the machining preset's)")
+    sp.add_argument("--post", default="linuxcnc", metavar="NAME", help="FreeCAD CAM's post (default linuxcnc)")
+    sp.add_argument("--marker-diameter", type=float, default=None, metavar="MM",
+                    help="tooling balls of this diameter in the as-built scan (with --scan)")
+    sp.add_argument("--out", default=None, metavar="DIR", help="default JOBDIR/machining")
+    sp.set_defaults(func=_cmd_machine)
 
     cal = sub.add_parser("calibrate", help="cell calibration: torch TCP and scanner-to-robot frame")
     calsub = cal.add_subparsers(dest="what", metavar="WHAT")

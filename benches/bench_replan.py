@@ -2,11 +2,22 @@
 
 The demo is planned (`remanu demo`), its first 2 layers are welded by the true process of
 tests/test_replan.py (a bead 20 % taller and 10 % narrower than the model, growing 3 % a layer),
-the part is re-scanned in another pose, and `remanu replan` runs on it as a user runs it (the
-command line, with the FreeCAD document when FreeCAD is there), then the engine alone with and
-without tuning. Printed: the times per stage and as ratios to the demo's own planning time, the
-KRL check of the program written, and the flatness the true process ends with, closed loop
-against open loop.
+the part is re-scanned in another pose, and the rest is re-planned three ways, all writing what
+the command writes (the FreeCAD document too, when FreeCAD is there):
+
+- baseline, the path before issue 15's speed work, in this process: the markers found with the
+  old vote sample (a twelfth of the radius), the rest tuned over the planner's full window, the
+  document written after the report;
+- new, in this process: the defaults (votes at a sixth of the radius, the tuning "seeded": every
+  layer count of the window at its fast speed only, the document written by a process of its own,
+  started before the re-plan, beside the report);
+- new, as a user runs it: `remanu replan` in a fresh interpreter (its start and imports counted).
+
+Printed: the seconds per stage of baseline and new (summary.json's ``timings_s``; "surface"
+runs beside the tuning, "document" beside the report in the new path, so stages overlap and do
+not add up to the wall time), the wall times, the KRL check of each program written, and the
+flatness the true process ends with when it welds each re-plan, against open loop. The machine's
+load is printed with them: the numbers are only comparable within one run.
 
     .venv/bin/python benches/bench_replan.py [--points N]
 """
@@ -14,6 +25,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -26,9 +40,15 @@ def main():
     ap.add_argument("--points", type=int, default=400_000, help="points of the as-built scan")
     args = ap.parse_args()
 
-    from RemanuWorkbench.cli import main as remanu
-    from RemanuWorkbench.engine import beads, cloud, job, replan, sample
+    from RemanuWorkbench.engine import beads, cloud, job, markers, replan, sample
     from RemanuWorkbench.engine.post import krl_check
+
+    try:
+        from RemanuWorkbench.gui.document import import_freecad, write_repair_document
+
+        writer = write_repair_document if import_freecad() is not None else None
+    except ImportError:
+        writer = None
 
     root = Path(tempfile.mkdtemp(prefix="remanu-bench-replan-"))
     demo_dir = root / "demo"
@@ -48,48 +68,76 @@ def main():
     cloud.write_ply(scan, sample.scan_as_built(field, sample.scanner_at([-80.0, 120.0, 420.0], roll_deg=40.0),
                                                n_points=args.points, balls=case.cell.ball_centres_plate))
 
-    t0 = time.perf_counter()
-    status = remanu(["replan", str(demo_dir), "--scan", str(scan), "--marker-diameter", "20", "--quiet"])
-    t_cli = time.perf_counter() - t0
-    out = demo_dir / "replan-1"
-    summary = json.loads((out / "summary.json").read_text())
-    src = out / "REPAIR.src"
-    accepted = src.is_file() and krl_check.check_file(src).ok
-
     runs = {}
-    for name, target in (("tuned (default)", replan.FLATNESS_TARGET_MM), ("untuned", None)):
+    new_share = markers.VOTE_SPACING_SHARE
+    for name, share, options in (("baseline", 1 / 12, {"tuning": "full", "document_beside": False}),
+                                 ("new", new_share, {"tuning": "seeded", "document_beside": True})):
+        markers.VOTE_SPACING_SHARE = share
+        load = os.getloadavg()[0]
         t0 = time.perf_counter()
-        the_plan, extra = replan.replan(demo_dir, scan, out=root / name, marker_diameter_mm=20.0,
-                                        flatness_target_mm=target)
-        runs[name] = (time.perf_counter() - t0, the_plan, extra["as_built"])
+        outcome = replan.run_replan(demo_dir, scan, out=root / name, document_writer=writer, **options)
+        runs[name] = {"wall": time.perf_counter() - t0, "load": load, "plan": outcome.plan, "out": root / name,
+                      "status": outcome.exit_status}
+    markers.VOTE_SPACING_SHARE = new_share
 
-    open_loop = sample.PlateField.of(case.grooves, *box)
-    sample.lay_tracks(open_loop, tracks, case.plate_in_scanner, true)
-    xx, yy = np.meshgrid(field.x, field.y)
-    xy = np.column_stack([xx.ravel(), yy.ravel()])
+    load = os.getloadavg()[0]
+    t0 = time.perf_counter()
+    cli = subprocess.run([sys.executable, "-m", "RemanuWorkbench.cli", "replan", str(demo_dir), "--scan", str(scan),
+                          "--out", str(root / "cli"), "--quiet"], capture_output=True, text=True)
+    runs["new (CLI)"] = {"wall": time.perf_counter() - t0, "load": load, "plan": None, "out": root / "cli",
+                         "status": cli.returncode}
+    if cli.returncode != 0:
+        print(cli.stderr.strip())
 
-    a = summary["as_built"]
-    print(f"demo (plan + outputs): {t_demo:.1f} s; as-built scan {args.points} points")
-    print(f"remanu replan (CLI, outputs, document): {t_cli:.1f} s, exit {status}, "
-          f"ratio to the demo {t_cli / t_demo:.2f}; KRL pair accepted by krl check: {accepted}")
+    for r in runs.values():
+        r["summary"] = json.loads((r["out"] / "summary.json").read_text()) if (r["out"] / "summary.json").is_file() else {}
+        src = r["out"] / "REPAIR.src"
+        r["krl"] = src.is_file() and krl_check.check_file(src).ok
+
+    a = runs["new"]["summary"]["as_built"]
+    print(f"demo (plan + outputs): {t_demo:.1f} s; as-built scan {args.points} points; FreeCAD document: "
+          f"{'written' if writer else 'not written (no FreeCAD)'}")
     print(f"registration {a['registration']['method']}: RMS {a['registration_rms_mm']:.4f} mm; layers done "
           f"{[p['layers_done'] for p in a['per_defect']]}")
     true_height = np.mean([true.area_at(0), true.area_at(1)]) / first.process.centre_spacing_mm
     print(f"measured layer height {a['measured_layer_height_mm']:.4f} mm, true {true_height:.4f} mm "
           f"(ratio {a['measured_layer_height_mm'] / true_height:.3f}); bead width {a['measured_bead_width_mm']:.3f} "
           f"mm, true {true.width_mm:.3f} mm")
-    print(f"{'stage (CLI run)':<26}{'seconds':>9}")
-    for stage, seconds in summary["timings_s"].items():
-        print(f"{stage:<26}{seconds:>9.3f}")
-    for name, (seconds, the_plan, _) in runs.items():
+    names = list(runs)
+    stages = []
+    for r in runs.values():
+        stages += [s for s in r["summary"].get("timings_s", {}) if s not in stages]
+    print(f"{'seconds':<26}" + "".join(f"{n:>12}" for n in names))
+    for stage in stages:
+        print(f"{stage:<26}" + "".join(f"{r['summary'].get('timings_s', {}).get(stage, float('nan')):>12.3f}"
+                                       for r in runs.values()))
+    print(f"{'re-plan (before writing)':<26}" + "".join(
+        f"{r['summary'].get('as_built', {}).get('seconds', float('nan')):>12.3f}" for r in runs.values()))
+    print(f"{'wall':<26}" + "".join(f"{r['wall']:>12.3f}" for r in runs.values()))
+    print(f"{'load average at start':<26}" + "".join(f"{r['load']:>12.2f}" for r in runs.values()))
+    print(f"{'exit status':<26}" + "".join(f"{r['status']:>12d}" for r in runs.values()))
+    print(f"{'KRL pair accepted':<26}" + "".join(f"{str(r['krl']):>12}" for r in runs.values()))
+    print(f"new / baseline wall: {runs['new']['wall'] / runs['baseline']['wall']:.2f} (in process), "
+          f"{runs['new (CLI)']['wall'] / runs['baseline']['wall']:.2f} (CLI)")
+    for name in ("baseline", "new"):
+        tuning = runs[name]["summary"].get("tuning", [])
+        print(f"tuning {name}: " + "; ".join(f"defect {t['defect']}: {t['settings_tried']} settings, "
+                                             f"{t.get('layers')} layers at {t.get('travel_speed_m_min')} m/min, "
+                                             f"predicted flatness {t.get('flatness_mm')} mm" for t in tuning))
+
+    open_loop = sample.PlateField.of(case.grooves, *box)
+    sample.lay_tracks(open_loop, tracks, case.plate_in_scanner, true)
+    xx, yy = np.meshgrid(field.x, field.y)
+    xy = np.column_stack([xx.ravel(), yy.ravel()])
+    for name in ("baseline", "new"):
         final = sample.PlateField.of(case.grooves, *box)
         final.z[:] = field.z
-        sample.lay_tracks(final, sample.plan_tracks(the_plan, level_offset=2), case.plate_in_scanner, true)
-        print(f"engine replan {name}: {seconds:.1f} s (ratio to the demo {seconds / t_demo:.2f})")
+        sample.lay_tracks(final, sample.plan_tracks(runs[name]["plan"], level_offset=2), case.plate_in_scanner, true)
+        print(f"the rest of {name} welded by the true process:")
         for groove in case.grooves:
             inside = (groove.depth_at(xy) > 0.2).reshape(xx.shape)
             closed, opened = final.z[inside], open_loop.z[inside]
-            print(f"  {type(groove).__name__:<11} true process: closed loop flatness "
+            print(f"  {type(groove).__name__:<11} closed loop flatness "
                   f"{beads.flatness(final.x, final.y, final.z, inside):.3f} mm ({closed.min():+.3f} to "
                   f"{closed.max():+.3f}), open loop {beads.flatness(final.x, final.y, open_loop.z, inside):.3f} mm "
                   f"({opened.min():+.3f} to {opened.max():+.3f})")

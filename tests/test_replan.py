@@ -9,6 +9,7 @@ with scanner noise.
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -229,7 +230,122 @@ def test_without_tooling_balls_nothing_is_replanned(loop, tmp_path):
     shutil.copytree(loop["jobdir"], jobdir, ignore=shutil.ignore_patterns("replan-*"))
     summary = json.loads((jobdir / "summary.json").read_text())
     summary.pop("calibration")
+    summary.pop("markers")
     (jobdir / "summary.json").write_text(json.dumps(summary))
     with pytest.raises(InputFileError, match="tooling balls"):
         replan.replan(jobdir, loop["scan"], marker_diameter_mm=20.0)
     assert not (jobdir / "replan-1").exists()
+
+
+def tracks_of_summary(summary: dict) -> list:
+    """The beads a job's summary.json lists, as the true process welds them (the form of
+    :func:`sample.plan_tracks`): [(centre line (k, 3) scanner mm, level within its defect, 1.0)]."""
+    levels, tracks = {}, []
+    for layer in summary["layers"]:
+        level = levels.setdefault(layer["defect"], 0)
+        levels[layer["defect"]] += 1
+        for b in layer["beads"]:
+            tracks.append((np.array(b["path"] if b.get("path") else [b["start"], b["end"]], float), level, 1.0))
+    return tracks
+
+
+def test_a_plan_job_lists_its_balls_and_is_replanned_from_the_command_line(loop, tmp_path, capsys):
+    """`remanu plan --marker-diameter` on a scan with tooling balls lists them in summary.json
+    ("markers", scanner frame); 2 layers of its beads welded by the true process, the part
+    re-scanned in another pose, and `remanu replan --marker-diameter` registers on them (exit 0)
+    and writes a KRL pair that `remanu krl check` accepts; its own summary lists the balls in the
+    first scan's frame, for the next re-scan."""
+    from RemanuWorkbench.cli import main
+
+    case, planned = loop["case"], tmp_path / "planned"
+    assert main(["plan", str(loop["jobdir"] / "scan.ply"), "--marker-diameter", "20", "--out", str(planned),
+                 "--quiet"]) == 0
+    summary = json.loads((planned / "summary.json").read_text())
+    balls = np.array([m["centre_scanner"] for m in summary["markers"]])
+    assert len(balls) == 5 and {m["diameter_mm"] for m in summary["markers"]} == {20.0}
+    # Where the first scan's balls are (the sample's truth, in its scanner frame).
+    truth = case.plate_in_scanner.apply(np.asarray(case.cell.ball_centres_plate, float))
+    assert np.linalg.norm(balls[:, None] - truth[None], axis=2).min(axis=1).max() < 0.1
+    field = sample.PlateField.of(case.grooves, *FIELD_BOX)
+    sample.lay_tracks(field, [t for t in tracks_of_summary(summary) if t[1] < 2], case.plate_in_scanner, TRUE)
+    scan = tmp_path / "as_built.ply"
+    cloud.write_ply(scan, sample.scan_as_built(field, LATER_VIEW, balls=case.cell.ball_centres_plate, seed=5))
+    capsys.readouterr()
+    assert main(["replan", str(planned), "--scan", str(scan), "--marker-diameter", "20", "--quiet"]) == 0
+    out = planned / "replan-1"
+    rest = json.loads((out / "summary.json").read_text())
+    assert rest["as_built"]["registration"]["method"] == "markers"
+    assert [p["layers_done"] for p in rest["as_built"]["per_defect"]] == [2, 2]
+    assert {"REPAIR.src", "REPAIR.dat"} <= set(rest["files"]) and (out / "REPAIR.dat").is_file()
+    from RemanuWorkbench.gui.document import import_freecad
+
+    if import_freecad() is not None:          # written by a process of its own, listed once there
+        assert {"repair.FCStd", "defects.step"} <= set(rest["files"]) and (out / "repair.FCStd").is_file()
+        assert rest["timings_s"]["document"] > 0
+    capsys.readouterr()
+    assert main(["krl", "check", str(out / "REPAIR.src")]) == 0
+    assert capsys.readouterr().out.startswith("OK")
+    again = np.array([m["centre_scanner"] for m in rest["markers"]])
+    assert np.linalg.norm(again[:, None] - balls[None], axis=2).min(axis=1).max() < 0.05
+
+
+def test_the_balls_a_summary_lists(tmp_path):
+    """Where replan takes the first scan's balls from: "markers" (every job now), else the demo's
+    calibration record or an older re-plan's "as_built"; their diameter from "markers" when all
+    agree; an unreadable list is a one-line error naming the file."""
+    from RemanuWorkbench.engine.errors import InputFileError
+
+    ball = {"id": "M1", "centre_scanner": [1.0, 2.0, 3.0], "diameter_mm": 20.0}
+    assert replan.first_scan_markers({"markers": [ball]}).tolist() == [[1.0, 2.0, 3.0]]
+    assert replan.first_scan_markers({"calibration": {"frame": {"markers": [ball]}}}).shape == (1, 3)
+    assert replan.first_scan_markers({"as_built": {"markers": [ball]}}).shape == (1, 3)
+    assert replan.first_scan_markers({}) is None
+    assert replan.job_marker_diameter({"markers": [ball, dict(ball, id="M2")]}) == 20.0
+    assert replan.job_marker_diameter({"markers": [ball, dict(ball, diameter_mm=25.0)]}) is None
+    assert replan.job_marker_diameter({}) is None
+    with pytest.raises(InputFileError, match="summary.json.*markers"):
+        replan.first_scan_markers({"markers": [{"id": "M1", "centre_scanner": [1.0, "x"]}]},
+                                  tmp_path / "summary.json")
+
+
+def test_the_rest_is_tuned_at_the_fast_end_of_the_speed_window(loop):
+    """The seeded tuning (the default): every setting it tried is welded at the window's fast
+    speed, the measured bead's; the rule chose among them."""
+    s = loop["summary"]
+    fast = s["as_built"]["travel_speed_window_m_min"][1]
+    assert s["tuning"] and len(s["tuning"]) == len(loop["outcome"].plan.defect_plans)
+    for dp in loop["outcome"].plan.defect_plans:
+        assert all(abs(c.travel_speed_m_min - fast) < 1e-4 for c in dp.tuning.candidates)
+        assert len(dp.tuning.candidates) >= 2 and dp.tuning.choice in dp.tuning.candidates
+    with pytest.raises(RemanuError, match="unknown tuning"):
+        replan.replan(loop["jobdir"], loop["scan"], tuning="some")
+
+
+def _write_marker_file(the_plan, path, defects_step=None):
+    """A document writer for the test below: one small file, in the process it is handed to."""
+    import os
+
+    path.write_text(f"{the_plan.spec.name} {os.getpid()}")
+    return path.name
+
+
+def _refuse(the_plan, path, defects_step=None):
+    raise RemanuError(f"{path}: this writer refuses")
+
+
+def test_the_document_written_beside_by_a_process_of_its_own(loop, tmp_path):
+    """``document_beside``: the writer runs in another process (its pid is not this one's), what
+    it wrote is listed in summary.json; what it raises is raised here, and no summary.json is
+    written then."""
+    import os
+
+    the_plan = replace(loop["outcome"].plan, spec=replace(loop["outcome"].plan.spec, out=tmp_path / "a"))
+    outcome = job.write_outputs(the_plan, document_writer=_write_marker_file, document_beside=True)
+    written = (tmp_path / "a" / "repair.FCStd").read_text().split()
+    assert written[0] == "REPAIR" and int(written[1]) != os.getpid()
+    assert "repair.FCStd" in outcome.files
+    assert "repair.FCStd" in json.loads((tmp_path / "a" / "summary.json").read_text())["files"]
+    the_plan = replace(the_plan, spec=replace(the_plan.spec, out=tmp_path / "b"))
+    with pytest.raises(RemanuError, match="this writer refuses"):
+        job.write_outputs(the_plan, document_writer=_refuse, document_beside=True)
+    assert not (tmp_path / "b" / "summary.json").exists()

@@ -173,7 +173,8 @@ def cam_module(name: str):
 
     old = {"Path.Main.Job": "PathScripts.PathJob", "Path.Preferences": "PathScripts.PathPreferences",
            "Path.Post.Processor": "PathScripts.PathPostProcessor", "Path.Base.Util": "PathScripts.PathUtil",
-           "PathUtils": "PathScripts.PathUtils"}
+           "PathUtils": "PathScripts.PathUtils", "Path.Main.Stock": "PathScripts.PathStock",
+           "Path.Op.PocketShape": "PathScripts.PathPocketShape"}
     try:
         return importlib.import_module(name)
     except ImportError:
@@ -265,3 +266,35 @@ def cam_post_command() -> str:
     import FreeCADGui
 
     return "CAM_Post" if "CAM_Post" in FreeCADGui.listCommands() else "Path_Post"
+
+
+def cam_stock_from_existing(job, solid_object):
+    """Make ``solid_object``'s shape the Job's stock, as CAM's Job editor does for "Existing
+    solid" (a resource clone of it, stock type Unknown) in 0.20 and 1.x; the old stock is removed."""
+    job_module, stock_module = cam_module("Path.Main.Job"), cam_module("Path.Main.Stock")
+    clone = job_module.createResourceClone(job, solid_object, "Stock", "Stock")
+    stock_module.SetupStockObject(clone, stock_module.StockType.Unknown)
+    clone.Proxy.execute(clone)
+    if job.Stock is not None:
+        job.Document.removeObject(job.Stock.Name)
+    job.Stock = clone
+    return clone
+
+
+def cam_post(job) -> str:
+    """The G-code of ``job`` from its post (``job.PostProcessor``, with ``job.PostProcessorArgs``),
+    the files of a split output joined: 1.x's post factory, or 0.20's post list and script post
+    (both called with "-": the post returns the text and writes nothing)."""
+    try:
+        from Path.Post.Processor import PostProcessorFactory          # 1.0 and later
+    except ImportError:
+        from PathScripts.PathPost import CommandPathPost
+        from PathScripts.PathPostProcessor import PostProcessor
+
+        processor = PostProcessor.load(job.PostProcessor)
+        return "".join(processor.export(items, "-", job.PostProcessorArgs) or ""
+                       for items in CommandPathPost().buildPostList(job))
+    processor = PostProcessorFactory.get_post_processor(job, job.PostProcessor)
+    if processor is None:
+        raise RuntimeError(f"CAM has no post processor {job.PostProcessor!r}")
+    return "".join(gcode or "" for _, gcode in processor.export() or [])

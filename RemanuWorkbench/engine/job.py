@@ -269,6 +269,14 @@ class Inspection:
         return lines
 
 
+def markers_json(markers) -> list:
+    """The tooling balls found in a scan as summary.json lists them (``"markers"``):
+    ``[{"id", "centre_scanner" [x, y, z] mm in the frame of the scan the plan is in, "diameter_mm"}]``;
+    ``remanu replan`` registers a re-scan on them."""
+    return [{"id": m.id, "centre_scanner": [round(float(v), 4) for v in m.centre],
+             "diameter_mm": None if m.diameter_mm is None else round(float(m.diameter_mm), 4)} for m in markers]
+
+
 def _matrix_json(frame: Frame) -> list:
     """A 4x4 frame as a row-major list of lists (INTERFACE.md's "frame")."""
     return [[round(float(x), 6) for x in row] for row in frame.matrix]
@@ -380,6 +388,9 @@ class Plan:
         s["safe"] = self.safe
         s["problems"] = list(self.problems)
         s["timings_s"] = {k: round(v, 3) for k, v in self.timings.items()}
+        if self.inspection.markers:
+            # What a re-scan is registered on (`remanu replan`): this scan's tooling balls.
+            s["markers"] = markers_json(self.inspection.markers)
         s["files"] = files
         return s
 
@@ -397,6 +408,8 @@ class Plan:
         fields = {"length_mm": round(bead.length_mm, 3), "start": to_scan(bead.start), "end": to_scan(bead.end)}
         if bead.path is not None:
             fields["path"] = to_scan(bead.path)
+        if bead.area_mm2 is not None:       # laid at another travel speed than the process's
+            fields["area_mm2"] = round(float(bead.area_mm2), 4)
         return fields
 
 
@@ -798,16 +811,25 @@ def run_job(spec: JobSpec, report: Callable[[str], None] = lambda s: None, extra
 
 
 def write_outputs(the_plan: Plan, report=lambda s: None, extra_summary=None,
-                  document_writer: DocumentWriter | None = None) -> JobOutcome:
+                  document_writer: DocumentWriter | None = None,
+                  document_beside: "bool | DocumentProcess" = False) -> JobOutcome:
     """Write what ``remanu plan`` writes for ``the_plan`` into its ``spec.out``: the KRL pair
     (only when safe), surface.ply (when built), report.html and its figures, repair.FCStd and
     defects.step when ``document_writer`` is given and writes them, then summary.json listing
-    them all (with ``extra_summary`` added). ``report`` gets one line per thing to say."""
+    them all (with ``extra_summary`` added). ``report`` gets one line per thing to say.
+    ``document_beside``: the document is written by a process of its own while this one writes
+    the rest (True: started now; or a :class:`DocumentProcess` started earlier, warmed up: a
+    command-line face's choice)."""
     from . import report as report_mod
     from .post import krl
 
     out = Path(the_plan.spec.out)
     out.mkdir(parents=True, exist_ok=True)
+    document = None
+    if document_writer is not None and document_beside:
+        beside = document_beside if isinstance(document_beside, DocumentProcess) else DocumentProcess(document_writer)
+        if beside.started:
+            document = beside.submit(the_plan, out / "repair.FCStd", out / "defects.step")
     files = []
     if the_plan.safe and the_plan.program.passes:
         with _timer(the_plan.timings, "post"):
@@ -817,11 +839,18 @@ def write_outputs(the_plan: Plan, report=lambda s: None, extra_summary=None,
     if the_plan.surface is not None:
         the_plan.surface.export(out / "surface.ply")
         files.append("surface.ply")
+    from .machining import write_predicted_deposit
+
+    files += write_predicted_deposit(the_plan, out)
     with _timer(the_plan.timings, "report"):
         files += report_mod.write_report(the_plan, out)
     if document_writer is not None:
-        with _timer(the_plan.timings, "document"):
-            name = document_writer(the_plan, out / "repair.FCStd", defects_step=out / "defects.step")
+        with _timer(the_plan.timings, "document" if document is None else "document_wait"):
+            if document is None:
+                name = document_writer(the_plan, out / "repair.FCStd", defects_step=out / "defects.step")
+            else:
+                name, seconds = document()
+                the_plan.timings["document"] = seconds
             if name:
                 files.append(name)
                 if (out / "defects.step").is_file():
@@ -949,6 +978,64 @@ def _beside(timings: dict, stage: str, work: Callable, *args):
     future = pool.submit(timed)
     pool.shutdown(wait=False)           # the thread ends with its one task
     return future
+
+
+def _write_document(document_writer: DocumentWriter, the_plan: Plan, path: Path, defects_step: Path):
+    """``document_writer(the_plan, path, defects_step=...)`` in the process of a
+    :class:`DocumentProcess`: (its value, its seconds, None), or (None, seconds, the message) of
+    the :class:`RemanuError` it raised (which crosses back as text: its subclasses are built
+    from other arguments than their message)."""
+    t0 = time.perf_counter()
+    try:
+        name = document_writer(the_plan, path, defects_step=defects_step)
+    except RemanuError as exc:
+        return None, time.perf_counter() - t0, str(exc)
+    return name, time.perf_counter() - t0, None
+
+
+def _ready(document_writer: DocumentWriter) -> None:
+    """Nothing: handed ``document_writer``, the process has imported its module (and with it what
+    it builds the document with) before the plan comes."""
+
+
+class DocumentProcess:
+    """A fresh Python process (``spawn``: nothing of this one's threads is inherited) that writes
+    one plan's document with ``document_writer``: started early, it imports the writer's modules
+    while this process plans; :meth:`submit` hands it the plan. FreeCAD holds Python's lock while
+    it builds, so a thread would not overlap the rest of the writing; a process does. Under an
+    interpreter that is not Python (FreeCAD's own, whose executable would start FreeCAD),
+    ``started`` is False and the caller writes the document itself."""
+
+    def __init__(self, document_writer: DocumentWriter):
+        import multiprocessing
+        import sys
+        from concurrent.futures import ProcessPoolExecutor
+
+        self.writer = document_writer
+        self.started = Path(sys.executable).name.lower().startswith("python")
+        self._pool = None
+        if self.started:
+            self._pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"))
+            self._pool.submit(_ready, document_writer)
+
+    def submit(self, the_plan: Plan, path: Path, defects_step: Path) -> Callable:
+        """Start writing; returns a function that waits for it: (the writer's value, its seconds),
+        or raises what the writer raised (a :class:`RemanuError` with its message)."""
+        future = self._pool.submit(_write_document, self.writer, the_plan, Path(path), Path(defects_step))
+        self.close()
+
+        def result():
+            name, seconds, refused = future.result()
+            if refused is not None:
+                raise RemanuError(refused)
+            return name, seconds
+        return result
+
+    def close(self) -> None:
+        """No more work for the process: it ends when its task is done."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=False)
+            self._pool = None
 
 
 class _timer:

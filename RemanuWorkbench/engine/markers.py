@@ -158,12 +158,20 @@ def _unoriented_normals(points: np.ndarray, neighbours: int) -> tuple[np.ndarray
     return vectors[:, :, 0], float(np.median(distances[:, 1])) if k > 1 else 0.0
 
 
+#: The votes are cast from the points thinned to this share of the radius: a ball's cap still
+#: gives some hundred votes (a sixth: 4π·36 ≈ 450 sample points over the whole sphere), each
+#: normal is taken over a patch of the cap that is nearly flat, and the vote count per cluster
+#: scales with it (:func:`_centre_candidates`). The candidates are refined, and judged, on the
+#: full-resolution points (:func:`_refine_candidate`): the thinning only finds where to look.
+VOTE_SPACING_SHARE = 1 / 6
+
+
 def _centre_candidates(points: np.ndarray, radius: float, min_coverage: float,
                        max_candidates: int = 200) -> np.ndarray:
     """(k, 3) likely centres of spheres of ``radius``, densest vote clusters first."""
     from .cloud import voxel_down_sample
 
-    sample = voxel_down_sample(points, radius / 12.0) if len(points) > 2000 else points
+    sample = voxel_down_sample(points, VOTE_SPACING_SHARE * radius) if len(points) > 2000 else points
     if len(sample) < 10:
         return np.empty((0, 3))
     normals, spacing = _unoriented_normals(sample, 10)

@@ -34,6 +34,7 @@ import numpy as np
 from . import beads as beads_mod
 from . import defect as defect_mod
 from . import job as job_mod
+from . import layers as layers_mod
 from .errors import InputFileError, RemanuError
 from .frames import Frame
 from .nominal import PlaneNominal
@@ -127,16 +128,42 @@ def load_job(folder, process, surface_samples: int = 600_000, summary: dict | No
         for i, b in enumerate(layer["beads"], start=1):
             path_uvw = None if b.get("path") is None else nominal.to_surface(np.asarray(b["path"], float))
             start, end = nominal.to_surface(np.array([b["start"], b["end"]], float))
+            area = None if b.get("area_mm2") is None else float(b["area_mm2"])
             beads.setdefault(d, []).append((level, Bead(layer=int(layer["index"]), defect=d, index=i, start=start,
-                                                        end=end, path=path_uvw)))
+                                                        end=end, path=path_uvw, area_mm2=area)))
     src = [f for f in summary.get("files", []) if str(f).lower().endswith(".src")]
-    # The first scan's tooling balls: the demo lists them with its calibration, a re-plan with its scan.
-    markers = (summary.get("calibration", {}).get("frame", {}).get("markers")
-               or summary.get("as_built", {}).get("markers"))
-    centres = None if not markers else np.array([m["centre_scanner"] for m in markers], float)
+    centres = first_scan_markers(summary, path)
     return JobRecord(folder=folder, summary=summary, nominal=nominal, surface=surface, before=before,
                      defects=defects, beads=beads, layers=layers, tool=tool, base=base,
                      name=Path(src[0]).stem if src else "REPAIR", marker_centres=centres)
+
+
+def first_scan_markers(summary: dict, path=Path("summary.json")) -> np.ndarray | None:
+    """(k, 3) the centres of the tooling balls of the job's scan (its scanner frame), as its
+    summary lists them: ``"markers"`` (every `plan`, `run`, `demo`, `replan`), else the demo's
+    calibration record or a re-plan's ``"as_built"`` record (folders written before); None when
+    it lists none. ``path`` names the file in the error an unreadable list raises."""
+    markers = (summary.get("markers") or summary.get("calibration", {}).get("frame", {}).get("markers")
+               or summary.get("as_built", {}).get("markers"))
+    if not markers:
+        return None
+    try:
+        centres = np.array([m["centre_scanner"] for m in markers], float).reshape(len(markers), 3)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InputFileError(path, f"unreadable tooling balls (\"markers\"): {exc}") from None
+    if not np.isfinite(centres).all():
+        raise InputFileError(path, "unreadable tooling balls (\"markers\"): a centre is not finite")
+    return centres
+
+
+def job_marker_diameter(summary: dict) -> float | None:
+    """The diameter (mm) of the tooling balls the job's summary lists (``"markers"``), when it
+    says one and all agree; else None."""
+    sizes = {m.get("diameter_mm") for m in summary.get("markers") or [] if isinstance(m, dict)}
+    if len(sizes) != 1:
+        return None
+    (size,) = sizes
+    return float(size) if isinstance(size, (int, float)) and size > 0 else None
 
 
 def next_out(folder) -> Path:
@@ -316,6 +343,56 @@ def with_speed_window(process, factor: float):
                    max_travel_speed_m_min=process.travel_speed_m_min * factor)
 
 
+#: How the rest is tuned (:func:`tune_rest`): "seeded" from the measured bead, or "full", the
+#: planner's whole window (:func:`job.tune_defects`).
+TUNINGS = ("seeded", "full")
+
+
+def seeded_speed(process) -> float:
+    """The travel speed (m/min) the seeded tuning of the rest is welded at: the fast end of
+    ``process``'s speed window (its own speed without one). Why: at one wire feed a faster pass
+    lays a smaller bead, so at a given layer count (layer height) its passes lie closer
+    (L = A/h) and overlap more, which leaves the smaller ripple for the same metal: over the
+    planner's full window the flattest setting of every layer count lies at the fast end on the
+    demo (benches/bench_replan.py prints both tunings' choices)."""
+    lo, hi = process.min_travel_speed_m_min, process.max_travel_speed_m_min
+    return float(hi) if 0 < lo < hi else float(process.travel_speed_m_min)
+
+
+def tune_rest(inspection, process, flatness_target_mm: float, pattern: str = "zigzag", alternate: str = "reverse",
+              tuning: str = "seeded") -> list:
+    """The remaining defects of ``inspection`` tuned to ``flatness_target_mm`` as
+    :func:`job.tune_defects` tunes them (the planner's rule among the settings: the least metal
+    that meets the target, else the flattest without underfill; a defect every setting leaves
+    underfilled keeps the process's own layers, whose underfill then stops the program), with
+    ``tuning`` "full": over the planner's whole window, or "seeded": every layer count of the
+    window (its spacings, as :func:`toolpath.tune` takes them) at one speed, :func:`seeded_speed`
+    (a third of the settings, each a full plan and prediction)."""
+    from . import toolpath
+
+    if tuning not in TUNINGS:
+        raise RemanuError(f"unknown tuning {tuning!r} (known: {', '.join(TUNINGS)})")
+    if tuning == "full":
+        return job_mod.tune_defects(inspection, process, flatness_target_mm, pattern=pattern, alternate=alternate)
+    speed = seeded_speed(process)
+    plans, next_layer = [], 1
+    for d in inspection.defects:
+        dmap = inspection.map_of(d)
+        tuned = toolpath.tune(dmap, d, process, flatness_target_mm, travel_speeds_m_min=[speed], first_layer=next_layer,
+                              pattern=pattern, alternate=alternate)
+        if tuned.choice is None:
+            layers = layers_mod.slice_defect(dmap, d, process.layer_height_mm, process.overbuild_mm,
+                                             first_index=next_layer)
+            (planned,) = job_mod.plan_defect_beads(inspection, [(d, layers)], process, pattern=pattern,
+                                                   alternate=alternate)
+        else:
+            planned = job_mod.DefectPlan(d, tuned.layers, tuned.beads,
+                                         beads_mod.predict_deposition(dmap, d, tuned.beads, process))
+        next_layer += len(planned.layers)
+        plans.append(replace(planned, tuning=tuned))
+    return plans
+
+
 def _assign_ids(remaining: list, record: JobRecord, after) -> list:
     """The remaining defects numbered after the planned defect each lies in (the one it shares
     most cells with); a second piece of one, or a new one, gets the next free number."""
@@ -338,17 +415,18 @@ def _assign_ids(remaining: list, record: JobRecord, after) -> list:
 
 def replan(jobdir, scan, out=None, process=None, robot: str = "kr5_arc", marker_diameter_mm: float | None = None,
            flatness_target_mm: float | None = FLATNESS_TARGET_MM, pattern: str = "zigzag", alternate: str = "reverse",
-           part_thickness_mm: float = 20.0, speed_factor: float = SPEED_FACTOR, report=lambda s: None):
+           part_thickness_mm: float = 20.0, speed_factor: float = SPEED_FACTOR, report=lambda s: None,
+           tuning: str = "seeded"):
     """Register ``scan`` (the as-built part) to the job of ``jobdir``, measure what was deposited,
     fit the bead and plan what is left (module docstring). ``process``: the job's preset (default
     the one its summary names); ``marker_diameter_mm``: the tooling balls' diameter, to find them
     in the as-built scan (registration from them when the job lists the first scan's);
     ``flatness_target_mm``: the rest is tuned to it (:func:`job.tune_defects`; None: planned with
     the process's own heights), its travel speed within the process's window or, when it gives
-    none, within ``speed_factor`` of its speed either way (:func:`with_speed_window`); the rest as
+    none, within ``speed_factor`` of its speed either way (:func:`with_speed_window`), over the
+    settings ``tuning`` names (:func:`tune_rest`: "seeded" from the measured bead, or "full"); the rest as
     ``plan`` takes them. Returns (the :class:`job.Plan` of the rest, its ``{"as_built": ...}``
     summary record); nothing is written."""
-    from .register import register_rescan
     from .robot.model import load_robot
 
     t0 = time.perf_counter()
@@ -359,31 +437,23 @@ def replan(jobdir, scan, out=None, process=None, robot: str = "kr5_arc", marker_
     out = next_out(jobdir) if out is None else Path(out)
     job_mod.check_bead_options(pattern, alternate)
     job_mod.check_flatness_target(flatness_target_mm)
+    if tuning not in TUNINGS:
+        raise RemanuError(f"unknown tuning {tuning!r} (known: {', '.join(TUNINGS)})")
     summary = read_summary(jobdir)
+    if marker_diameter_mm is None:
+        marker_diameter_mm = job_marker_diameter(summary)
+    if not marker_diameter_mm or first_scan_markers(summary, jobdir / "summary.json") is None:
+        raise _unregistered(scan)           # known before anything is read
     the_process = load_process(process or summary.get("process") or "paw-a3")
     robot_model = load_robot(robot)
     with job_mod._timer(timings, "read"):
         record = load_job(jobdir, the_process, summary=summary)
-    cleaned, points_read, markers, segmentation = job_mod.read_part(
-        scan, marker_diameter_mm=marker_diameter_mm, resolution_mm=job_mod.GRID_SHARE * the_process.map_cell_mm,
-        timings=timings)
-    with job_mod._timer(timings, "register"):
-        registration = register_rescan(cleaned.points, record.surface, markers, record.marker_centres,
-                                       source=str(scan))
-    if registration.method != "markers":
-        # Safety: on a plate the sound surface alone does not pin the pose (a search locked onto a
-        # pose 324 mm off with an RMS of 0.03 mm on the demo plate), and a program planned in a
-        # wrong pose would weld beside the defect. Until the surface registration can tell, the
-        # tooling balls are required.
-        raise InputFileError(Path(scan), "cannot register it to the first scan on tooling balls (at least 3 found "
-                                         "in both scans are needed; give --marker-diameter, and a job whose "
-                                         "summary.json lists the first scan's balls): not re-planned")
+    seen = register_as_built(record, scan, the_process, marker_diameter_mm, timings)
+    cloud, markers, registration = seen.cloud, seen.markers, seen.registration
+    points_read, segmentation = seen.points_read, seen.segmentation
     report(f"{scan}: registered to the first scan ({registration.method}"
            f"{f', {registration.markers} markers' if registration.markers else ''}): "
            f"RMS {registration.rms_mm:.3f} mm")
-    moved = registration.later_to_first
-    cloud = replace(cleaned, points=moved.apply(cleaned.points),
-                    normals=None if cleaned.normals is None else moved.apply_vector(cleaned.normals))
     nominal = record.nominal
     with job_mod._timer(timings, "defects"):
         after = job_mod.map_part(nominal, cloud, the_process.map_cell_mm)
@@ -412,8 +482,8 @@ def replan(jobdir, scan, out=None, process=None, robot: str = "kr5_arc", marker_
         if flatness_target_mm is None:
             defect_plans = job_mod.plan_defects(inspection, corrected, pattern=pattern, alternate=alternate)
         else:
-            defect_plans = job_mod.tune_defects(inspection, corrected, flatness_target_mm, pattern=pattern,
-                                                alternate=alternate)
+            defect_plans = tune_rest(inspection, corrected, flatness_target_mm, pattern=pattern, alternate=alternate,
+                                     tuning=tuning)
     for dp in defect_plans:
         report(dp.summary_line())
     spec = job_mod.JobSpec(scan=Path(scan), process=the_process.name if process is None else str(process),
@@ -456,10 +526,16 @@ def replan(jobdir, scan, out=None, process=None, robot: str = "kr5_arc", marker_
                                       round(corrected.max_travel_speed_m_min, 4)],
         "per_defect": per_defect,
         # The tooling balls of this scan in the first scan's frame: what the next re-scan registers on.
-        "markers": [{"id": m.id, "centre_scanner": [round(float(v), 4) for v in moved.apply(m.centre)]}
-                    for m in markers],
+        "markers": [{"id": m.id, "centre_scanner": [round(float(v), 4) for v in m.centre]} for m in markers],
         "seconds": round(time.perf_counter() - t0, 3)}
     return the_plan, {"as_built": as_built}
+
+
+def _unregistered(scan) -> InputFileError:
+    """The refusal of a re-scan that cannot be registered on tooling balls (see :func:`replan`)."""
+    return InputFileError(Path(scan), "cannot register it to the first scan on tooling balls (at least 3 found "
+                                      "in both scans are needed; give --marker-diameter, and a job whose "
+                                      "summary.json lists the first scan's balls): not re-planned")
 
 
 def _model_json(process, bead) -> dict:
@@ -470,8 +546,60 @@ def _model_json(process, bead) -> dict:
             "overlap_ratio": round(beads_mod.overlap_ratio(bead.width_mm, process.centre_spacing_mm), 4)}
 
 
-def run_replan(jobdir, scan, out=None, report=lambda s: None, document_writer=None, **options):
+def run_replan(jobdir, scan, out=None, report=lambda s: None, document_writer=None, document_beside: bool = False,
+               **options):
     """:func:`replan`, then everything ``plan`` writes (:func:`job.write_outputs`) into ``out``
-    (default ``jobdir``/replan-N) with the ``"as_built"`` record in summary.json."""
-    the_plan, extra = replan(jobdir, scan, out=out, report=report, **options)
-    return job_mod.write_outputs(the_plan, report, extra, document_writer=document_writer)
+    (default ``jobdir``/replan-N) with the ``"as_built"`` record in summary.json;
+    ``document_beside``: the document written by a process of its own meanwhile (the command
+    line's choice, :func:`job.write_outputs`)."""
+    # Started first, the document's process imports what it needs while the rest is re-planned.
+    beside = job_mod.DocumentProcess(document_writer) if document_writer is not None and document_beside else False
+    try:
+        the_plan, extra = replan(jobdir, scan, out=out, report=report, **options)
+        return job_mod.write_outputs(the_plan, report, extra, document_writer=document_writer,
+                                     document_beside=beside)
+    finally:
+        if beside:
+            beside.close()
+
+
+@dataclass(frozen=True, eq=False)
+class AsBuiltScan:
+    """An as-built scan registered to the first scan: its ``cloud`` (cleaned) and tooling balls
+    ``markers`` moved into the first scan's frame (what summary.json lists and the next re-scan
+    registers on), the ``registration``, and ``points_read`` and ``segmentation`` as ``plan``
+    reports them."""
+
+    cloud: object
+    markers: list
+    registration: object
+    points_read: int
+    segmentation: object
+
+
+def register_as_built(record: JobRecord, scan, process, marker_diameter_mm: float | None = None,
+                      timings: dict | None = None) -> AsBuiltScan:
+    """Read the as-built ``scan`` as ``plan`` reads a scan and register it to ``record``'s first
+    scan on the tooling balls (:func:`register.register_rescan`); ``timings`` gets the stages'
+    seconds. Refused (InputFileError naming the scan) when the balls do not pin the pose."""
+    from .register import register_rescan
+
+    timings = {} if timings is None else timings
+    cleaned, points_read, markers, segmentation = job_mod.read_part(
+        scan, marker_diameter_mm=marker_diameter_mm, resolution_mm=job_mod.GRID_SHARE * process.map_cell_mm,
+        timings=timings)
+    with job_mod._timer(timings, "register"):
+        registration = register_rescan(cleaned.points, record.surface, markers, record.marker_centres,
+                                       source=str(scan))
+    if registration.method != "markers":
+        # Safety: on a plate the sound surface alone does not pin the pose (a search locked onto a
+        # pose 324 mm off with an RMS of 0.03 mm on the demo plate), and a program planned in a
+        # wrong pose would weld beside the defect. Until the surface registration can tell, the
+        # tooling balls are required.
+        raise _unregistered(scan)
+    moved = registration.later_to_first
+    cloud = replace(cleaned, points=moved.apply(cleaned.points),
+                    normals=None if cleaned.normals is None else moved.apply_vector(cleaned.normals))
+    markers = [replace(m, centre=moved.apply(m.centre), centre_std_mm=None) for m in markers]
+    return AsBuiltScan(cloud=cloud, markers=markers, registration=registration, points_read=points_read,
+                       segmentation=segmentation)

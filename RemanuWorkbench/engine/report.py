@@ -298,3 +298,79 @@ placement: {esc(the_plan.placement)}.</p>
 """
     (out / "report.html").write_text(text)
     return ["report.html"] + files
+
+
+# --- finish milling ---------------------------------------------------------------------------------
+def machining_figure(plan, moves, path: Path) -> None:
+    """The stock's height over the nominal (the deposit: predicted or measured) around each defect,
+    the regions to cut, the defects' footprints and the tool centre's cutting moves from the
+    G-code, in the machining frame."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(9, 6))
+    top = max(plan.stock_top_mm, 1e-3)
+    image = None
+    for d in plan.deposits:
+        c = d.cell_mm / 2
+        image = ax.imshow(np.ma.masked_less_equal(d.heights, 0.0), origin="lower", cmap="viridis", vmin=0, vmax=top,
+                          extent=[d.x[0] - c, d.x[-1] + c, d.y[0] - c, d.y[-1] + c])
+        foot = d.footprint
+        for g in getattr(foot, "geoms", [foot]):
+            ax.plot(*g.exterior.xy, color="white", lw=1.0, ls="--")
+    for r in plan.regions:
+        ax.plot(*r.polygon.exterior.xy, color="tab:red", lw=1.5)
+    cut = moves.cutting & (np.minimum(moves.start[:, 2], moves.end[:, 2]) < plan.stock_top_mm)
+    for a, b in zip(moves.start[cut], moves.end[cut]):
+        ax.plot([a[0], b[0]], [a[1], b[1]], color="black", lw=0.4, alpha=0.6)
+    if image is not None:
+        fig.colorbar(image, ax=ax, label=f"stock over the nominal, mm ({plan.stock})")
+    x0, y0, x1, y1 = (min(r.polygon.bounds[i] for r in plan.regions) if i < 2 else
+                      max(r.polygon.bounds[i] for r in plan.regions) for i in range(4))
+    pad = 2 * plan.tool.diameter_mm
+    ax.set_xlim(x0 - pad, x1 + pad)
+    ax.set_ylim(y0 - pad, y1 + pad)
+    ax.set_aspect("equal")
+    ax.set_xlabel("G-code X (mm)")
+    ax.set_ylabel("G-code Y (mm)")
+    ax.set_title("Finish milling: regions (red), defect footprints (dashed), tool centre's cuts (black)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def write_machining_report(plan, moves, record: dict, out: Path) -> list[str]:
+    """``out``/machining.html and machining.png: the stock, the cut, the volumes and the checks."""
+    out = Path(out)
+    machining_figure(plan, moves, out / "machining.png")
+    esc = html.escape
+    check = record["gcode_check"]
+    ops = "".join(f"<tr><td style='text-align:left'>{esc(o['name'])}</td><td>{o['start_depth_mm']:.3f}</td>"
+                  f"<td>{o['final_depth_mm']:.3f}</td><td>{o['step_down_mm']:.3f}</td><td>{o['step_over_percent']}</td>"
+                  f"<td>{o['commands']}</td></tr>" for o in record["operations"])
+    margins = ", ".join(f"defect {k}: {v:+.3f} mm" for k, v in record["deposit_margin_mm"].items())
+    tool = record["tool"]
+    problems = "".join(f"<li>{esc(p)}</li>" for p in check["problems"]) or "<li>none</li>"
+    text = f"""<!DOCTYPE html>
+<html><head><meta charset="utf-8"><title>Remanu finish milling: {esc(plan.program)}</title>
+<style>body{{font-family:sans-serif;max-width:1100px;margin:auto}} td,th{{padding:2px 10px;text-align:right}}
+table{{border-collapse:collapse}} tr:nth-child(even){{background:#eee}}</style></head><body>
+<h1>Finish milling</h1>
+<p>Job <code>{esc(str(plan.job))}</code>; stock: the {esc(plan.stock)} deposit; post <b>{esc(record['post'])}</b>;
+tool {esc(tool['name'])}: flat end mill {tool['diameter_mm']:g} mm, {tool['spindle_rpm']:g} rpm, feed
+{tool['feed_mm_min']:g} mm/min.</p>
+<h2>Volumes</h2><p>deposit over the nominal (stock minus nominal) {record['stock_volume_mm3']:.0f} mm³;
+<b>removed {record['removed_volume_mm3']:.0f} mm³</b> (down to Z = {record['allowance_mm']:g} mm; the G-code's
+own moves remove {record['removed_volume_gcode_mm3']:.0f} mm³ of the stock).</p>
+<p>Deposit over the allowance on each footprint (negative: underfill): {esc(margins)}.</p>
+<h2>Operations</h2><table><tr><th>operation</th><th>start mm</th><th>final mm</th><th>step-down mm</th>
+<th>step-over %</th><th>commands</th></tr>{ops}</table>
+<h2>G-code check</h2><p>lowest cutting Z {check['min_cut_z_mm']:.3f} mm; rapids travel at Z ≥ {check['rapid_min_z_mm']:.1f} mm;
+footprints swept: {esc(', '.join(f'defect {k} {100 * v:.1f} %' for k, v in check['footprint_covered'].items()))}.</p>
+<ul>{problems}</ul>
+<h2>Probing</h2><p>{esc(record['probing']['note'])}: Z at {esc(str(record['probing']['z_touch_off_mm']))}.</p>
+<p><img src="machining.png" style="max-width:100%"></p>
+</body></html>
+"""
+    tmp = out / ".machining.tmp.html"
+    tmp.write_text(text)
+    tmp.replace(out / "machining.html")
+    return ["machining.html", "machining.png"]

@@ -95,6 +95,17 @@ COMMANDS += (RESCAN,)
 MENU = TOOLBAR + ("Separator", RESCAN.name) + MENU[len(TOOLBAR):]
 TOOLBAR += ("Separator", RESCAN.name)
 
+# --- finish milling (issue 16): a CAM Job milling the deposit back to the nominal -------------------
+MACHINING = Stage("Remanu_Machining", "machining.svg",
+                  QT_TRANSLATE_NOOP("Remanu_Machining", "Finish milling (CAM Job)"),
+                  QT_TRANSLATE_NOOP("Remanu_Machining", "A FreeCAD CAM Job milling the predicted deposit back to the "
+                                                        "nominal (machining frame: Z = 0 on the nominal): the "
+                                                        "nominal as model, the deposit as stock, roughing and "
+                                                        "finish pockets over the repaired regions"),
+                  needs="Simulation", run="machining_job")
+COMMANDS += (MACHINING,)
+MENU = MENU[:MENU.index("Remanu_CamJob") + 1] + (MACHINING.name,) + MENU[MENU.index("Remanu_CamJob") + 1:]
+
 
 def active_job():
     """The repair job of the selection, else the active document's first."""
@@ -184,6 +195,23 @@ def cam_job():
     Gui.Selection.addSelection(job)
     FreeCAD.Console.PrintMessage(translate("Remanu", "Remanu: {label} made; CAM's Post Process writes {file}")
                                  .format(label=job.Label, file=job.PostProcessorOutputFile) + "\n")
+    return job
+
+
+def machining_job():
+    """The finish milling CAM Job of the active repair job (gui/machining.py), selected."""
+    from ..engine.errors import RemanuError
+    from . import machining
+
+    try:
+        job = machining.make_machining_job(active_job())
+    except (RemanuError, RuntimeError) as exc:
+        FreeCAD.Console.PrintError(f"Remanu: {exc}\n")
+        return None
+    Gui.Selection.clearSelection()
+    Gui.Selection.addSelection(job)
+    FreeCAD.Console.PrintMessage(translate("Remanu", "Remanu: {label} made; CAM's Post Process writes its G-code")
+                                 .format(label=job.Label) + "\n")
     return job
 
 

@@ -9,642 +9,642 @@
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="223"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="224"/>
         <source>Scan file: PLY, PCD, XYZ/ASC/CSV/TXT/PTS point lists, STL or OBJ meshes</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="223"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="224"/>
         <source>Length unit of the file (auto: mm unless the format or the part&apos;s size says else)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="223"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="224"/>
         <source>Diameter of the cell&apos;s tooling balls, whose points are left out (0: none)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="223"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="224"/>
         <source>Outlier removal: neighbours whose mean distance is compared</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="223"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="224"/>
         <source>Outlier removal: standard deviations above the mean that make an outlier</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="223"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="224"/>
         <source>Points in the file</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="223"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="224"/>
         <source>How the units were decided</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="223"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="224"/>
         <source>Tooling balls found and left out</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="326"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="327"/>
         <source>The scan the nominal is fitted to</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="328"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="329"/>
         <source>RMS distance of the inliers from the fit</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="328"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="329"/>
         <source>Share of the points used in the fit</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="328"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="329"/>
         <source>Origin of the part frame (scanner frame, mm)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="328"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="329"/>
         <source>Outward normal (out of the material)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="393"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="394"/>
         <source>The fitted nominal</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="394"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="395"/>
         <source>Edge of the deviation map&apos;s cells</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="394"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="395"/>
         <source>Deviation drawn at full colour (0: the deepest defect&apos;s depth)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="394"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="395"/>
         <source>Deviations smaller than this are drawn grey</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="394"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="395"/>
         <source>Lowest cell of the map</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="394"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="395"/>
         <source>Highest cell of the map</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="394"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="1257"/>
         <source>Colour of each drawn point</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="430"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="431"/>
         <source>The deviation map</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="431"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="432"/>
         <source>Depth below the nominal that is a defect</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="431"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="432"/>
         <source>Smaller regions are not defects</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="431"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="432"/>
         <source>Rim around each region counted in its volume (the shallow edge)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="431"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="432"/>
         <source>Defects found</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="431"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="432"/>
         <source>Missing material of all defects</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="431"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="432"/>
         <source>One line per defect</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="495"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="496"/>
         <source>The defects this one is taken from</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="496"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="497"/>
         <source>Number of the defect (1: the largest)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="496"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="497"/>
         <source>Missing material (integral of the depth)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="496"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="497"/>
         <source>Depth at the bottom</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="496"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="497"/>
         <source>Area below the nominal</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="496"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="497"/>
         <source>Centroid (scanner frame)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="593"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="604"/>
         <source>The defects to fill</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="595"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="606"/>
         <source>Process preset: a bundled name or a JSON file</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="595"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="606"/>
         <source>Height of one deposition layer</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="595"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="606"/>
         <source>Material left above the nominal to machine off</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="595"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="606"/>
         <source>even: equal layers; remainder: the last takes what is left; full: all full height</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="595"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="606"/>
         <source>Layers of all defects</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="595"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="606"/>
         <source>Height of each layer (mm)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="639"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="653"/>
         <source>The layers to fill with beads</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="640"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="654"/>
         <source>Raster along the defect&apos;s long axis (else RasterAngle)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="640"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="654"/>
         <source>Pass direction from the part&apos;s u axis</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="640"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="654"/>
         <source>Distance between neighbouring bead centres</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="640"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="654"/>
         <source>Bead overlap (w - L) / w</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="640"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="654"/>
         <source>Welding travel speed</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="640"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="654"/>
         <source>Beads of all layers</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="640"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="654"/>
         <source>Welded length</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="640"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="654"/>
         <source>Metal laid (length x bead area)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="640"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="654"/>
         <source>Predicted peak-to-valley of the repaired surface (worst defect)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="640"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="654"/>
         <source>Predicted lowest point of the repair above the nominal</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="640"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="654"/>
         <source>Predicted area left below the nominal</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="834"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="850"/>
         <source>Arc-on time (s)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="713"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="729"/>
         <source>TCP in the flange frame (KUKA X, Y, Z mm, A, B, C deg); calibrated when Poses are given</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="714"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="730"/>
         <source>Flange poses touching the tip: JSON [[x, y, z, a, b, c], ...] (robot base frame)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="714"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="730"/>
         <source>Flange pose with the torch perpendicular to base XY: [x, y, z, a, b, c] or empty</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="714"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="730"/>
         <source>RMS residual of the poses used</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="714"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="730"/>
         <source>Largest residual of the poses used</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="714"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="730"/>
         <source>Residual of each pose (mm)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="714"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="730"/>
         <source>Pose left out as bad (1-based; 0: none)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="714"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="730"/>
         <source>How well the poses fix the TCP</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="766"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="782"/>
         <source>Defects: the expected error is given at the largest</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="768"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="784"/>
         <source>Scanner frame in robot base coordinates (KUKA X, Y, Z mm, A, B, C deg); calibrated when Markers are given</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="770"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="786"/>
         <source>Marker centres: JSON {&quot;scanner&quot;: {id: [x, y, z]}, &quot;robot&quot;: {id: [x, y, z]}}</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="770"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="786"/>
         <source>Marker localisation error if known (0: estimated from the residuals)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="770"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="786"/>
         <source>RMS marker residual</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="770"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="786"/>
         <source>Expected error at the target (RMS)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="770"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="786"/>
         <source>Markers left out as wrong</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="770"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="786"/>
         <source>Residual of each marker</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="828"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="844"/>
         <source>The beads to weld</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="828"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="844"/>
         <source>Torch TCP (empty: the robot model&apos;s default tool)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="828"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="844"/>
         <source>Scanner-to-robot frame (empty: part at the robot&apos;s work position)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="834"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="850"/>
         <source>Robot model</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="834"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="850"/>
         <source>Every pass reachable within limits and speeds</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="834"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="850"/>
         <source>Safe to run: the post writes a program</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="834"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="850"/>
         <source>Smallest distance of an axis from its limit</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="834"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="850"/>
         <source>Largest axis speed over its maximum</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="834"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="850"/>
         <source>Cycle time (s, a lower bound)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="834"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="850"/>
         <source>Air moves (s)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="834"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="850"/>
         <source>Arc on/off and interpass dwells (s)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="834"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="850"/>
         <source>No contact of torch, links and obstacles</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="834"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="850"/>
         <source>Smallest distance of torch and links from the obstacles (0: not checked)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="834"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="850"/>
         <source>Smallest clearance of each body and where</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="834"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="850"/>
         <source>Weld passes</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="834"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="850"/>
         <source>Which base frame the program uses</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="834"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="850"/>
         <source>Why the plan is not safe to run</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="834"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="850"/>
         <source>Motion sample the robot is shown at: 0 is home, then every move in the order it runs (Remanu: Animate steps through them)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="834"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="850"/>
         <source>Motion samples advanced per frame of the animation (25 frames a second)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="834"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="850"/>
         <source>Motion samples (the simulation checked each)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="834"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="850"/>
         <source>What the robot does at Step</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="834"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="850"/>
         <source>Axis angles A1..A6 at Step (deg)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="834"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="850"/>
         <source>The robot base in the document&apos;s (scanner) frame</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="834"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="850"/>
         <source>The torch TCP in the flange frame (KUKA $TOOL) the program uses</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="834"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="850"/>
         <source>The robot&apos;s links, base first, flange last</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="834"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="850"/>
         <source>Pose of each link at Step in robot base coordinates (forward kinematics)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="975"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="991"/>
         <source>The simulated plan</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="977"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="993"/>
         <source>KRL program name (the .src/.dat file names)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="977"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="993"/>
         <source>TOOL_DATA number the program selects</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="977"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="993"/>
         <source>BASE_DATA number the program selects</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="977"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="993"/>
         <source>Arc switching: digital outputs with waits, or KUKA.ArcTech</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="977"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="993"/>
         <source>$OUT number that starts the arc</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="977"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="993"/>
         <source>$IN number waited for after arc on (0: no wait)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="977"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="993"/>
         <source>Folder the program is written to (empty: the document&apos;s folder)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="977"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="993"/>
         <source>Files of the program</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="977"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="993"/>
         <source>The main .src file</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="977"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="993"/>
         <source>The plan passed simulation and prediction</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="640"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="654"/>
         <source>Passes in a layer: zigzag (every other pass backwards), one_way (all the same way), contour (rings along the walls) or contour_raster (one ring, then raster passes inside it)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="640"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="654"/>
         <source>Between layers: reverse the start side, cross (also turn 90 deg), offset (reverse, passes shifted half a spacing) or none</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="977"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="993"/>
         <source>Seconds the arc-ok input is waited for before the arc goes off and the program halts at the bead&apos;s start (0: no limit)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="223"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="224"/>
         <source>auto: leave out the table or fixture the part stands on, clamps and stray returns; none: keep every point (in the crop box)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="223"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="224"/>
         <source>Keep only the points inside the box CropMin..CropMax (drawn in the 3D view)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="223"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="224"/>
         <source>Crop box: lowest corner (scanner frame)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="223"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="224"/>
         <source>Crop box: highest corner (scanner frame)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="223"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="224"/>
         <source>Points of the part after outlier removal</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="223"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="224"/>
         <source>Points left out of the part and why (crop box, table, clamps, tooling balls, strays)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="328"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="329"/>
         <source>Nominal surface: plane, cylinder, sphere, cone, freeform, auto (the simplest that fits) or model (the CAD face or mesh in Model)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="328"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="329"/>
         <source>Kind model: the sound part, a CAD face (part.step#Face6, faces numbered from 1) or a mesh (STL, PLY, OBJ, OFF); registered to the scan</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="431"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="432"/>
         <source>Empty when the nominal explains the scan; else why it does not (the Layers then plan nothing)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="535"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="536"/>
         <source>The inspection whose material above the nominal is shown (its threshold and least area)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="537"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="538"/>
         <source>Regions above the nominal</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="537"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="538"/>
         <source>Material above the nominal, all regions</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="537"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="538"/>
         <source>Highest point above the nominal</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="537"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="538"/>
         <source>One line per region</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="565"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="566"/>
         <source>The deviation map whose scan (and cell) is meshed</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="567"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="568"/>
         <source>The scan is thinned to one point per voxel of this edge first (0: the deviation map&apos;s cell)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="567"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="568"/>
         <source>Poisson octree depth: finer detail, more triangles and time</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="567"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="568"/>
         <source>Triangles of the mesh</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="567"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="568"/>
         <source>Area of the mesh</source>
         <translation type="unfinished"></translation>
     </message>
@@ -656,6 +656,116 @@
     <message>
         <location filename="../../RemanuWorkbench/gui/cam.py" line="34"/>
         <source>Make False, to prevent the operation from generating code</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="591"/>
+        <source>The as-built scan whose rest is planned here (empty: the whole defect, planned with this object&apos;s parameters)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="1257"/>
+        <source>As-built scan file, taken after some layers were welded (any pose of the scanner: the tooling balls register it)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="1257"/>
+        <source>Diameter of the tooling balls the as-built scan is registered on</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="1257"/>
+        <source>The rest is tuned to this flatness (0: planned with the measured bead&apos;s own layer height)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="1257"/>
+        <source>Passes of the rest&apos;s layers (the Beads&apos; pattern when the re-scan was added)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="1257"/>
+        <source>Between the rest&apos;s layers (the Beads&apos; alternation when the re-scan was added)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="1257"/>
+        <source>The plan that was welded, as a job folder (summary.json, surface.ply): written by Re-scan from the job, or one remanu plan wrote</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="1257"/>
+        <source>Robot model the engine checks the rest on (the job&apos;s Simulation checks it again)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="1257"/>
+        <source>RMS residual of the registration to the first scan</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="1257"/>
+        <source>How the scan was registered (method, tooling balls)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="1257"/>
+        <source>Planned layers found welded (the most of any defect)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="1257"/>
+        <source>Bead width fitted to the layers done (0: none done)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="1257"/>
+        <source>Bead height fitted to the layers done (0: none done)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="1257"/>
+        <source>Bead width of the process model the welded plan was made with</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="1257"/>
+        <source>Bead height of the process model the welded plan was made with</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="1257"/>
+        <source>Layer height the measured bead builds (area over spacing; 0: none done)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="1257"/>
+        <source>Layer height of the process model the welded plan was made with</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="1257"/>
+        <source>The planned defects, in the order of the height lists</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="1257"/>
+        <source>Metal measured on each defect&apos;s deepest region since the first scan (mm)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="1257"/>
+        <source>Metal the welded plan predicted there for the layers done (mm)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="1257"/>
+        <source>Missing material left, all defects</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="1257"/>
+        <source>One line per defect: layers done, measured against predicted, what is left</source>
         <translation type="unfinished"></translation>
     </message>
 </context>
@@ -705,52 +815,52 @@
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="254"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="255"/>
         <source>Remanu: close the open task panel first</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/commands.py" line="159"/>
+        <location filename="../../RemanuWorkbench/gui/commands.py" line="180"/>
         <source>Remanu demo: exit status {status}, files in {folder}</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="314"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="315"/>
         <source>no scan file given (property File)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="517"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="518"/>
         <source>defect {id} is not found any more ({count} defects)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="1037"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="1053"/>
         <source>no weld pass</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="1038"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="1054"/>
         <source>{label}: the plan is not safe to run, no program: {why}</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="1060"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="1076"/>
         <source>{what} is not JSON: {error}</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="1068"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="1084"/>
         <source>{label}: its repair job has no Program (add one with KRL post...)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="282"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="283"/>
         <source>Scan file</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="282"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="818"/>
         <source>Scans ({patterns})</source>
         <translation type="unfinished"></translation>
     </message>
@@ -760,123 +870,123 @@
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="296"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="839"/>
         <source>no scan file {file}: choose one with …</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="370"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="371"/>
         <source>{count} defect(s), {volume:.0f} mm³ missing in all</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="437"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="438"/>
         <source>{layers} layers, {beads} beads, {length:.0f} mm of weld, arc time {arc:.0f} s
 predicted flatness {flatness:.3f} mm; lowest point {lowest:.3f} mm above the nominal; underfill {underfill:.1f} mm²</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="547"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="554"/>
         <source>Flange poses</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="636"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="643"/>
         <source>CSV (*.csv)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="567"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="574"/>
         <source>the plane pose is six numbers x, y, z, a, b, c</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="577"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="584"/>
         <source>{count} complete pose(s): at least 3 are needed</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="592"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="599"/>
         <source> (orientation not calibrated)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="595"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="602"/>
         <source>RMS {rms:.4f} mm, max {max:.4f} mm over {count} poses</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="599"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="606"/>
         <source>pose {number} looks bad: left out</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="605"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="612"/>
         <source>TCP calibration needs at least 3 complete poses</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="633"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="640"/>
         <source>Scanner markers</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="636"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="643"/>
         <source>Robot markers</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="687"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="694"/>
         <source>{count} complete marker(s): at least 3 are needed</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="703"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="710"/>
         <source>RMS {rms:.4f} mm over {count} markers</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="705"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="712"/>
         <source>; left out as wrong: {markers}</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="708"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="715"/>
         <source>expected error at defect {number}: {error:.4f} mm RMS</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="714"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="721"/>
         <source>frame calibration needs at least 3 markers measured in both</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="756"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="763"/>
         <source>not safe to run, no program: {problems}</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="759"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="766"/>
         <source>{files}: {passes} passes, cycle time {cycle:.0f} s, joint margin {margin:.1f} deg</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="772"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="779"/>
         <source>Remanu: wrote {files}</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/panels.py" line="775"/>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="782"/>
         <source>Remanu: the plan is not safe to run: no program written</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/view_providers.py" line="246"/>
+        <location filename="../../RemanuWorkbench/gui/view_providers.py" line="247"/>
         <source>Remanu: {label}: the robot cannot be drawn: {error}</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/objects.py" line="354"/>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="355"/>
         <source>Kind is model but no model file is given (property Model)</source>
         <translation type="unfinished"></translation>
     </message>
@@ -886,27 +996,27 @@ predicted flatness {flatness:.3f} mm; lowest point {lowest:.3f} mm above the nom
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/cam.py" line="69"/>
+        <location filename="../../RemanuWorkbench/gui/cam.py" line="57"/>
         <source>{label} has no Program: add one with KRL post... first</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/cam.py" line="74"/>
+        <location filename="../../RemanuWorkbench/gui/cam.py" line="62"/>
         <source>{label} has no defect solid for CAM&apos;s model</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/cam.py" line="80"/>
+        <location filename="../../RemanuWorkbench/gui/cam.py" line="69"/>
         <source>{label} (KRL)</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/cam.py" line="88"/>
+        <location filename="../../RemanuWorkbench/gui/cam.py" line="77"/>
         <source>{label} CAM</source>
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/commands.py" line="175"/>
+        <location filename="../../RemanuWorkbench/gui/commands.py" line="196"/>
         <source>Remanu: {label} made; CAM&apos;s Post Process writes {file}</source>
         <translation type="unfinished"></translation>
     </message>
@@ -928,6 +1038,66 @@ predicted flatness {flatness:.3f} mm; lowest point {lowest:.3f} mm above the nom
     <message>
         <location filename="../../RemanuWorkbench/gui/dependencies.py" line="149"/>
         <source>Installed into {folder}. Restart FreeCAD to load the workbench.</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="1338"/>
+        <source>no as-built scan file given (property File)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="1340"/>
+        <source>no job folder of the welded plan given (property JobFolder)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="1412"/>
+        <source>{label} has no Simulation: plan the job before a re-scan</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/objects.py" line="1415"/>
+        <source>{label} plans the rest of a re-scan already: change that AsBuilt&apos;s file, or remove it first</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="818"/>
+        <source>As-built scan file</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="861"/>
+        <source>Choose the as-built scan, then Measure</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="866"/>
+        <source>not measured yet: Measure</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="869"/>
+        <source>registered on {how}: RMS {rms:.3f} mm; {done} layer(s) done</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="872"/>
+        <source>bead measured {width:.2f} x {height:.2f} mm (model {model_width:.2f} x {model_height:.2f} mm); layer {layer:.3f} mm (model {model_layer:.3f} mm)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="888"/>
+        <source>{volume:.0f} mm³ left to weld; OK plans the rest</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/panels.py" line="446"/>
+        <source>The rest after {label}, re-planned with the bead measured: the values here do not apply while it is in the job</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/commands.py" line="213"/>
+        <source>Remanu: {label} made; CAM&apos;s Post Process writes its G-code</source>
         <translation type="unfinished"></translation>
     </message>
 </context>
@@ -1570,6 +1740,99 @@ predicted flatness {flatness:.3f} mm; lowest point {lowest:.3f} mm above the nom
     </message>
 </context>
 <context>
+    <name>RemanuRescan</name>
+    <message>
+        <location filename="../ui/rescan.ui" line="6"/>
+        <source>Re-scan</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/rescan.ui" line="12"/>
+        <source>As-built scan</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/rescan.ui" line="18"/>
+        <source>Scan file</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/rescan.ui" line="27"/>
+        <source>The part scanned after some layers were welded, in any pose of the scanner</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/rescan.ui" line="34"/>
+        <source>…</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/rescan.ui" line="43"/>
+        <source>Tooling balls</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/rescan.ui" line="76"/>
+        <source> mm</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/rescan.ui" line="62"/>
+        <source>Diameter of the tooling balls the scan is registered to the first scan on</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/rescan.ui" line="69"/>
+        <source>Flatness target</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/rescan.ui" line="91"/>
+        <source>The rest is tuned to this flatness (0: the measured bead&apos;s own layer height)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/rescan.ui" line="101"/>
+        <source>Measure</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/rescan.ui" line="104"/>
+        <source>Register the scan, measure what was welded and plan the rest (OK then re-plans the job)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/rescan.ui" line="121"/>
+        <source>Per defect: metal measured on its deepest region against what the plan predicted for the layers done</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/rescan.ui" line="131"/>
+        <source>Defect</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/rescan.ui" line="136"/>
+        <source>Layers done</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/rescan.ui" line="141"/>
+        <source>Measured (mm)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/rescan.ui" line="146"/>
+        <source>Predicted (mm)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../ui/rescan.ui" line="151"/>
+        <source>Layers left</source>
+        <translation type="unfinished"></translation>
+    </message>
+</context>
+<context>
     <name>RemanuTcp</name>
     <message>
         <location filename="../ui/tcp.ui" line="6"/>
@@ -1808,6 +2071,19 @@ predicted flatness {flatness:.3f} mm; lowest point {lowest:.3f} mm above the nom
     </message>
 </context>
 <context>
+    <name>Remanu_Machining</name>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/commands.py" line="99"/>
+        <source>Finish milling (CAM Job)</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/commands.py" line="99"/>
+        <source>A FreeCAD CAM Job milling the predicted deposit back to the nominal (machining frame: Z = 0 on the nominal): the nominal as model, the deposit as stock, roughing and finish pockets over the repaired regions</source>
+        <translation type="unfinished"></translation>
+    </message>
+</context>
+<context>
     <name>Remanu_Nominal</name>
     <message>
         <location filename="../../RemanuWorkbench/gui/commands.py" line="39"/>
@@ -1843,6 +2119,19 @@ predicted flatness {flatness:.3f} mm; lowest point {lowest:.3f} mm above the nom
     <message>
         <location filename="../../RemanuWorkbench/gui/commands.py" line="39"/>
         <source>Write the KUKA KRL program (.src/.dat) of a plan that is safe to run</source>
+        <translation type="unfinished"></translation>
+    </message>
+</context>
+<context>
+    <name>Remanu_Rescan</name>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/commands.py" line="89"/>
+        <source>Re-scan...</source>
+        <translation type="unfinished"></translation>
+    </message>
+    <message>
+        <location filename="../../RemanuWorkbench/gui/commands.py" line="89"/>
+        <source>Import a scan taken after some layers were welded: the layers done and the bead measured, and the job&apos;s layers, beads and program re-planned for the rest</source>
         <translation type="unfinished"></translation>
     </message>
 </context>
