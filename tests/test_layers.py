@@ -34,7 +34,7 @@ def slot(length_mm, width_mm, depth_mm, centre=(0.0, 0.0)):
 def test_slot_gets_ceil_depth_plus_overbuild_over_height_layers(depth, height, overbuild):
     dmap, (defect,) = depth_map(slot(40, 20, depth))
     assert defect.max_depth_mm == pytest.approx(depth)
-    for rule in layers.HEIGHT_RULES:
+    for rule in ("at_most", "remainder", "full"):
         sliced = layers.slice_defect(dmap, defect, height, overbuild, heights=rule)
         assert len(sliced) == math.ceil((depth + overbuild) / height - 1e-9)
         assert sliced[0].base_mm == pytest.approx(-depth)
@@ -79,6 +79,11 @@ def test_narrow_shallow_defect_still_gets_a_layer():
 def test_layer_heights_rules():
     assert np.allclose(layers.layer_heights(2.0, 0.9, 0.3, "remainder"), [0.9, 0.9, 0.5])
     assert np.allclose(layers.layer_heights(2.0, 0.9, 0.3, "full"), [0.9, 0.9, 0.9])
+    assert np.allclose(layers.layer_heights(2.0, 0.9, 0.3, "at_most"), [2.3 / 3] * 3)
+    # even: the count whose layers are nearest h by ratio (2.3 / 3 = 0.77 is nearer 0.9 than 1.15)
     assert np.allclose(layers.layer_heights(2.0, 0.9, 0.3, "even"), [2.3 / 3] * 3)
+    assert np.allclose(layers.layer_heights(1.53, 0.9, 0.3, "even"), [1.83 / 2] * 2)    # not 3 of 0.61
+    assert np.allclose(layers.layer_heights(1.2, 0.9, 0.3, "even"), [1.5 / 2] * 2)      # not 1 of 1.5
+    assert np.allclose(layers.layer_heights(0.1, 0.9, 0.3, "even"), [0.4])
     with pytest.raises(Exception):
         layers.layer_heights(2.0, 0.9, 0.3, "thin")

@@ -23,10 +23,10 @@ def process():
     return load_process("paw-a3")
 
 
-def plan(depth, process, size_mm=(100.0, 60.0), **options):
+def plan(depth, process, size_mm=(100.0, 60.0), heights="even", **options):
     dmap, found = depth_map(depth, size_mm=size_mm)
     defect = found[0]
-    sliced = layers.slice_defect(dmap, defect, process.layer_height_mm, process.overbuild_mm)
+    sliced = layers.slice_defect(dmap, defect, process.layer_height_mm, process.overbuild_mm, heights=heights)
     planned = toolpath.plan_beads(sliced, process, **options)
     return dmap, defect, sliced, planned
 
@@ -39,8 +39,9 @@ def test_slot_layers_get_their_cross_section_in_passes_along_the_slot(process):
     dmap, defect, sliced, planned = plan(slot(40, 20, 1.8), process)
     area = beads.process_bead(process).area_mm2
     first = per_layer(sliced, planned)[0]
-    # the bottom layer misses 20 mm x its height: that many bead areas, rounded
-    assert len(first) == round(20 * sliced[0].height_mm / area)
+    # the bottom layer misses 20 mm x its height: that many bead areas, rounded, or one pass fewer
+    # or more (the bottom one of two layers is chosen by how flat the last lays over it)
+    assert abs(len(first) - round(20 * sliced[0].height_mm / area)) <= 1
     for bead in planned:
         assert abs(bead.direction[1]) < 1e-9                      # along u, the long axis
         assert bead.start[2] == pytest.approx(next(l.base_mm for l in sliced if l.index == bead.layer))
@@ -103,7 +104,9 @@ def test_raster_angle_and_layer_alternation(process):
 
 
 def test_offset_alternation_sets_each_layer_half_a_spacing_across(process):
-    _, _, sliced, planned = plan(slot(40, 20, 1.8), process, alternate="offset", **QUICK)
+    # three layers of 0.7 mm (the even rule gives two of 1.05: the second then has fewer passes
+    # over the overfill of the first)
+    _, _, sliced, planned = plan(slot(40, 20, 1.8), process, heights="at_most", alternate="offset", **QUICK)
     first, second = ([b.start[1] for b in layer_beads] for layer_beads in per_layer(sliced, planned)[:2])
     assert len(first) == len(second) >= 2
     spacing = np.diff(sorted(first)).mean()
@@ -314,3 +317,21 @@ def test_tune_picks_the_least_metal_that_meets_the_target(process):
     impossible = toolpath.tune(dmap, defect, process, flatness_target_mm=0.01, spacings_mm=[5.0], extra_layers=(0,))
     assert not impossible.feasible and "no setting" in impossible.reason
     assert impossible.choice is not None and impossible.choice.underfill_area_mm2 == 0.0
+
+
+def test_capped_spacing_adds_passes_until_no_neighbours_are_wider_apart(process):
+    """A layer whose missing cross-section tapers to nothing at both sides (a shallow cap's):
+    at equal shares its outer passes spread past Ding's critical spacing; capped, passes are
+    added until none are more than 0.738 bead widths apart."""
+    bead = beads.process_bead(process)
+    x, s = np.meshgrid(np.arange(-20, 20, 0.2) + 0.1, np.arange(-15, 15, 0.2) + 0.1)
+    missing = np.clip(0.8 * (1 - (x / 20) ** 2), 0, None)
+    args = (s.ravel(), x.ravel(), missing.ravel(), 0.2, bead)
+    free = toolpath.raster_island(*args, toolpath.RasterChoice(), 5.0, 7.3)
+    capped = toolpath.raster_island(*args, toolpath.RasterChoice(max_spacing_share=toolpath.CRITICAL_SPACING_SHARE),
+                                    5.0, 7.3)
+    cap = toolpath.CRITICAL_SPACING_SHARE * bead.width_mm
+    free_x, capped_x = (np.unique([p[0] for p in passes]) for passes in (free, capped))
+    assert np.diff(free_x).max() > cap                      # the uncapped passes spread wider
+    assert np.diff(capped_x).max() <= cap + 1e-9
+    assert len(capped_x) > len(free_x)

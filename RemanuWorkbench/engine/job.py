@@ -681,8 +681,9 @@ def tune_defects(inspection: Inspection, process: Process, flatness_target_mm: f
     leaves underfilled keeps the process's own layers (the underfill then stops the program)."""
     plans, next_layer = [], 1
     for d in inspection.defects:
+        # wide: each setting's last layer searched wider (denser passes too), as a target asks
         tuning = toolpath.tune(inspection.map_of(d), d, process, flatness_target_mm, first_layer=next_layer,
-                               pattern=pattern, alternate=alternate, angle_deg=angle_deg)
+                               pattern=pattern, alternate=alternate, angle_deg=angle_deg, wide=True)
         if tuning.choice is None:
             layers = layers_mod.slice_defect(inspection.map_of(d), d, process.layer_height_mm, process.overbuild_mm,
                                              first_index=next_layer)

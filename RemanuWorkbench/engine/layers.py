@@ -3,12 +3,17 @@
 In: a :class:`DeviationMap`, one :class:`Defect`, the layer height h and the overbuild allowance.
 Out: :class:`Layer` objects, bottom first (part frame: w = 0 on the nominal, negative below it).
 
-A defect of max depth D gets count = ceil((D + overbuild) / h) layers, so that the last one ends
-at the overbuild. Their heights (``heights``): ``"even"`` (default) shares D + overbuild equally,
-each layer (D + overbuild)/count ≤ h, so the last one is adapted to the remaining depth without
-being left thin; ``"remainder"`` keeps h and gives the last layer what remains; ``"full"`` keeps h
-for all (the top may then stand up to h above the overbuild). Layer k spans the slab
-[base_k, base_k + height_k] from base_0 = −D; its region is where the scanned surface lies below
+A defect of max depth D gets about (D + overbuild) / h layers, so that the last one ends at the
+overbuild. Their heights (``heights``): ``"even"`` (default) shares D + overbuild equally
+over the count whose layers are nearest h (by ratio: floor or ceil of (D + overbuild) / h), so
+that no layer is left thin and each stays close to the height the process's bead spacing builds:
+a layer thinner than h is filled by the same beads spaced wider (L = A / height), and past Ding's
+critical spacing (0.738 bead widths) the valleys between them stay (paw-a3 on the 1.5 mm shaft
+wear band: 3 layers of 0.61 mm, beads 7.4 mm = 1.0 widths apart, 0.83 mm flat; 2 of 0.92 mm,
+0.47 mm); ``"at_most"``: ceil((D + overbuild) / h) layers, each (D + overbuild)/count ≤ h;
+``"remainder"`` keeps h, ceil((D + overbuild) / h) of them, and gives the last layer what
+remains; ``"full"`` keeps h for all (the top may then stand up to h above the overbuild).
+Layer k spans the slab [base_k, base_k + height_k] from base_0 = −D; its region is where the scanned surface lies below
 the slab's top, i.e. where the missing material reaches into the slab. A region may be several
 disjoint islands (a MultiPolygon).
 
@@ -26,7 +31,7 @@ from shapely.ops import unary_union
 
 from .errors import RemanuError
 
-HEIGHT_RULES = ("even", "remainder", "full")
+HEIGHT_RULES = ("even", "at_most", "remainder", "full")
 
 
 @dataclass(frozen=True, eq=False)
@@ -60,15 +65,27 @@ def layer_count(depth_mm: float, layer_height_mm: float, overbuild_mm: float = 0
     return max(1, math.ceil((depth_mm + overbuild_mm) / layer_height_mm - 1e-9))
 
 
+def nearest_layer_count(depth_mm: float, layer_height_mm: float, overbuild_mm: float = 0.0) -> int:
+    """The count n (floor or ceil of (D + overbuild) / h, at least 1) whose even layers
+    (D + overbuild) / n are nearest h by ratio."""
+    total = depth_mm + overbuild_mm
+    high = layer_count(depth_mm, layer_height_mm, overbuild_mm)
+    low = max(1, math.floor(total / layer_height_mm + 1e-9))
+    return min((high, low), key=lambda n: abs(math.log(total / n / layer_height_mm)))
+
+
 def layer_heights(depth_mm: float, layer_height_mm: float, overbuild_mm: float = 0.0,
                   rule: str = "even") -> np.ndarray:
     """The heights (mm) of the layers of a defect ``depth_mm`` deep, bottom first (see module
     docstring for the rules)."""
     if rule not in HEIGHT_RULES:
         raise RemanuError(f"layer heights: unknown rule {rule!r} (known: {', '.join(HEIGHT_RULES)})")
-    count = layer_count(depth_mm, layer_height_mm, overbuild_mm)
     total = depth_mm + overbuild_mm
     if rule == "even":
+        count = nearest_layer_count(depth_mm, layer_height_mm, overbuild_mm)
+        return np.full(count, total / count)
+    count = layer_count(depth_mm, layer_height_mm, overbuild_mm)
+    if rule == "at_most":
         return np.full(count, total / count)
     heights = np.full(count, layer_height_mm)
     if rule == "remainder":

@@ -29,7 +29,7 @@ from __future__ import annotations
 import json
 import math
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -192,7 +192,6 @@ class MachiningPlan:
     stock: str
     program: str
     registration_rms_mm: float | None = None
-    notes: list = field(default_factory=list)
 
     @property
     def stock_volume_mm3(self) -> float:

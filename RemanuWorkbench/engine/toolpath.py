@@ -29,15 +29,20 @@ islands (connected parts, planned one after the other). The pass pattern (``PATT
 An island too narrow for a ring gets raster passes.
 
 Variants of each layer (:class:`RasterChoice`: a pass fewer or more, outer passes pulled to the
-walls, the passes shifted across by part of a spacing) are laid on the predicted surface; an
-intermediate layer keeps the one whose top is closest to its target. The last layer covers the
+walls, the passes shifted across by part of a spacing, and in the wider search for a flatness
+target, for the last two layers, passes added until no two neighbours are farther apart than
+Ding's critical spacing, :data:`CRITICAL_SPACING_SHARE`) are laid on the predicted surface; an intermediate layer keeps
+the one whose top is closest to its target. The last layer covers the
 whole footprint (its passes run wherever anything is missing) and is chosen for no underfill
 first, then the least unevenness (flatness and spread from the nominal together, so that a
 surface tilted against the nominal is not preferred), then the least metal; the best few
-variants of the layer below it are each followed through it (``lookahead``), and its straight
+variants of the layer below it (in the wider search also the best of each kind not among them:
+capped spacing, lowered top) are each followed through it (``lookahead``), and its straight
 passes are finally moved across one at a time while that helps (:meth:`_LayerPlanner.refine`).
 :func:`tune` searches the layer count (hence the spacing) and travel speed within a process window
-for a flatness target.
+for a flatness target, each setting planned with a wider search of the last layer (``wide``); when
+none meets it, its reason says where the flattest plan's surface peaks and dips
+(:func:`flatness_limit`).
 
 What makes this affordable (every variant is laid with the pool model): a bead's track on the
 grid is traced once and reused whenever the same pass is laid again; a refinement move re-lays
@@ -200,6 +205,8 @@ class RasterChoice:
     phase: float = 0.0
     widen: float = 1.0
     target_offset_mm: float = 0.0
+    max_spacing_share: float = 0.0      # > 0: passes added until no neighbours are farther apart
+                                        # than this share of the bead width (0: no cap)
 
 
 def _runs(mask: np.ndarray, max_gap: int) -> list[tuple[int, int]]:
@@ -261,13 +268,13 @@ class IslandSection:
         count = max(1, int(round(total / area)) + choice.extra_passes)
         shares = np.r_[0.0, np.cumsum(self.section)] / total
         x_edges = self.x_lo + np.arange(len(self.section) + 1) * cell
-        a = choice.edge_share
-        quantiles = np.array([0.5]) if count == 1 else (np.arange(count) + a) / (count - 1 + 2 * a)
-        quantiles = np.clip(quantiles + choice.phase / count, 0.0, 1.0)
-        centres = np.interp(quantiles, shares, x_edges)
-        if count > 1 and choice.widen != 1.0:
-            middle = np.interp(0.5, shares, x_edges)
-            centres = middle + (centres - middle) * choice.widen
+        centres = self._centres(count, shares, x_edges, choice)
+        if choice.max_spacing_share > 0:      # more passes until no neighbours are farther apart
+            cap = choice.max_spacing_share * bead.width_mm
+            limit = count + int(math.ceil((x_edges[-1] - x_edges[0]) / cap)) + 1
+            while 1 < count < limit and np.diff(centres).max() > cap:
+                count += 1
+                centres = self._centres(count, shares, x_edges, choice)
         bounds = np.r_[x_edges[0], (centres[1:] + centres[:-1]) / 2, x_edges[-1] + cell]
         cuts = np.searchsorted(self.x, bounds)               # each strip's cells: a run across
         lo, hi = cuts[0], cuts[-1]
@@ -289,6 +296,21 @@ class IslandSection:
                     a0, a1 = mid - min_length_mm / 2, mid + min_length_mm / 2
                 passes.append((float(centre), float(a0), float(a1)))
         return passes
+
+
+    @staticmethod
+    def _centres(count: int, shares: np.ndarray, x_edges: np.ndarray, choice: RasterChoice) -> np.ndarray:
+        """Where ``count`` passes lie across (mm): at equal shares of the missing cross-section
+        (``shares`` its cumulative share at ``x_edges``), the outer ones ``edge_share`` of a share
+        from the ends, shifted by ``phase`` and spread by ``widen`` (:class:`RasterChoice`)."""
+        a = choice.edge_share
+        quantiles = np.array([0.5]) if count == 1 else (np.arange(count) + a) / (count - 1 + 2 * a)
+        quantiles = np.clip(quantiles + choice.phase / count, 0.0, 1.0)
+        centres = np.interp(quantiles, shares, x_edges)
+        if count > 1 and choice.widen != 1.0:
+            middle = np.interp(0.5, shares, x_edges)
+            centres = middle + (centres - middle) * choice.widen
+        return centres
 
 
 def _upper_quartile(values: np.ndarray) -> float:
@@ -498,6 +520,22 @@ def _layer_score(before, after, grid, target_mm: float, last: bool, gauge: bead_
     return (0, round(float(np.sqrt(np.mean(dev * dev))), 9) if dev.size else 0.0, metal)
 
 
+#: Ding et al.'s critical centre spacing of overlapping beads (tangent overlap model), as a share
+#: of the bead width (REFERENCE.md, "Beads"): passes farther apart leave a valley between them
+#: that the pool does not fill (ripple of the demo's bead: 0.21 mm at 0.738 w, 0.35 mm at 0.81 w,
+#: 0.93 mm at 1.0 w). The variant :attr:`RasterChoice.max_spacing_share` caps the spacing at it.
+CRITICAL_SPACING_SHARE = 0.738
+
+
+#: The wider search of :func:`plan_beads` (``wide``, for a flatness target): the last layer also
+#: with up to this many passes more than its cross-section holds (denser passes over a thin last
+#: layer: less ripple for more overbuild), and at least this many variants of the layer below
+#: followed through it. With it `--flatness-target 0.3` on benches/bench_defect_kinds.py's 4 mm
+#: pit gives 0.38 mm instead of 0.44, on the 1.2 mm shallow wear 0.63 instead of 0.80.
+WIDE_EXTRA_PASSES = 4
+WIDE_LOOKAHEAD = 6
+
+
 #: How many of the last layer's variants, found best over the first variant of the layer below,
 #: are tried again over each other one followed through it (``lookahead``): their surfaces are
 #: alike, so the same few variants win (a dozen keeps every result of the full search on the
@@ -507,7 +545,7 @@ LOOKAHEAD_SHORTLIST = 12
 
 def plan_beads(layers, process, pattern: str = "zigzag", angle_deg: float | None = None,
                alternate: str = "reverse", choices=None, cell_mm: float = 0.2,
-               lookahead: int = 3) -> list[Bead]:
+               lookahead: int = 3, wide: bool = False) -> list[Bead]:
     """Beads for one defect's layers, bottom layer first, planned closed-loop (module docstring).
 
     ``pattern``: one of :data:`PATTERNS` (raster ``zigzag`` or ``one_way``, ``contour`` rings,
@@ -518,7 +556,12 @@ def plan_beads(layers, process, pattern: str = "zigzag", angle_deg: float | None
     ``choices``: the :class:`RasterChoice` variants tried per layer (default: the search of
     :meth:`_LayerPlanner.search`); ``lookahead``: how many of the best variants of the
     last-but-one layer are followed through the last layer, whose result decides between them
-    (1: none); ``cell_mm``: the deposition model's grid (the prediction's default is 0.2 mm, so
+    (1: none); ``wide``: a wider search, as :func:`job.tune_defects` asks for a flatness target:
+    the last two layers also with their spacing capped at Ding's critical spacing
+    (:data:`CRITICAL_SPACING_SHARE`), the last one also with up to :data:`WIDE_EXTRA_PASSES`
+    passes more than its cross-section holds, and at least :data:`WIDE_LOOKAHEAD` variants of the
+    layer below followed through it, with the best of each kind not among them
+    (:func:`_lookahead_options`); ``cell_mm``: the deposition model's grid (the prediction's default is 0.2 mm, so
     that plan and prediction agree exactly). The last layer's straight passes are fine-tuned
     across (:meth:`_LayerPlanner.refine`)."""
     if not layers:
@@ -527,7 +570,9 @@ def plan_beads(layers, process, pattern: str = "zigzag", angle_deg: float | None
         raise RemanuError(f"pass pattern {pattern!r} unknown (known: {', '.join(PATTERNS)})")
     if alternate not in ALTERNATIONS:
         raise RemanuError(f"layer alternation {alternate!r} unknown (known: {', '.join(ALTERNATIONS)})")
-    planner = _LayerPlanner.of(layers, process, pattern, angle_deg, alternate, choices, cell_mm)
+    planner = _LayerPlanner.of(layers, process, pattern, angle_deg, alternate, choices, cell_mm, wide)
+    if wide:
+        lookahead = max(lookahead, WIDE_LOOKAHEAD)
     if planner is None:
         return []
     surface = planner.grid.scanned.copy()
@@ -537,7 +582,8 @@ def plan_beads(layers, process, pattern: str = "zigzag", angle_deg: float | None
         if k == count - 2 and lookahead > 1:
             finals, bar = [], None
             shortlist = None
-            for option in planner.search(surface, k, room=True, keep=lookahead)[:lookahead]:
+            trials = planner.search(surface, k, room=True, keep=lookahead)
+            for option in _lookahead_options(trials, lookahead) if wide else trials[:lookahead]:
                 found = planner.search(option.surface, k + 1, bar=bar, shortlist=shortlist)
                 final = found[0]
                 if shortlist is None:
@@ -554,6 +600,25 @@ def plan_beads(layers, process, pattern: str = "zigzag", angle_deg: float | None
         surface = best.surface
         plans.append((layer, best.passes))
     return [_bead(layer, i + 1, path) for layer, passes in plans for i, path in enumerate(passes)]
+
+
+def _lookahead_options(trials: list, lookahead: int) -> list:
+    """The variants of the last-but-one layer followed through the last one: the best
+    ``lookahead`` of ``trials`` (sorted best first) and the best of each kind of variant not among
+    them (its spacing capped or not, its top lowered or not). Its own score (how near it comes to
+    its top) does not tell how flat the last layer can lay over it: a layer whose passes spread
+    wider than the critical spacing comes nearer its top on average than one capped, but leaves
+    ridges the last layer cannot level (the 1.2 mm shallow wear: 0.81 mm flat over the former,
+    0.51 over the latter)."""
+    laid = [t for t in trials if t.surface is not None]
+    options = laid[:lookahead]
+    kinds = {(t.choice.max_spacing_share, t.choice.target_offset_mm != 0) for t in options}
+    for t in laid[lookahead:]:
+        kind = (t.choice.max_spacing_share, t.choice.target_offset_mm != 0)
+        if kind not in kinds:
+            kinds.add(kind)
+            options.append(t)
+    return options
 
 
 def _bead(layer, index: int, path: np.ndarray) -> Bead:
@@ -595,9 +660,10 @@ class _LayerPlanner:
     choices: list | None
     tracks: bead_model.TrackCache
     gauge: bead_model.FlatnessGauge
+    wide: bool = False
 
     @classmethod
-    def of(cls, layers, process, pattern, angle_deg, alternate, choices, cell_mm):
+    def of(cls, layers, process, pattern, angle_deg, alternate, choices, cell_mm, wide=False):
         bead = bead_model.process_bead(process)
         grid = layer_surface(layers, bead.width_mm, cell_mm)
         if not grid.inside.any():
@@ -608,7 +674,7 @@ class _LayerPlanner:
         frames = {a: _PassFrame.of(grid, origin, a) for a in {base_angle, (base_angle + 90.0) % 180.0}}
         return cls(list(layers), process, bead, bead_model.pool_length(process, bead), grid, frames,
                    base_angle, pattern, alternate, list(choices) if choices else None,
-                   bead_model.TrackCache(grid), bead_model.FlatnessGauge(grid.u, grid.v, grid.inside))
+                   bead_model.TrackCache(grid), bead_model.FlatnessGauge(grid.u, grid.v, grid.inside), wide)
 
     def search(self, surface: np.ndarray, k: int, room: bool = False, bar: tuple | None = None,
                keep: int = 1, shortlist: list | None = None) -> list[_Trial]:
@@ -637,12 +703,18 @@ class _LayerPlanner:
             if k == len(self.layers) - 1:
                 # pass count and edge share jointly (they trade against each other at the rim), then
                 # the cover's reach and the phase around the best
-                best = best_of(shortlist or [RasterChoice(e, a, 0.0, widen=f) for e in (0, 1, 2, -1)
+                extras = (0, 1, 2, -1) + (tuple(range(3, WIDE_EXTRA_PASSES + 1)) if self.wide else ())
+                best = best_of(shortlist or [RasterChoice(e, a, 0.0, widen=f) for e in extras
                                              for a in (0.5, 0.3, 0.1) for f in (1.0, 1.12, 1.25)])
             else:
                 best = best_of([RasterChoice(0, a) for a in (0.5, 0.3)])
                 best = best_of([replace(best, extra_passes=e) for e in (-1, 1)])
             best_of([replace(best, phase=p) for p in (0.15, -0.15, 0.3, -0.3)])
+            if self.wide and (room or k == len(self.layers) - 1):
+                # neighbours no farther apart than Ding's critical spacing (passes added until none
+                # are): where a thin share spreads the passes, the valleys between them show
+                # through the layer above
+                best_of([replace(best, max_spacing_share=c * CRITICAL_SPACING_SHARE) for c in (1,)])
             if room:
                 h = self.layers[k].height_mm
                 best_of([RasterChoice(target_offset_mm=-f * h) for f in (1 / 3, 2 / 3)])
@@ -944,6 +1016,63 @@ class TuneResult:
     beads: list | None = None
 
 
+def flatness_limit(prediction, beads, bead: bead_model.BeadShape, travel_speeds_m_min=()) -> str:
+    """Why a plan is no flatter, in words: where its predicted surface's high and low points lie
+    (from the best-fit plane the flatness is measured from: on a last-layer pass's crown or
+    between two, how far inside the footprint's outline, near a pass's start or stop), the last
+    layer's spacing against Ding's critical spacing, and, when the travel speed cannot change,
+    that the bead's height (hence how thin a layer it lays at a stable spacing) is fixed."""
+    gauge = bead_model.FlatnessGauge(prediction.u, prediction.v, prediction.inside)
+    z = prediction.predicted[prediction.inside]
+    residual = np.full(prediction.predicted.shape, np.nan)
+    residual[prediction.inside] = z - gauge.basis @ (gauge.basis.T @ z) if gauge.basis is not None else z - z.mean()
+    edge = ndimage.distance_transform_edt(prediction.inside) * prediction.cell_mm
+    last = [b for b in beads if b.layer == max(x.layer for x in beads)] if beads else []
+
+    def place(flat_index):
+        r, c = np.unravel_index(flat_index, residual.shape)
+        point = np.array([prediction.u[c], prediction.v[r]])
+        words = f"{residual[r, c]:+.2f} mm"
+        if last:
+            lines = [b.points[:, :2] for b in last]
+            off = min(_distance_to_polyline(point, line) for line in lines)
+            end = min(min(np.linalg.norm(line[0] - point), np.linalg.norm(line[-1] - point)) for line in lines)
+            words += (" on a last-layer pass" if off < bead.width_mm / 6 else
+                      f" between last-layer passes ({off:.1f} mm from the nearest)")
+            if end < bead.width_mm:
+                words += f", {end:.1f} mm from a pass's start or stop"
+        return words + f", {edge[r, c]:.1f} mm inside the outline"
+
+    text = f"high point {place(np.nanargmax(residual))}; low point {place(np.nanargmin(residual))}"
+    if len(last) > 1:
+        across = []
+        for b in last:
+            d = b.points[-1, :2] - b.points[0, :2]
+            if np.linalg.norm(d) > 0:
+                across.append(d / np.linalg.norm(d))
+        if across:
+            normal = np.array([-across[0][1], across[0][0]])
+            x = np.sort([float(np.dot(b.points[0, :2], normal)) for b in last if len(b.points) == 2])
+            gaps = np.diff(x)[np.diff(x) > bead.width_mm / 10]
+            if len(gaps):
+                text += (f"; last layer's passes {gaps.min():.1f}-{gaps.max():.1f} mm apart "
+                         f"({gaps.max() / bead.width_mm:.2f} bead widths at most; critical {CRITICAL_SPACING_SHARE})")
+    if len(set(float(t) for t in travel_speeds_m_min)) <= 1:
+        text += (f"; the process gives no travel-speed window, so every bead lays {bead.area_mm2:.1f} mm2 "
+                 f"({bead.height_mm:.2f} mm high): a thinner layer can only be laid with passes spread wider")
+    return text
+
+
+def _distance_to_polyline(point: np.ndarray, line: np.ndarray) -> float:
+    """Distance (mm) from ``point`` (2,) to the polyline ``line`` (k, 2)."""
+    if len(line) == 1:
+        return float(np.linalg.norm(point - line[0]))
+    a, b = line[:-1], line[1:]
+    d = b - a
+    t = np.clip(np.einsum("ij,ij->i", point - a, d) / np.maximum(np.einsum("ij,ij->i", d, d), 1e-12), 0, 1)
+    return float(np.min(np.linalg.norm(a + t[:, None] * d - point, axis=1)))
+
+
 def _process_at(process, bead: bead_model.BeadShape, travel_speed_m_min: float, layer_height_mm: float):
     """``process`` welded at ``travel_speed_m_min`` (same wire feed, so the bead area scales as
     1/TS, the width kept) and sliced at ``layer_height_mm``."""
@@ -968,7 +1097,8 @@ def tune(dmap, defect, process, flatness_target_mm: float = 0.5, spacings_mm=Non
     process's ``min/max_travel_speed_m_min``, else the nominal speed only). Each spacing L gives
     the layer height A/L and the count ceil((D + overbuild)·L/A), plus ``extra_layers``; every
     distinct (count, speed) is sliced (layers numbered from ``first_layer``), planned
-    (``plan_options`` go to :func:`plan_beads`) and laid with the deposition model. The beads of
+    (``plan_options`` go to :func:`plan_beads`: ``wide=True`` searches the last layer wider, as
+    :func:`job.tune_defects` asks) and laid with the deposition model. The beads of
     the choice carry their ``area_mm2``, so that they are welded at its travel speed and
     predicted with its bead whatever process they are given to."""
     from .layers import layer_count, slice_defect
@@ -989,7 +1119,7 @@ def tune(dmap, defect, process, flatness_target_mm: float = 0.5, spacings_mm=Non
         counts = {layer_count(defect.max_depth_mm, area / spacing, process.overbuild_mm) + extra
                   for spacing in spacings_mm for extra in extra_layers}
         settings += [(count, float(speed)) for count in sorted(counts)]
-    candidates, plans = [], []
+    candidates, plans, predictions = [], [], []
     for count, speed in settings:
         height = total / count
         variant = _process_at(process, bead, speed, height)
@@ -1004,6 +1134,7 @@ def tune(dmap, defect, process, flatness_target_mm: float = 0.5, spacings_mm=Non
             min_overbuild_mm=prediction.min_overbuild_mm, max_overbuild_mm=prediction.max_overbuild_mm,
             deposited_mm3=prediction.deposited_mm3, arc_time_s=path / variant.travel_speed_mm_s))
         plans.append((variant, layers, beads))
+        predictions.append(prediction)
     meeting = [i for i, c in enumerate(candidates) if c.meets(flatness_target_mm)]
     sound = [i for i, c in enumerate(candidates) if c.underfill_area_mm2 == 0.0]
     if meeting:
@@ -1016,7 +1147,9 @@ def tune(dmap, defect, process, flatness_target_mm: float = 0.5, spacings_mm=Non
         pick = min(sound, key=lambda i: (candidates[i].flatness_mm, candidates[i].deposited_mm3))
         c = candidates[pick]
         reason = (f"no setting in the window reaches flatness <= {flatness_target_mm} mm; the flattest without "
-                  f"underfill gives {c.flatness_mm:.3f} mm ({c.layers} layers at {c.travel_speed_m_min:g} m/min)")
+                  f"underfill gives {c.flatness_mm:.3f} mm ({c.layers} layers at {c.travel_speed_m_min:g} m/min); "
+                  + flatness_limit(predictions[pick], plans[pick][2], bead_model.process_bead(plans[pick][0]),
+                                   travel_speeds_m_min))
     else:
         return TuneResult(False, flatness_target_mm, None, tuple(candidates),
                           f"every setting in the window leaves underfill (least: "
