@@ -27,6 +27,7 @@ from shapely.ops import unary_union
 from freecad_versions import REPO, VERSIONS, parametrized
 from RemanuWorkbench.engine import beads, cloud, job, machining, sample
 from RemanuWorkbench.engine.errors import RemanuError
+from sample_jobs import plan_sample_job
 
 WORK = REPO / ".freecad1" / "machining"          # in the checkout: both FreeCADs see it at this path
 MODEL = beads.process_bead(job.load_process("paw-a3"))
@@ -109,15 +110,8 @@ def welded(tmp_path_factory):
     root = WORK / f"case-{os.getpid()}"             # make test runs the two FreeCADs' streams side by side
     shutil.rmtree(root, ignore_errors=True)
     root.mkdir(parents=True)
-    case = sample.make_sample(n_points=300_000, with_cell=True)
     jobdir = root / "job"
-    jobdir.mkdir()
-    cloud.write_ply(jobdir / "scan.ply", case.points)
-    calibration = job.calibrate_sample_cell(case)
-    first = job.plan(job.JobSpec(scan=jobdir / "scan.ply", tool=calibration["tool_frame"],
-                                 base=calibration["base_frame"], out=jobdir, marker_diameter_mm=20.0))
-    markers = [{"id": m.id, "centre_scanner": m.centre.tolist()} for m in first.inspection.markers]
-    job.write_outputs(first, extra_summary={"calibration": {"frame": {"markers": markers}}})
+    case, first = plan_sample_job(jobdir)
     field = sample.PlateField.of(case.grooves, *FIELD_BOX)
     sample.lay_tracks(field, sample.plan_tracks(first), case.plate_in_scanner, TRUE)
     scan = root / "as_built.ply"

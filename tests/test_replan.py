@@ -16,6 +16,7 @@ import pytest
 
 from RemanuWorkbench.engine import beads, cloud, job, replan, sample
 from RemanuWorkbench.engine.errors import RemanuError
+from sample_jobs import plan_sample_job
 
 MODEL = beads.process_bead(job.load_process("paw-a3"))
 TRUE = sample.TrueProcess(width_mm=0.9 * MODEL.width_mm, height_mm=1.2 * MODEL.height_mm, kind="parabola",
@@ -42,15 +43,8 @@ def loop(tmp_path_factory):
     """The first plan, 2 layers of it welded by the true process, the re-scan, the re-plan, and
     the rest welded by the same true process; and the open-loop plan welded by it all through."""
     root = tmp_path_factory.mktemp("replan")
-    case = sample.make_sample(n_points=300_000, with_cell=True)
     jobdir = root / "job"
-    jobdir.mkdir()
-    cloud.write_ply(jobdir / "scan.ply", case.points)
-    calibration = job.calibrate_sample_cell(case)
-    first = job.plan(job.JobSpec(scan=jobdir / "scan.ply", tool=calibration["tool_frame"],
-                                 base=calibration["base_frame"], out=jobdir, marker_diameter_mm=20.0))
-    markers = [{"id": m.id, "centre_scanner": m.centre.tolist()} for m in first.inspection.markers]
-    job.write_outputs(first, extra_summary={"calibration": {"frame": {"markers": markers}}})
+    case, first = plan_sample_job(jobdir)
     tracks = sample.plan_tracks(first)
     field = sample.PlateField.of(case.grooves, *FIELD_BOX)
     laid_two = sample.lay_tracks(field, [t for t in tracks if t[1] < 2], case.plate_in_scanner, TRUE)
@@ -190,8 +184,7 @@ def test_the_replan_folder_is_a_job_for_the_next_rescan(loop):
     out = loop["jobdir"] / "replan-1"
     assert "surface.ply" in loop["summary"]["files"]
     record = replan.load_job(out, loop["first"].process)
-    first = np.array([m["centre_scanner"] for m in
-                      json.loads((loop["jobdir"] / "summary.json").read_text())["calibration"]["frame"]["markers"]])
+    first = np.array([m["centre_scanner"] for m in json.loads((loop["jobdir"] / "summary.json").read_text())["markers"]])
     assert len(record.marker_centres) == 5
     # The same balls, brought into the first frame by the registration.
     gaps = np.linalg.norm(record.marker_centres[:, None] - first[None], axis=2).min(axis=1)
@@ -229,7 +222,6 @@ def test_without_tooling_balls_nothing_is_replanned(loop, tmp_path):
     jobdir = tmp_path / "job"
     shutil.copytree(loop["jobdir"], jobdir, ignore=shutil.ignore_patterns("replan-*"))
     summary = json.loads((jobdir / "summary.json").read_text())
-    summary.pop("calibration")
     summary.pop("markers")
     (jobdir / "summary.json").write_text(json.dumps(summary))
     with pytest.raises(InputFileError, match="tooling balls"):

@@ -36,7 +36,7 @@ import numpy as np
 
 from .errors import InputFileError, RemanuError
 from .frames import Frame
-from .process import PRESETS
+from .process import PRESETS, read_preset
 
 MACHINING_PRESETS = PRESETS / "machining"
 DEFAULT_PRESET = "flat-end-mill-10"
@@ -93,19 +93,7 @@ _TOOL_NUMBERS = ("diameter_mm", "flutes", "spindle_rpm", "feed_mm_min", "plunge_
 
 def load_milling_tool(name_or_path=DEFAULT_PRESET) -> MillingTool:
     """A bundled machining preset by name (resources/presets/machining/), or a preset JSON file."""
-    text = str(name_or_path)
-    path = Path(text)
-    if not path.suffix and (MACHINING_PRESETS / f"{text}.json").is_file():
-        path = MACHINING_PRESETS / f"{text}.json"
-    elif not path.is_file():
-        known = ", ".join(sorted(p.stem for p in MACHINING_PRESETS.glob("*.json")))
-        raise RemanuError(f"machining preset {text}: no such preset or file (presets: {known})")
-    try:
-        data = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputFileError(path, f"not a machining preset (JSON): {exc}") from None
-    if not isinstance(data, dict):
-        raise InputFileError(path, "a machining preset is a JSON object")
+    path, data = read_preset(name_or_path, MACHINING_PRESETS, "machining preset", "machining preset")
     missing = [k for k in _TOOL_NUMBERS if k not in data]
     if missing:
         raise InputFileError(path, f"missing {', '.join(missing)}")

@@ -86,21 +86,29 @@ _POSITIVE = ("travel_speed_m_min", "wire_feed_speed_m_min", "centre_spacing_mm",
              "map_cell_mm", "air_speed_mm_s", "wire_diameter_mm")
 
 
-def load_process(name_or_path) -> Process:
-    """A bundled preset by name, or a preset JSON file."""
+def read_preset(name_or_path, folder: Path, what: str, option: str) -> tuple[Path, dict]:
+    """A bundled preset by name (``folder``/<name>.json) or a JSON file given by path: (its path,
+    its JSON object). ``what`` names the kind in errors ("process preset"), ``option`` the option
+    that named it ("--process")."""
     text = str(name_or_path)
     path = Path(text)
-    if not path.suffix and (PRESETS / f"{text}.json").is_file():
-        path = PRESETS / f"{text}.json"
+    if not path.suffix and (folder / f"{text}.json").is_file():
+        path = folder / f"{text}.json"
     elif not path.is_file():
-        known = ", ".join(sorted(p.stem for p in PRESETS.glob("*.json")))
-        raise RemanuError(f"--process {text}: no such preset or file (presets: {known})")
+        known = ", ".join(sorted(p.stem for p in folder.glob("*.json")))
+        raise RemanuError(f"{option} {text}: no such preset or file (presets: {known})")
     try:
         data = json.loads(path.read_text())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputFileError(path, f"not a process preset (JSON): {exc}") from None
+        raise InputFileError(path, f"not a {what} (JSON): {exc}") from None
     if not isinstance(data, dict):
-        raise InputFileError(path, "a process preset is a JSON object")
+        raise InputFileError(path, f"a {what} is a JSON object")
+    return path, data
+
+
+def load_process(name_or_path) -> Process:
+    """A bundled preset by name, or a preset JSON file."""
+    path, data = read_preset(name_or_path, PRESETS, "process preset", "--process")
     missing = [k for k in _REQUIRED if k not in data]
     if missing:
         raise InputFileError(path, f"missing {', '.join(missing)}")

@@ -183,11 +183,25 @@ def run_demo():
 
 def cam_job():
     """A CAM Job posting the active repair job's Program (gui/cam.py), selected for Post Process."""
-    from ..engine.errors import RemanuError
     from . import cam
 
+    return _selected_cam_job(cam.make_cam_job)
+
+
+def machining_job():
+    """The finish milling CAM Job of the active repair job (gui/machining.py), selected."""
+    from . import machining
+
+    return _selected_cam_job(machining.make_machining_job)
+
+
+def _selected_cam_job(make):
+    """``make(active repair job)``'s CAM Job, selected for CAM's Post Process, and where that writes;
+    a refusal as one line in the report view (None)."""
+    from ..engine.errors import RemanuError
+
     try:
-        job = cam.make_cam_job(active_job())
+        job = make(active_job())
     except (RemanuError, RuntimeError) as exc:
         FreeCAD.Console.PrintError(f"Remanu: {exc}\n")
         return None
@@ -195,23 +209,6 @@ def cam_job():
     Gui.Selection.addSelection(job)
     FreeCAD.Console.PrintMessage(translate("Remanu", "Remanu: {label} made; CAM's Post Process writes {file}")
                                  .format(label=job.Label, file=job.PostProcessorOutputFile) + "\n")
-    return job
-
-
-def machining_job():
-    """The finish milling CAM Job of the active repair job (gui/machining.py), selected."""
-    from ..engine.errors import RemanuError
-    from . import machining
-
-    try:
-        job = machining.make_machining_job(active_job())
-    except (RemanuError, RuntimeError) as exc:
-        FreeCAD.Console.PrintError(f"Remanu: {exc}\n")
-        return None
-    Gui.Selection.clearSelection()
-    Gui.Selection.addSelection(job)
-    FreeCAD.Console.PrintMessage(translate("Remanu", "Remanu: {label} made; CAM's Post Process writes its G-code")
-                                 .format(label=job.Label) + "\n")
     return job
 
 

@@ -1016,7 +1016,7 @@ predicted flatness {flatness:.3f} mm; lowest point {lowest:.3f} mm above the nom
         <translation type="unfinished"></translation>
     </message>
     <message>
-        <location filename="../../RemanuWorkbench/gui/commands.py" line="196"/>
+        <location filename="../../RemanuWorkbench/gui/commands.py" line="210"/>
         <source>Remanu: {label} made; CAM&apos;s Post Process writes {file}</source>
         <translation type="unfinished"></translation>
     </message>
@@ -1093,11 +1093,6 @@ predicted flatness {flatness:.3f} mm; lowest point {lowest:.3f} mm above the nom
     <message>
         <location filename="../../RemanuWorkbench/gui/panels.py" line="446"/>
         <source>The rest after {label}, re-planned with the bead measured: the values here do not apply while it is in the job</source>
-        <translation type="unfinished"></translation>
-    </message>
-    <message>
-        <location filename="../../RemanuWorkbench/gui/commands.py" line="213"/>
-        <source>Remanu: {label} made; CAM&apos;s Post Process writes its G-code</source>
         <translation type="unfinished"></translation>
     </message>
 </context>
