@@ -31,6 +31,17 @@ def test_poisson_trims_what_it_invents_past_an_open_border():
     assert np.all(np.abs(mesh.vertices[:, :2]).max(axis=0) < 53)
 
 
+def test_poisson_gives_the_same_surface_every_time():
+    """The same scan gives the same surface, vertex for vertex (Open3D's threaded Poisson does not:
+    its vertices moved between runs, and a re-plan fitted to them changed its layer count)."""
+    c, _ = _sphere_cloud(n=60_000, noise=0.05, seed=3)
+    c = cloud.estimate_normals(c, orient="viewpoint", viewpoint=(20.0, -30.0, 500.0))
+    c = cloud.Cloud(points=c.points, normals=-c.normals)        # from the centre: point outward
+    first, again = surface.poisson_mesh(c, depth=8), surface.poisson_mesh(c, depth=8)
+    assert len(first.vertices) == len(again.vertices) > 1000
+    assert np.array_equal(first.vertices, again.vertices) and np.array_equal(first.faces, again.faces)
+
+
 def test_ball_pivoting_interpolates_the_points():
     c, r = _sphere_cloud(n=60_000)
     c = cloud.estimate_normals(c, orient="outward")

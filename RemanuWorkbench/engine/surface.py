@@ -30,9 +30,12 @@ def poisson_mesh(cloud: Cloud, depth: int = 9, density_drop: float = 0.5, max_ga
 
     cloud = _with_normals(cloud)
     pcd = to_open3d(cloud.points, cloud.normals)
+    # One thread: Open3D's threaded Poisson is not deterministic (vertices differ run to run, and a
+    # re-plan fitted to the surface then chose 4, 5 or 6 layers for one scan); the same scan must
+    # give the same plan. On this product's 2-core reference machine it costs no measurable time.
     with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
         mesh, densities = o3d.geometry.TriangleMesh.create_from_point_cloud_poisson(
-            pcd, depth=depth, scale=scale, linear_fit=False)
+            pcd, depth=depth, scale=scale, linear_fit=False, n_threads=1)
     densities = np.asarray(densities)
     gap, _ = cKDTree(cloud.points).query(np.asarray(mesh.vertices), k=1, workers=-1)
     cell = scale * float(np.ptp(cloud.points, axis=0).max()) / 2 ** depth
