@@ -688,7 +688,7 @@ def run_machining(jobdir, cam_writer, scan=None, out=None, allowance_mm: float =
             report(f"warning: defect {ident}: the deposit stands {-margin:.3f} mm below the allowance on its footprint "
                    f"(underfill the finish cannot mend)")
     report(f"removed {plan.removed_volume_mm3:.0f} mm3 (from the G-code: {check.removed_volume_mm3:.0f} mm3); lowest cut "
-           f"Z {check.min_cut_z_mm:.3f} mm; footprints covered "
+           f"Z {round(check.min_cut_z_mm, 3) + 0.0:.3f} mm; footprints covered "
            + ", ".join(f"defect {k} {100 * v:.1f} %" for k, v in check.coverage.items()))
     for problem in check.problems:
         report(f"not written: {problem}")

@@ -53,16 +53,14 @@ def nominal_shape(plan):
     faces = [_face(p) for r in plan.regions for p in _polygons(r.polygon)]
     fused, _ = block.generalFuse(faces)
     solid = fused.Solids[0]
+    tops = [(i, f) for i, f in enumerate(solid.Faces, start=1)
+            if abs(f.BoundBox.ZMin) < 1e-6 and abs(f.BoundBox.ZMax) < 1e-6]
     named = []
-    for i, face in enumerate(solid.Faces, start=1):
-        centre = face.CenterOfMass
-        if abs(centre.z) > 1e-6 or abs(face.normalAt(0, 0).z) < 0.999:
-            continue
-        from shapely import Point
-
-        for k, r in enumerate(plan.regions):
-            if r.polygon.buffer(1e-3).contains(Point(centre.x, centre.y)) and face.Area <= r.polygon.area * 1.001:
-                named.append((k, f"Face{i}"))
+    for k, r in enumerate(plan.regions):
+        for polygon in _polygons(r.polygon):
+            inner = polygon.representative_point()       # inside the polygon, whatever its shape
+            at = FreeCAD.Vector(inner.x, inner.y, 0.0)
+            named += [(k, f"Face{i}") for i, f in tops if f.isInside(at, 1e-6, True)]
     if len({k for k, _ in named}) != len(plan.regions):
         raise RemanuError("the regions to cut could not be laid on the nominal's top face")
     return solid, named
