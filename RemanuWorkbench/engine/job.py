@@ -674,16 +674,19 @@ def plan_defects(inspection: Inspection, process: Process, pattern: str = "zigza
 
 
 def tune_defects(inspection: Inspection, process: Process, flatness_target_mm: float, pattern: str = "zigzag",
-                 alternate: str = "reverse", angle_deg: float | None = None) -> list[DefectPlan]:
+                 alternate: str = "reverse", angle_deg: float | None = None, travel_speeds_m_min=None,
+                 wide: bool = True) -> list[DefectPlan]:
     """Every defect planned with the layer count and travel speed :func:`toolpath.tune` chooses
     within the process window for ``flatness_target_mm`` (the least metal that meets it, else
     the flattest without underfill: its ``tuning`` says which); a defect that every setting
-    leaves underfilled keeps the process's own layers (the underfill then stops the program)."""
+    leaves underfilled keeps the process's own layers (the underfill then stops the program).
+    ``travel_speeds_m_min``: the speeds tried (default the window's, :func:`toolpath.tune`);
+    ``wide``: each setting's last layer searched wider (denser passes too), as a target asks."""
     plans, next_layer = [], 1
     for d in inspection.defects:
-        # wide: each setting's last layer searched wider (denser passes too), as a target asks
         tuning = toolpath.tune(inspection.map_of(d), d, process, flatness_target_mm, first_layer=next_layer,
-                               pattern=pattern, alternate=alternate, angle_deg=angle_deg, wide=True)
+                               travel_speeds_m_min=travel_speeds_m_min, pattern=pattern, alternate=alternate,
+                               angle_deg=angle_deg, wide=wide)
         if tuning.choice is None:
             layers = layers_mod.slice_defect(inspection.map_of(d), d, process.layer_height_mm, process.overbuild_mm,
                                              first_index=next_layer)

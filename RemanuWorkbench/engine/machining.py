@@ -26,7 +26,6 @@ written here: it is a minimum of the tool's flat bottom over the cells each move
 """
 from __future__ import annotations
 
-import json
 import math
 import re
 from dataclasses import dataclass
@@ -536,7 +535,7 @@ class GcodeCheck:
                 "cutting_moves": self.cutting_moves, "problems": self.problems}
 
 
-def _swept(segment_start, segment_end, radius, step):
+def _swept(segment_start, segment_end, step):
     """Points along a segment every ``step`` mm (both ends included)."""
     length = float(np.linalg.norm(segment_end[:2] - segment_start[:2]))
     n = max(1, int(math.ceil(length / step)))
@@ -568,6 +567,7 @@ def check_gcode(moves: Moves, plan: MachiningPlan, tolerance_mm: float = 0.05) -
     if rapid_min < top + 1e-3:
         problems.append(f"a rapid move travels at Z {rapid_min:.3f} mm, into the stock (top {top:.3f} mm)")
     area = unary_union([r.polygon for r in plan.regions])
+    allowed = area.buffer(tolerance_mm)
     in_stock = cut & (np.minimum(moves.start[:, 2], moves.end[:, 2]) < top)
     worst = 0.0
     sweeps = []
@@ -575,7 +575,7 @@ def check_gcode(moves: Moves, plan: MachiningPlan, tolerance_mm: float = 0.05) -
         path = Point(a[:2]) if np.allclose(a[:2], b[:2]) else LineString([a[:2], b[:2]])
         swept = path.buffer(radius, quad_segs=8)
         sweeps.append(swept)
-        if not area.buffer(tolerance_mm).contains(swept):
+        if not allowed.contains(swept):
             worst = max(worst, float(swept.difference(area).area ** 0.5))
     if worst > 0:
         problems.append(f"a cutting move's tool leaves the cut regions (by about {worst:.2f} mm)")
@@ -599,7 +599,7 @@ def check_gcode(moves: Moves, plan: MachiningPlan, tolerance_mm: float = 0.05) -
         disk = (ox * cell) ** 2 + (oy * cell) ** 2 <= radius ** 2
         ox, oy = ox[disk], oy[disk]
         for a, b in zip(moves.start[near], moves.end[near]):
-            pts = _swept(a, b, radius, cell / 2)
+            pts = _swept(a, b, cell / 2)
             ix = np.rint((pts[:, 0] - x0) / cell).astype(int)
             iy = np.rint((pts[:, 1] - y0) / cell).astype(int)
             cx = (ix[:, None] + ox[None, :]).ravel()
@@ -669,6 +669,7 @@ def run_machining(jobdir, cam_writer, scan=None, out=None, allowance_mm: float =
                           preset=preset, marker_diameter_mm=marker_diameter_mm, report=report)
     report(f"stock ({plan.stock}): {plan.stock_volume_mm3:.0f} mm3 over the nominal, up to {plan.stock_top_mm:.2f} mm; "
            f"{len(plan.regions)} regions to cut with {plan.tool.name}")
+    from . import job as job_mod
     from .report import write_machining_report
 
     gcode, operations = cam_writer(plan, out, post)
@@ -682,7 +683,7 @@ def run_machining(jobdir, cam_writer, scan=None, out=None, allowance_mm: float =
     files += ["machining.html", "machining.png", "summary.json"]
     summary = machining_summary(plan, check, post, operations, files)
     write_machining_report(plan, moves, summary["machining"], out)
-    _write_atomically(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+    job_mod.write_json_atomic(out / "summary.json", summary)
     for ident, margin in plan.deposit_margins().items():
         if margin < 0:
             report(f"warning: defect {ident}: the deposit stands {-margin:.3f} mm below the allowance on its footprint "

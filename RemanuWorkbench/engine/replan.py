@@ -34,7 +34,6 @@ import numpy as np
 from . import beads as beads_mod
 from . import defect as defect_mod
 from . import job as job_mod
-from . import layers as layers_mod
 from .errors import InputFileError, RemanuError
 from .frames import Frame
 from .nominal import PlaneNominal
@@ -368,29 +367,12 @@ def tune_rest(inspection, process, flatness_target_mm: float, pattern: str = "zi
     ``tuning`` "full": over the planner's whole window, or "seeded": every layer count of the
     window (its spacings, as :func:`toolpath.tune` takes them) at one speed, :func:`seeded_speed`
     (a third of the settings, each a full plan and prediction)."""
-    from . import toolpath
-
     if tuning not in TUNINGS:
         raise RemanuError(f"unknown tuning {tuning!r} (known: {', '.join(TUNINGS)})")
     if tuning == "full":
         return job_mod.tune_defects(inspection, process, flatness_target_mm, pattern=pattern, alternate=alternate)
-    speed = seeded_speed(process)
-    plans, next_layer = [], 1
-    for d in inspection.defects:
-        dmap = inspection.map_of(d)
-        tuned = toolpath.tune(dmap, d, process, flatness_target_mm, travel_speeds_m_min=[speed], first_layer=next_layer,
-                              pattern=pattern, alternate=alternate)
-        if tuned.choice is None:
-            layers = layers_mod.slice_defect(dmap, d, process.layer_height_mm, process.overbuild_mm,
-                                             first_index=next_layer)
-            (planned,) = job_mod.plan_defect_beads(inspection, [(d, layers)], process, pattern=pattern,
-                                                   alternate=alternate)
-        else:
-            planned = job_mod.DefectPlan(d, tuned.layers, tuned.beads,
-                                         beads_mod.predict_deposition(dmap, d, tuned.beads, process))
-        next_layer += len(planned.layers)
-        plans.append(replace(planned, tuning=tuned))
-    return plans
+    return job_mod.tune_defects(inspection, process, flatness_target_mm, pattern=pattern, alternate=alternate,
+                                travel_speeds_m_min=[seeded_speed(process)], wide=False)
 
 
 def _assign_ids(remaining: list, record: JobRecord, after) -> list:

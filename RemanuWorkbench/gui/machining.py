@@ -42,15 +42,22 @@ def _polygons(geometry):
     return [g for g in getattr(geometry, "geoms", [geometry]) if g.area > 0]
 
 
-def nominal_shape(plan):
-    """The block at the part's size (Z from −thickness to 0), its top split along the regions;
-    returns (shape, [(region index, face name)])."""
+def _block(plan):
+    """The part as it should be: a block over its outline's bounds, Z from −thickness to 0."""
     import FreeCAD
     import Part
 
     x0, y0, x1, y1 = plan.outline.bounds
-    block = Part.makeBox(x1 - x0, y1 - y0, plan.thickness_mm, FreeCAD.Vector(x0, y0, -plan.thickness_mm))
+    return Part.makeBox(x1 - x0, y1 - y0, plan.thickness_mm, FreeCAD.Vector(x0, y0, -plan.thickness_mm))
+
+
+def nominal_shape(plan):
+    """The block at the part's size (Z from −thickness to 0), its top split along the regions;
+    returns (shape, [(region index, face name)])."""
+    import FreeCAD
+
     faces = [_face(p) for r in plan.regions for p in _polygons(r.polygon)]
+    block = _block(plan)
     fused, _ = block.generalFuse(faces)
     solid = fused.Solids[0]
     tops = [(i, f) for i, f in enumerate(solid.Faces, start=1)
@@ -69,10 +76,8 @@ def nominal_shape(plan):
 def stock_shape(plan, step_mm: float = 0.1):
     """The block with the deposit's slabs fused on it."""
     import FreeCAD
-    import Part
 
-    x0, y0, x1, y1 = plan.outline.bounds
-    block = Part.makeBox(x1 - x0, y1 - y0, plan.thickness_mm, FreeCAD.Vector(x0, y0, -plan.thickness_mm))
+    block = _block(plan)
     slabs = [_face(p, z0).extrude(FreeCAD.Vector(0, 0, z1 - z0))
              for d in plan.deposits for z0, z1, area in d.terraces(step_mm) for p in _polygons(area)]
     return block.multiFuse(slabs).removeSplitter() if slabs else block
@@ -179,13 +184,12 @@ def make_machining_job(repair_job, post: str = "linuxcnc", allowance_mm: float =
     The plan is first frozen into ``<output folder>/machining-plan`` (the job folder ``remanu
     machine`` reads). RemanuError when the job has no simulated plan, or it plans a re-scan's rest
     (machine that from the command line, ``remanu machine --scan``)."""
-    from ..engine.machining import plan_machining, write_predicted_deposit
     from dataclasses import replace
 
+    from ..engine.machining import plan_machining, write_predicted_deposit
     from .objects import Program, Simulation, freeze_plan, job_output_folder, stage
 
-    folder = Path(job_output_folder(repair_job)) / "machining-plan"
-    folder = freeze_plan(repair_job, folder=folder)
+    folder = freeze_plan(repair_job, folder=Path(job_output_folder(repair_job)) / "machining-plan")
     simulation = stage(repair_job, Simulation)
     write_predicted_deposit(simulation.Proxy.result(simulation).plan, folder)
     plan = plan_machining(folder, allowance_mm=allowance_mm)
