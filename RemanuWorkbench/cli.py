@@ -306,7 +306,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--marker-diameter", type=float, default=None, metavar="MM",
                     help="tooling balls of this diameter: found in the as-built scan and, when the job lists "
                          "the first scan's, registered on (default: the diameter the job's summary lists)")
-    sp.add_argument("--part-thickness", type=float, default=20.0, metavar="MM")
+    sp.add_argument("--part-thickness", type=float, default=None, metavar="MM", help="default: the job's")
     sp.add_argument("--flatness-target", type=float, default=None, metavar="MM",
                     help="tune the rest's layers and speed to this predicted flatness (default 0.3; the speed "
                          "within the process's window, else 25 %% either way of its speed)")
@@ -426,6 +426,10 @@ def main(argv=None) -> int:
     except SystemExit as exc:  # --help (0), or a usage error already printed as one line (2)
         return int(exc.code or 0)
     debug = getattr(args, "debug", False)
+    if args.func in (_cmd_demo, _cmd_run, _cmd_plan, _cmd_replan):
+        from .engine.job import allow_helper_process
+
+        allow_helper_process()          # this module is the main one: safe to import again in a helper
     shown = not getattr(args, "quiet", False) and sys.stderr.isatty()
     try:
         with library_notices(shown=debug), _progress_on_terminal(shown) as view:

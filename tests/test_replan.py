@@ -78,6 +78,17 @@ def test_summary_has_the_as_built_record(loop):
     assert loop["outcome"].exit_status == 0
 
 
+def test_the_part_thickness_is_the_jobs(loop, tmp_path):
+    """The first plan records the part's thickness (what its robot check assumed, and what the
+    milling model is built on); the re-plan keeps it; a summary written before it was recorded
+    means `plan`'s default."""
+    first = json.loads((loop["jobdir"] / "summary.json").read_text())
+    assert first["part_thickness_mm"] == 20.0 == loop["summary"]["part_thickness_mm"]
+    assert loop["outcome"].plan.spec.part_thickness_mm == 20.0
+    assert replan.job_part_thickness({"part_thickness_mm": 12.5}) == 12.5
+    assert replan.job_part_thickness({}) == 20.0 == replan.job_part_thickness({"part_thickness_mm": "thick"})
+
+
 def test_registered_on_the_markers_to_scanner_noise(loop):
     a = loop["summary"]["as_built"]
     assert a["registration"]["method"] == "markers" and a["registration"]["markers"] == 5
@@ -311,6 +322,25 @@ def test_the_rest_is_tuned_at_the_fast_end_of_the_speed_window(loop):
         assert len(dp.tuning.candidates) >= 2 and dp.tuning.choice in dp.tuning.candidates
     with pytest.raises(RemanuError, match="unknown tuning"):
         replan.replan(loop["jobdir"], loop["scan"], tuning="some")
+
+
+def test_the_flattest_rest_counts_the_measured_models_error_per_layer(loop):
+    """The fitted bead still misses the as-built surface (its fit RMS over the 2 layers done): that
+    error adds up with every layer to come, so the rest is chosen on predicted flatness plus it
+    times the layers, and a plan of more layers must predict flatter by more than that. The
+    error is recorded; the choice is the least of that sum among the settings without underfill."""
+    a = loop["summary"]["as_built"]
+    error = a["measured_bead"]["error_per_layer_mm"]
+    assert error == pytest.approx(a["measured_bead"]["fit_rms_mm"] / a["layers_done"], abs=1e-4)
+    assert error > 0
+    for dp in loop["outcome"].plan.defect_plans:
+        t = dp.tuning
+        if t.feasible:
+            continue
+        sound = [c for c in t.candidates if c.underfill_area_mm2 == 0.0]
+        best = min(c.flatness_mm + error * c.layers for c in sound)
+        assert t.choice.flatness_mm + error * t.choice.layers == pytest.approx(best, abs=1e-3)
+        assert "bead model's measured error" in t.reason and "per layer" in t.reason
 
 
 def _write_marker_file(the_plan, path, defects_step=None):

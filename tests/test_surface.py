@@ -91,3 +91,66 @@ def test_open_border_is_found_and_a_closed_seam_is_not():
     closed = MeshSurface.from_trimesh(cylinder)
     assert not closed.border.any()
     assert open_tube.border.sum() == 2 * 64                            # the two rims
+
+
+def test_the_surface_built_beside_in_the_helper_process_is_the_one_built_here():
+    """`plan` and `replan` build the surface in a helper process while they plan (Open3D's Poisson
+    holds Python's lock, so a thread would stop the planning): the same mesh comes back, vertex for
+    vertex, and its time is counted under "surface"."""
+    from RemanuWorkbench.engine import job
+    from RemanuWorkbench.engine.frames import Frame
+    from RemanuWorkbench.engine.nominal import PlaneNominal
+
+    rng = np.random.default_rng(5)
+    xy = rng.uniform(-40, 40, (40_000, 2))
+    scan = cloud.Cloud(points=np.column_stack([xy, 0.2 * np.cos(xy[:, 1] / 9) + rng.normal(0, 0.02, len(xy))]))
+    flat = PlaneNominal(Frame(np.eye(4)), 0.0, 1.0)
+    job.allow_helper_process()                           # as the command line does (pytest's main is guarded)
+    assert job._helper_pool() is not None                # a Python interpreter, not a daemonic worker
+    timings = {}
+    beside = job._beside_process(timings, "surface", job.reconstruct_surface, scan, flat, 1.0).result()
+    here = job.reconstruct_surface(scan, flat, 1.0)
+    assert len(here.faces) > 1000
+    assert np.array_equal(beside.vertices, here.vertices) and np.array_equal(beside.faces, here.faces)
+    assert timings["surface"] > 0
+
+
+def test_a_refusal_in_the_helper_process_comes_back_as_one_line():
+    from RemanuWorkbench.engine import job
+    from RemanuWorkbench.engine.errors import RemanuError
+    from RemanuWorkbench.engine.frames import Frame
+    from RemanuWorkbench.engine.nominal import PlaneNominal
+
+    too_few = cloud.Cloud(points=np.random.default_rng(0).uniform(-1.0, 1.0, (2, 3)))
+    job.allow_helper_process()
+    assert job._helper_pool() is not None
+    future = job._beside_process({}, "surface", job.reconstruct_surface, too_few,
+                                 PlaneNominal(Frame(np.eye(4)), 0.0, 1.0), 1.0)
+    with pytest.raises(RemanuError, match="the reconstruction produced no surface"):
+        future.result()
+
+
+def test_a_script_without_a_main_guard_builds_its_surface_in_a_thread(tmp_path):
+    """Outside the command line no helper process is started: a fresh Python imports the main
+    module again, and a user's script that plans at its top level would then run twice."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = tmp_path / "my_batch.py"
+    script.write_text(
+        "import numpy as np\n"
+        "from RemanuWorkbench.engine import cloud, job\n"
+        "from RemanuWorkbench.engine.frames import Frame\n"
+        "from RemanuWorkbench.engine.nominal import PlaneNominal\n"
+        "xy = np.random.default_rng(1).uniform(-30, 30, (20000, 2))\n"
+        "scan = cloud.Cloud(points=np.column_stack([xy, np.zeros(len(xy))]))\n"
+        "assert job._helper_pool() is None\n"
+        "mesh = job._beside_process({}, 'surface', job.reconstruct_surface, scan,\n"
+        "                           PlaneNominal(Frame(np.eye(4)), 0.0, 1.0), 1.0).result()\n"
+        "print('surface', len(mesh.faces) > 100)\n")
+    root = Path(__file__).resolve().parents[1]
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, cwd=root, timeout=300,
+                          env={**__import__("os").environ, "PYTHONPATH": str(root)})
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.count("surface True") == 1

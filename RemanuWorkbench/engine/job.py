@@ -16,6 +16,7 @@ nominal cannot be read and no document is written.
 """
 from __future__ import annotations
 
+import atexit
 import json
 import math
 import os
@@ -385,6 +386,8 @@ class Plan:
         robot.setdefault("collisions", [])
         s["robot"] = robot
         s["process"] = self.process.name
+        # The part's thickness under the nominal: what the robot check and a milling model assume.
+        s["part_thickness_mm"] = round(float(self.spec.part_thickness_mm), 4)
         s["safe"] = self.safe
         s["problems"] = list(self.problems)
         s["timings_s"] = {k: round(v, 3) for k, v in self.timings.items()}
@@ -582,9 +585,9 @@ def plan(spec: JobSpec, report: Callable[[str], None] = lambda s: None,
         report(line)
     check_nominal_explains(inspection, str(spec.scan))
     check_depth_within_part(inspection, spec.part_thickness_mm, str(spec.scan))
-    # The surface mesh (Open3D's Poisson, which lets go of Python's lock) is built beside the
-    # planning, which needs nothing of it: its "surface" time overlaps the next two stages'.
-    surface = _beside(timings, "surface", reconstruct_surface, inspection.cloud, inspection.nominal,
+    # The surface mesh is built beside the planning, which needs nothing of it, in the helper
+    # process: its "surface" time overlaps the next two stages'.
+    surface = _beside_process(timings, "surface", reconstruct_surface, inspection.cloud, inspection.nominal,
                       inspection.deviation.cell_mm)
     with _timer(timings, "layers_beads_prediction"):
         if spec.flatness_target_mm is None:
@@ -675,18 +678,19 @@ def plan_defects(inspection: Inspection, process: Process, pattern: str = "zigza
 
 def tune_defects(inspection: Inspection, process: Process, flatness_target_mm: float, pattern: str = "zigzag",
                  alternate: str = "reverse", angle_deg: float | None = None, travel_speeds_m_min=None,
-                 wide: bool = True) -> list[DefectPlan]:
+                 wide: bool = True, layer_error_mm: float = 0.0) -> list[DefectPlan]:
     """Every defect planned with the layer count and travel speed :func:`toolpath.tune` chooses
     within the process window for ``flatness_target_mm`` (the least metal that meets it, else
     the flattest without underfill: its ``tuning`` says which); a defect that every setting
     leaves underfilled keeps the process's own layers (the underfill then stops the program).
     ``travel_speeds_m_min``: the speeds tried (default the window's, :func:`toolpath.tune`);
-    ``wide``: each setting's last layer searched wider (denser passes too), as a target asks."""
+    ``wide``: each setting's last layer searched wider (denser passes too), as a target asks;
+    ``layer_error_mm``: the bead model's known error per layer (:func:`toolpath.tune`)."""
     plans, next_layer = [], 1
     for d in inspection.defects:
         tuning = toolpath.tune(inspection.map_of(d), d, process, flatness_target_mm, first_layer=next_layer,
                                travel_speeds_m_min=travel_speeds_m_min, pattern=pattern, alternate=alternate,
-                               angle_deg=angle_deg, wide=wide)
+                               angle_deg=angle_deg, wide=wide, layer_error_mm=layer_error_mm)
         if tuning.choice is None:
             layers = layers_mod.slice_defect(inspection.map_of(d), d, process.layer_height_mm, process.overbuild_mm,
                                              first_index=next_layer)
@@ -982,6 +986,106 @@ def _beside(timings: dict, stage: str, work: Callable, *args):
     future = pool.submit(timed)
     pool.shutdown(wait=False)           # the thread ends with its one task
     return future
+
+
+def _beside_process(timings: dict, stage: str, work: Callable, *args):
+    """``work(*args)`` (a module-level function, its arguments and value picklable) in the helper
+    process (:func:`_helper_pool`): a future whose ``result()`` is its value, or the error
+    :func:`_beside` raises; its time, measured there, goes to ``timings[stage]``. Where no helper
+    may be started (see :func:`allow_helper_process`) it runs in a thread, as :func:`_beside`.
+    Why a process: Open3D's Poisson holds Python's lock while it builds (on the demo's surface
+    the planning thread stood still for 2.8 of its 3.7 s), so in a thread it delays the planning
+    beside it by as much as it takes."""
+    pool = _helper_pool()
+    if pool is None:
+        return _beside(timings, stage, work, *args)
+    future = pool.submit(_timed_work, work, args)
+    return _HelperResult(future, timings, stage)
+
+
+_HELPER = None
+_HELPER_ALLOWED = False
+
+
+def allow_helper_process(allowed: bool = True) -> None:
+    """Let :func:`_beside_process` use a helper process in this interpreter. Off by default: a
+    helper is a fresh Python (``spawn``) that imports this interpreter's main module again, which
+    runs a user's script whose planning is not under ``if __name__ == "__main__":`` a second time
+    (and fails); the command line, whose main module is known, turns it on. Even then none is
+    started under an interpreter that is not Python (FreeCAD's, whose executable would start
+    FreeCAD) or in a daemonic worker (Dask's, which may not have children)."""
+    global _HELPER_ALLOWED
+    _HELPER_ALLOWED = bool(allowed)
+
+
+def _helper_pool():
+    """The one helper process of this interpreter (``spawn``: nothing of this one's threads is
+    inherited), started at the first use and kept for the next (its imports are paid once); None
+    where none may be started (:func:`allow_helper_process`)."""
+    global _HELPER
+    import multiprocessing
+    import sys
+
+    if _HELPER is None:
+        if (not _HELPER_ALLOWED or not Path(sys.executable).name.lower().startswith("python")
+                or multiprocessing.current_process().daemon):
+            return None
+        from concurrent.futures import ProcessPoolExecutor
+
+        _HELPER = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"))
+        atexit.register(_stop_helper)
+    return _HELPER
+
+
+def _stop_helper() -> None:
+    """At exit: the helper process stopped while this interpreter is whole (left to the garbage
+    collector, its pool's clean-up runs after the modules it needs are gone, and prints a traceback)."""
+    global _HELPER
+    if _HELPER is not None:
+        _HELPER.shutdown(wait=True, cancel_futures=True)
+        _HELPER = None
+
+
+def _timed_work(work: Callable, args: tuple):
+    """``work(*args)`` in the helper process: (its value, its seconds, None), or (None, seconds,
+    the message) of the :class:`RemanuError` it raised (which crosses back as text, as
+    :func:`_write_document`'s)."""
+    t0 = time.perf_counter()
+    try:
+        value = work(*args)
+    except RemanuError as exc:
+        return None, time.perf_counter() - t0, str(exc)
+    return value, time.perf_counter() - t0, None
+
+
+class _HelperResult:
+    """The future :func:`_beside_process` returns."""
+
+    def __init__(self, future, timings: dict, stage: str):
+        self._future, self._timings, self._stage = future, timings, stage
+
+    def result(self):
+        from concurrent.futures.process import BrokenProcessPool
+
+        global _HELPER
+        try:
+            value, seconds, refused = self._future.result()
+        except BrokenProcessPool as exc:            # the helper died (killed, out of memory): a new one next time
+            _HELPER = None
+            from .errors import stage_error
+
+            raise stage_error(self._stage, exc) from exc
+        except Exception as exc:
+            from .errors import stage_error
+
+            reported = stage_error(self._stage, exc)
+            if reported is exc:
+                raise
+            raise reported from exc
+        self._timings[self._stage] = self._timings.get(self._stage, 0.0) + seconds
+        if refused is not None:
+            raise RemanuError(refused)
+        return value
 
 
 def _write_document(document_writer: DocumentWriter, the_plan: Plan, path: Path, defects_step: Path):

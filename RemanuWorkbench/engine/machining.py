@@ -440,7 +440,7 @@ def plan_machining(jobdir, scan=None, allowance_mm: float = 0.0, tool_diameter_m
     if not regions:
         raise RemanuError(f"{jobdir}: no deposit stands over the allowance ({allowance_mm} mm): nothing to machine")
     src = [f for f in summary.get("files", []) if str(f).lower().endswith(".src")]
-    thickness = float(summary.get("part_thickness_mm", 20.0))
+    thickness = replan_mod.job_part_thickness(summary)
     return MachiningPlan(job=jobdir, frame=record.nominal.part_frame, outline=outline, thickness_mm=thickness,
                          deposits=deposits, regions=regions, tool=tool, allowance_mm=float(allowance_mm), stock=stock,
                          program=Path(src[0]).stem if src else record.name, registration_rms_mm=rms)

@@ -165,6 +165,13 @@ def job_marker_diameter(summary: dict) -> float | None:
     return float(size) if isinstance(size, (int, float)) and size > 0 else None
 
 
+def job_part_thickness(summary: dict) -> float:
+    """The part's thickness (mm) the job was planned with (summary.json ``"part_thickness_mm"``),
+    else 20 mm, ``plan``'s default (a folder written before the summary recorded it)."""
+    value = summary.get("part_thickness_mm")
+    return float(value) if isinstance(value, (int, float)) and value > 0 else 20.0
+
+
 def next_out(folder) -> Path:
     """``folder``/replan-1, or the first of -2, -3, ... not yet there."""
     k = 1
@@ -359,20 +366,31 @@ def seeded_speed(process) -> float:
 
 
 def tune_rest(inspection, process, flatness_target_mm: float, pattern: str = "zigzag", alternate: str = "reverse",
-              tuning: str = "seeded") -> list:
+              tuning: str = "seeded", layer_error_mm: float = 0.0) -> list:
     """The remaining defects of ``inspection`` tuned to ``flatness_target_mm`` as
     :func:`job.tune_defects` tunes them (the planner's rule among the settings: the least metal
     that meets the target, else the flattest without underfill; a defect every setting leaves
     underfilled keeps the process's own layers, whose underfill then stops the program), with
     ``tuning`` "full": over the planner's whole window, or "seeded": every layer count of the
     window (its spacings, as :func:`toolpath.tune` takes them) at one speed, :func:`seeded_speed`
-    (a third of the settings, each a full plan and prediction)."""
+    (a third of the settings, each a full plan and prediction); ``layer_error_mm``: the measured
+    bead's error per layer (:func:`model_error_per_layer`), which a setting's layers add to its
+    predicted flatness when the flattest is chosen (:func:`toolpath.tune`)."""
     if tuning not in TUNINGS:
         raise RemanuError(f"unknown tuning {tuning!r} (known: {', '.join(TUNINGS)})")
     if tuning == "full":
-        return job_mod.tune_defects(inspection, process, flatness_target_mm, pattern=pattern, alternate=alternate)
+        return job_mod.tune_defects(inspection, process, flatness_target_mm, pattern=pattern, alternate=alternate,
+                                    layer_error_mm=layer_error_mm)
     return job_mod.tune_defects(inspection, process, flatness_target_mm, pattern=pattern, alternate=alternate,
-                                travel_speeds_m_min=[seeded_speed(process)], wide=False)
+                                travel_speeds_m_min=[seeded_speed(process)], wide=False, layer_error_mm=layer_error_mm)
+
+
+def model_error_per_layer(fit: "BeadFit | None", progress: list) -> float:
+    """How far the fitted bead still misses per layer (mm): the RMS of its prediction of the
+    layers done against the as-built surface (:func:`fit_bead`) over how many layers were done
+    (the most of any defect); 0 without a fit."""
+    done = max((p.layers_done for p in progress), default=0)
+    return float(fit.rms_mm) / done if fit is not None and done > 0 else 0.0
 
 
 def _assign_ids(remaining: list, record: JobRecord, after) -> list:
@@ -397,12 +415,13 @@ def _assign_ids(remaining: list, record: JobRecord, after) -> list:
 
 def replan(jobdir, scan, out=None, process=None, robot: str = "kr5_arc", marker_diameter_mm: float | None = None,
            flatness_target_mm: float | None = FLATNESS_TARGET_MM, pattern: str = "zigzag", alternate: str = "reverse",
-           part_thickness_mm: float = 20.0, speed_factor: float = SPEED_FACTOR, report=lambda s: None,
+           part_thickness_mm: float | None = None, speed_factor: float = SPEED_FACTOR, report=lambda s: None,
            tuning: str = "seeded"):
     """Register ``scan`` (the as-built part) to the job of ``jobdir``, measure what was deposited,
     fit the bead and plan what is left (module docstring). ``process``: the job's preset (default
     the one its summary names); ``marker_diameter_mm``: the tooling balls' diameter, to find them
     in the as-built scan (registration from them when the job lists the first scan's);
+    ``part_thickness_mm``: default the job's (:func:`job_part_thickness`);
     ``flatness_target_mm``: the rest is tuned to it (:func:`job.tune_defects`; None: planned with
     the process's own heights), its travel speed within the process's window or, when it gives
     none, within ``speed_factor`` of its speed either way (:func:`with_speed_window`), over the
@@ -422,6 +441,8 @@ def replan(jobdir, scan, out=None, process=None, robot: str = "kr5_arc", marker_
     if tuning not in TUNINGS:
         raise RemanuError(f"unknown tuning {tuning!r} (known: {', '.join(TUNINGS)})")
     summary = read_summary(jobdir)
+    if part_thickness_mm is None:
+        part_thickness_mm = job_part_thickness(summary)
     if marker_diameter_mm is None:
         marker_diameter_mm = job_marker_diameter(summary)
     if not marker_diameter_mm or first_scan_markers(summary, jobdir / "summary.json") is None:
@@ -459,13 +480,13 @@ def replan(jobdir, scan, out=None, process=None, robot: str = "kr5_arc", marker_
                                     overbuild=overbuild, fit=fit_check, segmentation=segmentation)
     # The as-built surface (first scanner frame) beside the planning, as `plan` builds it: the
     # output folder is then a job folder itself, which the next re-scan is registered to.
-    surface = job_mod._beside(timings, "surface", job_mod.reconstruct_surface, cloud, nominal, after.cell_mm)
+    surface = job_mod._beside_process(timings, "surface", job_mod.reconstruct_surface, cloud, nominal, after.cell_mm)
     with job_mod._timer(timings, "layers_beads_prediction"):
         if flatness_target_mm is None:
             defect_plans = job_mod.plan_defects(inspection, corrected, pattern=pattern, alternate=alternate)
         else:
             defect_plans = tune_rest(inspection, corrected, flatness_target_mm, pattern=pattern, alternate=alternate,
-                                     tuning=tuning)
+                                     tuning=tuning, layer_error_mm=model_error_per_layer(fit, progress))
     for dp in defect_plans:
         report(dp.summary_line())
     spec = job_mod.JobSpec(scan=Path(scan), process=the_process.name if process is None else str(process),
@@ -501,7 +522,8 @@ def replan(jobdir, scan, out=None, process=None, robot: str = "kr5_arc", marker_
         "measured_bead_width_mm": None if fit is None else round(fit.width_mm, 4),
         "measured_bead": None if fit is None else {"width_mm": round(fit.width_mm, 4), "height_mm": round(fit.height_mm, 4),
                                                    "area_mm2": round(fit.area_mm2, 4), "profile": fit.kind,
-                                                   "fit_rms_mm": round(fit.rms_mm, 4)},
+                                                   "fit_rms_mm": round(fit.rms_mm, 4),
+                                                   "error_per_layer_mm": round(model_error_per_layer(fit, progress), 4)},
         "model": {"before": _model_json(the_process, model_before), "after": _model_json(corrected, model_after)},
         "remaining_volume_mm3": round(sum(dp.defect.volume_mm3 for dp in defect_plans), 1),
         "travel_speed_window_m_min": [round(corrected.min_travel_speed_m_min, 4),

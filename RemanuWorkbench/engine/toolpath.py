@@ -1088,7 +1088,8 @@ def _process_at(process, bead: bead_model.BeadShape, travel_speed_m_min: float, 
 
 
 def tune(dmap, defect, process, flatness_target_mm: float = 0.5, spacings_mm=None, travel_speeds_m_min=None,
-         extra_layers=(0, 1), heights: str = "even", first_layer: int = 1, **plan_options) -> TuneResult:
+         extra_layers=(0, 1), heights: str = "even", first_layer: int = 1, layer_error_mm: float = 0.0,
+         **plan_options) -> TuneResult:
     """Choose the layer count (hence the spacing) and the travel speed for ``defect`` that give no
     underfill and a predicted flatness ≤ ``flatness_target_mm`` with the least metal.
 
@@ -1100,7 +1101,15 @@ def tune(dmap, defect, process, flatness_target_mm: float = 0.5, spacings_mm=Non
     (``plan_options`` go to :func:`plan_beads`: ``wide=True`` searches the last layer wider, as
     :func:`job.tune_defects` asks) and laid with the deposition model. The beads of
     the choice carry their ``area_mm2``, so that they are welded at its travel speed and
-    predicted with its bead whatever process they are given to."""
+    predicted with its bead whatever process they are given to.
+
+    ``layer_error_mm``: how far the bead model is known to miss per layer (a re-plan's, from the
+    bead it measured: :func:`replan.tune_rest`). When no setting meets the target, the flattest
+    is then the one whose predicted flatness plus that error times its layers is least: the
+    model's error adds up layer by layer, so more layers must predict flatter by more than they
+    add to be chosen (re-planning the sample plate's pocket after 2 layers of test_replan.py's
+    true process, that process ended 0.96 mm flat with 6 layers predicted at 0.41 mm, and 0.76 mm
+    with 4 predicted at 0.43 mm)."""
     from .layers import layer_count, slice_defect
 
     bead = bead_model.process_bead(process)
@@ -1144,10 +1153,16 @@ def tune(dmap, defect, process, flatness_target_mm: float = 0.5, spacings_mm=Non
                   f"underfill; least metal: {c.layers} layers of {c.layer_height_mm:.3f} mm at "
                   f"{c.travel_speed_m_min:g} m/min, flatness {c.flatness_mm:.3f} mm, {c.deposited_mm3:.0f} mm3")
     elif sound:
-        pick = min(sound, key=lambda i: (candidates[i].flatness_mm, candidates[i].deposited_mm3))
+        def expected(i):
+            return candidates[i].flatness_mm + layer_error_mm * candidates[i].layers
+
+        pick = min(sound, key=lambda i: (expected(i), candidates[i].deposited_mm3))
         c = candidates[pick]
+        counted = (f", counting the bead model's measured error of {layer_error_mm:.3f} mm per layer "
+                   f"({expected(pick):.3f} mm expected)" if layer_error_mm > 0 else "")
         reason = (f"no setting in the window reaches flatness <= {flatness_target_mm} mm; the flattest without "
-                  f"underfill gives {c.flatness_mm:.3f} mm ({c.layers} layers at {c.travel_speed_m_min:g} m/min); "
+                  f"underfill gives {c.flatness_mm:.3f} mm ({c.layers} layers at {c.travel_speed_m_min:g} m/min"
+                  f"{counted}); "
                   + flatness_limit(predictions[pick], plans[pick][2], bead_model.process_bead(plans[pick][0]),
                                    travel_speeds_m_min))
     else:
