@@ -1400,8 +1400,8 @@ STAGES += (AsBuilt,)
 
 def freeze_plan(job, folder=None) -> Path:
     """Write the job's present plan (its Simulation's) as a job folder :func:`engine.replan.replan`
-    reads: summary.json (with the first scan's tooling balls, ``calibration.frame.markers``, which
-    the re-scan is registered on), surface.ply (the scan's surface: the job's Surface, else
+    reads: summary.json (with the first scan's tooling balls, ``"markers"``, which the re-scan is
+    registered on, as every plan's summary lists them), surface.ply (the scan's surface: the job's Surface, else
     reconstructed as ``plan`` does) and process.json (the process of the Beads, parameters
     included). ``folder``: default the next free ``as-planned-N`` in the job's output folder.
     Each file is written atomically; returns the folder."""
@@ -1426,9 +1426,7 @@ def freeze_plan(job, folder=None) -> Path:
     mesh.export(tmp)
     os.replace(tmp, folder / "surface.ply")
     write_json_atomic(folder / "process.json", the_plan.process.to_json())
-    markers = [{"id": m.id, "centre_scanner": [float(v) for v in m.centre]} for m in the_plan.inspection.markers]
     summary = the_plan.summary(["surface.ply", "process.json", "summary.json"])
-    summary["calibration"] = {"frame": {"markers": markers}}
     write_json_atomic(folder / "summary.json", summary)
     return folder
 
