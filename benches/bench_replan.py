@@ -19,7 +19,12 @@ not add up to the wall time), the wall times, the KRL check of each program writ
 flatness the true process ends with when it welds each re-plan, against open loop. The machine's
 load is printed with them: the numbers are only comparable within one run.
 
-    .venv/bin/python benches/bench_replan.py [--points N]
+``--candidates``: also every setting the default tuning tried, welded by the true process after
+the 2 layers: its predicted flatness, the expected one the choice is made on (predicted plus the
+measured model's error per layer times its layers) and the true one, to see how well the
+prediction ranks what the true process does.
+
+    .venv/bin/python benches/bench_replan.py [--points N] [--candidates]
 """
 from __future__ import annotations
 
@@ -38,6 +43,7 @@ import numpy as np
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--points", type=int, default=400_000, help="points of the as-built scan")
+    ap.add_argument("--candidates", action="store_true", help="weld every setting the default tuning tried")
     args = ap.parse_args()
 
     from RemanuWorkbench.engine import beads, cloud, job, markers, replan, sample
@@ -129,6 +135,14 @@ def main():
     sample.lay_tracks(open_loop, tracks, case.plate_in_scanner, true)
     xx, yy = np.meshgrid(field.x, field.y)
     xy = np.column_stack([xx.ravel(), yy.ravel()])
+
+    def true_flatness(welded, defect):
+        """Flatness over the footprint of the groove ``defect`` (of a plan) lies in."""
+        centre = case.plate_in_scanner.inverse().apply(np.asarray(defect.centroid, float)[None])[0, :2]
+        (groove,) = [g for g in case.grooves if g.depth_at(centre[None])[0] > 0.2]
+        inside = (groove.depth_at(xy) > 0.2).reshape(xx.shape)
+        return type(groove).__name__, beads.flatness(welded.x, welded.y, welded.z, inside)
+
     for name in ("baseline", "new"):
         final = sample.PlateField.of(case.grooves, *box)
         final.z[:] = field.z
@@ -141,6 +155,27 @@ def main():
                   f"{beads.flatness(final.x, final.y, final.z, inside):.3f} mm ({closed.min():+.3f} to "
                   f"{closed.max():+.3f}), open loop {beads.flatness(final.x, final.y, open_loop.z, inside):.3f} mm "
                   f"({opened.min():+.3f} to {opened.max():+.3f})")
+
+    if args.candidates:
+        rest = runs["new"]["plan"]
+        error = runs["new"]["summary"]["as_built"]["measured_bead"]["error_per_layer_mm"]
+        plan_area = beads.process_bead(rest.process).area_mm2
+        print(f"every setting the default tuning tried, welded by the true process (model error {error:.3f} mm "
+              "per layer):")
+        for dp in rest.defect_plans:
+            nominal = rest.inspection.map_of(dp.defect).nominal
+            for c, (variant, layers, laid) in zip(dp.tuning.candidates, dp.tuning.candidate_plans):
+                level_of = {layer.index: layer.level for layer in layers}
+                scale = beads.process_bead(variant).area_mm2 / plan_area
+                welded = sample.PlateField.of(case.grooves, *box)
+                welded.z[:] = field.z
+                sample.lay_tracks(welded, [(nominal.from_surface(beads.centre_line(b)), level_of[b.layer] + 2, scale)
+                                           for b in laid], case.plate_in_scanner, true)
+                kind, flat = true_flatness(welded, dp.defect)
+                chosen = "  <- chosen" if c is dp.tuning.choice else ""
+                print(f"  {kind:<11} {c.layers} layers at {c.travel_speed_m_min:g} m/min: predicted "
+                      f"{c.flatness_mm:.3f} mm, expected {c.flatness_mm + error * c.layers:.3f} mm, "
+                      f"true {flat:.3f} mm{chosen}")
 
 
 if __name__ == "__main__":

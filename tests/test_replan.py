@@ -343,6 +343,37 @@ def test_the_flattest_rest_counts_the_measured_models_error_per_layer(loop):
         assert "bead model's measured error" in t.reason and "per layer" in t.reason
 
 
+def test_metal_short_inside_the_planned_footprint_is_still_missing(loop):
+    """Near the end of the loop the deposit is close to the nominal: a cell of a planned footprint
+    0.1 mm below it is still to be welded (found at the scan's noise, not at the 0.2 mm threshold
+    that finds damage on sound metal, which would call it filled and leave it under the nominal);
+    the same 0.1 mm on sound metal elsewhere is not a defect."""
+    process = job.load_process("paw-a3")
+    record = replan.load_job(loop["jobdir"], process)
+    before = record.before
+    footprint = np.zeros(before.shape, bool)
+    for d in record.defects:
+        footprint[d.rows[d.core], d.cols[d.core]] = True
+    deviation = np.where(np.isfinite(before.deviation), 0.0, np.nan)
+    deviation[footprint] = -0.1
+    from scipy import ndimage
+
+    clear = ndimage.binary_erosion(np.isfinite(deviation) & ~ndimage.binary_dilation(footprint, iterations=3),
+                                   np.ones((9, 9)))
+    sound = np.argwhere(clear)
+    patch = sound[len(sound) // 2]                       # an 8 x 8 mm patch of sound metal, 0.1 mm low
+    deviation[patch[0] - 4:patch[0] + 4, patch[1] - 4:patch[1] + 4] = -0.1
+    after = replace(before, deviation=deviation, raw=deviation.copy())
+    left = replan.remaining_defects(record, after, process)
+    assert sorted(d.id for d in left) == sorted(d.id for d in record.defects)
+    for d in left:
+        assert d.max_depth_mm == pytest.approx(0.1, abs=1e-6)
+        covered = np.zeros(before.shape, bool)
+        covered[d.rows[d.core], d.cols[d.core]] = True
+        assert not covered[patch[0], patch[1]]              # the patch on sound metal is in none
+    assert sum(d.area_mm2 for d in left) == pytest.approx(footprint.sum() * before.cell_mm ** 2, rel=0.01)
+
+
 def _write_marker_file(the_plan, path, defects_step=None):
     """A document writer for the test below: one small file, in the process it is handed to."""
     import os

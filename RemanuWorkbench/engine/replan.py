@@ -393,6 +393,36 @@ def model_error_per_layer(fit: "BeadFit | None", progress: list) -> float:
     return float(fit.rms_mm) / done if fit is not None and done > 0 else 0.0
 
 
+#: Inside the footprints the first plan fills, a cell of the as-built map is still short when it
+#: lies this far below the nominal (mm): the scan's noise, not the defect threshold that finds
+#: damage on sound metal; otherwise metal the loop leaves up to 0.2 mm short (as a re-scan before
+#: the last layer found: −0.16 mm on a groove's rim) is called filled and never welded.
+SHORT_IN_FOOTPRINT_MM = 0.05
+
+
+def remaining_defects(record: JobRecord, after, process) -> list:
+    """What is still missing on the as-built map ``after``: inside the footprints the first plan
+    fills (its defects' cells), every region below the nominal by more than
+    :data:`SHORT_IN_FOOTPRINT_MM`; elsewhere, new damage as ``plan`` finds it (the process's
+    defect threshold). Numbered as :func:`_assign_ids` numbers them."""
+    planned = np.zeros(record.before.shape, bool)
+    for d in record.defects:
+        planned[d.rows[d.core], d.cols[d.core]] = True
+    rows, cols = np.indices(after.shape)
+    r, c = record.before.cell_index(after.cell_centres(rows.ravel(), cols.ravel()))
+    inside = np.zeros(r.shape, bool)
+    inside[r >= 0] = planned[r[r >= 0], c[r >= 0]]
+    inside = inside.reshape(after.shape)
+    in_footprint = replace(after, deviation=np.where(inside, after.deviation, np.nan),
+                           raw=np.where(inside, after.raw, np.nan))
+    elsewhere = replace(after, deviation=np.where(inside, np.nan, after.deviation),
+                        raw=np.where(inside, np.nan, after.raw))
+    found = (defect_mod.find_defects(in_footprint, SHORT_IN_FOOTPRINT_MM, process.min_defect_area_mm2)
+             + defect_mod.find_defects(elsewhere, process.defect_threshold_mm, process.min_defect_area_mm2))
+    found.sort(key=lambda d: -d.volume_mm3)
+    return _assign_ids(found, record, after)
+
+
 def _assign_ids(remaining: list, record: JobRecord, after) -> list:
     """The remaining defects numbered after the planned defect each lies in (the one it shares
     most cells with); a second piece of one, or a new one, gets the next free number."""
@@ -472,9 +502,9 @@ def replan(jobdir, scan, out=None, process=None, robot: str = "kr5_arc", marker_
                f"{fit.area_mm2:.2f} mm2 (model: {model_before.width_mm:.2f} x {model_before.height_mm:.2f} mm, "
                f"{model_before.area_mm2:.2f} mm2); flat layer {corrected.layer_height_mm:.3f} mm")
     with job_mod._timer(timings, "defects"):
-        remaining, overbuild, fit_check = job_mod.findings(after, nominal, cloud, corrected.defect_threshold_mm,
-                                                           corrected.min_defect_area_mm2)
-        remaining = _assign_ids(remaining, record, after)
+        _, overbuild, fit_check = job_mod.findings(after, nominal, cloud, corrected.defect_threshold_mm,
+                                                   corrected.min_defect_area_mm2)
+        remaining = remaining_defects(record, after, corrected)
     inspection = job_mod.Inspection(source=str(scan), cloud=cloud, nominal=nominal, deviation=after,
                                     defects=remaining, points_read=points_read, timings=timings, markers=markers,
                                     overbuild=overbuild, fit=fit_check, segmentation=segmentation)

@@ -1004,7 +1004,8 @@ class TuneResult:
     """The outcome of :func:`tune`: ``feasible`` when some candidate has no underfill and meets
     the flatness target; ``choice`` is then the one laying the least metal, else the flattest
     without underfill (None when every candidate underfills); ``reason`` says which in words;
-    ``process`` is the process set to the choice, ``layers``/``beads`` its plan."""
+    ``process`` is the process set to the choice, ``layers``/``beads`` its plan;
+    ``candidate_plans`` the (process, layers, beads) of every candidate, in their order."""
 
     feasible: bool
     flatness_target_mm: float
@@ -1014,6 +1015,7 @@ class TuneResult:
     process: object = None
     layers: list | None = None
     beads: list | None = None
+    candidate_plans: tuple = ()
 
 
 def flatness_limit(prediction, beads, bead: bead_model.BeadShape, travel_speeds_m_min=()) -> str:
@@ -1168,8 +1170,8 @@ def tune(dmap, defect, process, flatness_target_mm: float = 0.5, spacings_mm=Non
     else:
         return TuneResult(False, flatness_target_mm, None, tuple(candidates),
                           f"every setting in the window leaves underfill (least: "
-                          f"{min(c.underfill_area_mm2 for c in candidates):.1f} mm2)")
+                          f"{min(c.underfill_area_mm2 for c in candidates):.1f} mm2)", candidate_plans=tuple(plans))
     variant, layers, beads = plans[pick]
     area = bead_model.process_bead(variant).area_mm2
     return TuneResult(bool(meeting), flatness_target_mm, candidates[pick], tuple(candidates), reason,
-                      variant, layers, [replace(b, area_mm2=area) for b in beads])
+                      variant, layers, [replace(b, area_mm2=area) for b in beads], tuple(plans))
