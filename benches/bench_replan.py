@@ -24,7 +24,12 @@ the 2 layers: its predicted flatness, the expected one the choice is made on (pr
 measured model's error per layer times its layers) and the true one, to see how well the
 prediction ranks what the true process does.
 
-    .venv/bin/python benches/bench_replan.py [--points N] [--candidates]
+``--true model|taller|taller_drifting`` (default the test's, taller_drifting): the true process is
+the planner's own bead (what is left is the gap between the two deposition models), 20 % taller
+and 10 % narrower, or that growing 3 % a layer. ``--exact-bead``: the re-plan is given the true
+bead instead of the one it fits (what a perfect fit would buy).
+
+    .venv/bin/python benches/bench_replan.py [--points N] [--candidates] [--true KIND] [--exact-bead]
 """
 from __future__ import annotations
 
@@ -44,6 +49,9 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--points", type=int, default=400_000, help="points of the as-built scan")
     ap.add_argument("--candidates", action="store_true", help="weld every setting the default tuning tried")
+    ap.add_argument("--true", choices=["model", "taller", "taller_drifting"], default="taller_drifting",
+                    help="the true process")
+    ap.add_argument("--exact-bead", action="store_true", help="re-plan with the true bead, not the fitted one")
     args = ap.parse_args()
 
     from RemanuWorkbench.engine import beads, cloud, job, markers, replan, sample
@@ -64,8 +72,17 @@ def main():
     first = demo.plan
     case = sample.make_sample(n_points=1000, with_cell=True)      # the demo's plate, cell and poses
     model = beads.process_bead(first.process)
-    true = sample.TrueProcess(width_mm=0.9 * model.width_mm, height_mm=1.2 * model.height_mm, kind="parabola",
-                              drift=0.03)
+    if args.true == "model":
+        true = sample.TrueProcess(width_mm=model.width_mm, height_mm=model.height_mm, kind=model.kind)
+    else:
+        true = sample.TrueProcess(width_mm=0.9 * model.width_mm, height_mm=1.2 * model.height_mm, kind="parabola",
+                                  drift=0.03 if args.true == "taller_drifting" else 0.0)
+    if args.exact_bead:
+        def exact_bead(record, after, progress, process, **_):
+            area = (true.area_at(0) + true.area_at(1)) / 2          # the 2 layers done, as a fit measures them
+            return replan.BeadFit(kind=true.kind, area_mm2=area, width_mm=true.width_mm, rms_mm=0.0,
+                                  height_mm=beads.bead_height_for_area(true.kind, true.width_mm, area))
+        replan.fit_bead = exact_bead
     box = ((-115.0, -70.0), (100.0, 60.0))
     tracks = sample.plan_tracks(first)
     field = sample.PlateField.of(case.grooves, *box)

@@ -93,23 +93,31 @@ def test_open_border_is_found_and_a_closed_seam_is_not():
     assert open_tube.border.sum() == 2 * 64                            # the two rims
 
 
-def test_the_surface_built_beside_in_the_helper_process_is_the_one_built_here():
+@pytest.mark.parametrize("kind", ["plane", "mesh"])
+def test_the_surface_built_beside_in_the_helper_process_is_the_one_built_here(kind):
     """`plan` and `replan` build the surface in a helper process while they plan (Open3D's Poisson
     holds Python's lock, so a thread would stop the planning): the same mesh comes back, vertex for
-    vertex, and its time is counted under "surface"."""
+    vertex, and its time is counted under "surface". With a mesh or CAD face nominal too, whose ray
+    caster cannot be handed to another process (only the hinted points are)."""
     from RemanuWorkbench.engine import job
     from RemanuWorkbench.engine.frames import Frame
+    from RemanuWorkbench.engine.mesh_nominal import MeshNominal
     from RemanuWorkbench.engine.nominal import PlaneNominal
 
     rng = np.random.default_rng(5)
     xy = rng.uniform(-40, 40, (40_000, 2))
     scan = cloud.Cloud(points=np.column_stack([xy, 0.2 * np.cos(xy[:, 1] / 9) + rng.normal(0, 0.02, len(xy))]))
-    flat = PlaneNominal(Frame(np.eye(4)), 0.0, 1.0)
+    if kind == "plane":
+        nominal = PlaneNominal(Frame(np.eye(4)), 0.0, 1.0)
+    else:
+        corners = np.array([[-50.0, -50.0, 0.0], [50.0, -50.0, 0.0], [50.0, 50.0, 0.0], [-50.0, 50.0, 0.0]])
+        nominal = MeshNominal(surface=MeshSurface(corners, np.array([[0, 1, 2], [0, 2, 3]])), uv_mm=None,
+                              part_frame=Frame(np.eye(4)), rms_mm=0.0)
     job.allow_helper_process()                           # as the command line does (pytest's main is guarded)
     assert job._helper_pool() is not None                # a Python interpreter, not a daemonic worker
     timings = {}
-    beside = job._beside_process(timings, "surface", job.reconstruct_surface, scan, flat, 1.0).result()
-    here = job.reconstruct_surface(scan, flat, 1.0)
+    beside = job.surface_beside(timings, scan, nominal, 1.0).result()
+    here = job.reconstruct_surface(scan, nominal, 1.0)
     assert len(here.faces) > 1000
     assert np.array_equal(beside.vertices, here.vertices) and np.array_equal(beside.faces, here.faces)
     assert timings["surface"] > 0

@@ -545,17 +545,49 @@ def reconstruct_surface(cleaned: cloud_mod.Cloud, nominal, cell_mm: float, voxel
     Poisson trimmed where it invents surface (:func:`surface.poisson_mesh`) on the scan thinned
     to ``voxel_mm`` (default ``cell_mm``, the deviation map's cell: the resolution the defects
     are measured at), its normals estimated from the points and turned to the ``nominal``'s
-    outward side (a consistent orientation without a slow propagation over the whole scan)."""
-    from . import surface as surface_mod
+    outward side (a consistent orientation without a slow propagation over the whole scan):
+    :func:`surface_of_hinted` of :func:`hinted_points`."""
+    return surface_of_hinted(hinted_points(cleaned, nominal, cell_mm, voxel_mm), depth)
 
+
+def hinted_points(cleaned: cloud_mod.Cloud, nominal, cell_mm: float, voxel_mm: float | None = None):
+    """The scan thinned to ``voxel_mm`` (default ``cell_mm``), each point with the ``nominal``'s
+    outward normal at its foot (a hint :func:`surface_of_hinted` orients its normals by): plain
+    arrays, which a helper process can be handed (a mesh nominal cannot: its ray caster does not
+    pickle)."""
     points = cloud_mod.voxel_down_sample(cleaned.points, voxel_mm or cell_mm)
     if hasattr(nominal, "surface"):            # a mesh nominal: its normal at each point's foot
         _, triangle, weights = nominal.surface.closest(points)
         outward = nominal.surface.normals_at(triangle, weights)
     else:
         outward = nominal.normal_at(nominal.to_surface(points)[:, :2])
-    hinted = cloud_mod.Cloud(points=points, normals=np.nan_to_num(outward))
+    return cloud_mod.Cloud(points=points, normals=np.nan_to_num(outward))
+
+
+def surface_of_hinted(hinted: cloud_mod.Cloud, depth: int = 8):
+    """:func:`surface.poisson_mesh` of ``hinted`` (:func:`hinted_points`), its normals estimated
+    from the points and turned to the hinted side."""
+    from . import surface as surface_mod
+
     return surface_mod.poisson_mesh(cloud_mod.estimate_normals(hinted, recompute=True), depth=depth)
+
+
+def surface_beside(timings: dict, cleaned: cloud_mod.Cloud, nominal, cell_mm: float):
+    """:func:`reconstruct_surface` started beside what comes next: the points hinted here, their
+    surface built by :func:`_beside_process`; a future of the mesh, its time under "surface"."""
+    t0 = time.perf_counter()
+    try:
+        hinted = hinted_points(cleaned, nominal, cell_mm)
+    except Exception as exc:
+        from .errors import stage_error
+
+        reported = stage_error("surface", exc)
+        if reported is exc:
+            raise
+        raise reported from exc
+    finally:
+        timings["surface"] = timings.get("surface", 0.0) + time.perf_counter() - t0
+    return _beside_process(timings, "surface", surface_of_hinted, hinted)
 
 
 def check_fit(nominal, dmap, cleaned: cloud_mod.Cloud, threshold_mm: float,
@@ -587,8 +619,7 @@ def plan(spec: JobSpec, report: Callable[[str], None] = lambda s: None,
     check_depth_within_part(inspection, spec.part_thickness_mm, str(spec.scan))
     # The surface mesh is built beside the planning, which needs nothing of it, in the helper
     # process: its "surface" time overlaps the next two stages'.
-    surface = _beside_process(timings, "surface", reconstruct_surface, inspection.cloud, inspection.nominal,
-                      inspection.deviation.cell_mm)
+    surface = surface_beside(timings, inspection.cloud, inspection.nominal, inspection.deviation.cell_mm)
     with _timer(timings, "layers_beads_prediction"):
         if spec.flatness_target_mm is None:
             defect_plans = plan_defects(inspection, process, pattern=spec.pattern, alternate=spec.alternate,

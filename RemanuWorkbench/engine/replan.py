@@ -17,10 +17,13 @@ INTERFACE.md (``remanu replan``), written by :func:`job.write_outputs`.
    volume), its width by laying the done beads with the model (:func:`beads.predict_deposition`)
    and matching the measured surface; the height follows through the profile, and with it the
    flat-layer height A/L and the overlap ratio (w − L)/w the planner works with.
-4. Find what is still missing on the as-built map and plan it with the corrected process: as many
-   layers as the remaining depth needs, the last one adapted (the planner's own rules,
-   :func:`job.plan_defects` or :func:`job.tune_defects`); a defect already filled above the
-   nominal gets no layers, its overbuild is reported.
+4. Find what is still missing on the as-built map (:func:`remaining_defects`: inside the first
+   plan's footprints, whatever lies below the nominal by more than the scan's noise; elsewhere,
+   new damage at the defect threshold) and plan it with the corrected process: as many layers as
+   the remaining depth needs, the last one adapted (the planner's own rules,
+   :func:`job.plan_defects` or :func:`job.tune_defects`, the flattest setting chosen counting the
+   fitted bead's remaining error per layer, :func:`model_error_per_layer`); a defect already
+   filled above the nominal gets no layers, its overbuild is reported.
 """
 from __future__ import annotations
 
@@ -510,7 +513,7 @@ def replan(jobdir, scan, out=None, process=None, robot: str = "kr5_arc", marker_
                                     overbuild=overbuild, fit=fit_check, segmentation=segmentation)
     # The as-built surface (first scanner frame) beside the planning, as `plan` builds it: the
     # output folder is then a job folder itself, which the next re-scan is registered to.
-    surface = job_mod._beside_process(timings, "surface", job_mod.reconstruct_surface, cloud, nominal, after.cell_mm)
+    surface = job_mod.surface_beside(timings, cloud, nominal, after.cell_mm)
     with job_mod._timer(timings, "layers_beads_prediction"):
         if flatness_target_mm is None:
             defect_plans = job_mod.plan_defects(inspection, corrected, pattern=pattern, alternate=alternate)
