@@ -374,6 +374,31 @@ def test_metal_short_inside_the_planned_footprint_is_still_missing(loop):
     assert sum(d.area_mm2 for d in left) == pytest.approx(footprint.sum() * before.cell_mm ** 2, rel=0.01)
 
 
+def test_a_second_rescan_counts_the_rests_layers_done(loop, tmp_path):
+    """The re-plan's folder is a job: its rest welded by the true process all but each defect's
+    last layer, then scanned again. The layers done are counted against what the model lays per
+    layer of that rest (its tuned layers on a deposit rise by other amounts than their slabs: the
+    slab tops took 3 layers done for 2, and the bead fitted to 2 was then half as large again)."""
+    case, rest = loop["case"], loop["outcome"].plan
+    field = sample.PlateField.of(case.grooves, *FIELD_BOX)
+    field.z[:] = loop["before_rest"]
+    last = {dp.defect.id: len(dp.layers) - 1 for dp in rest.defect_plans}
+    tracks = []
+    for dp in rest.defect_plans:
+        tracks += sample.plan_tracks(replace(rest, defect_plans=[dp]), levels=range(last[dp.defect.id]),
+                                     level_offset=2)
+    sample.lay_tracks(field, tracks, case.plate_in_scanner, TRUE)
+    scan = tmp_path / "before_last.ply"
+    cloud.write_ply(scan, sample.scan_as_built(field, sample.scanner_at([60.0, -90.0, 400.0], roll_deg=-25.0),
+                                               seed=9, balls=case.cell.ball_centres_plate))
+    _, extra = replan.replan(loop["jobdir"] / "replan-1", scan, out=tmp_path / "again")
+    done = {p["defect"]: p["layers_done"] for p in extra["as_built"]["per_defect"]}
+    assert done == last
+    # The bead fitted to those layers is the true one's size, not inflated by a miscount.
+    true_area = np.mean([TRUE.area_at(level + 2) for level in range(max(last.values()))])
+    assert extra["as_built"]["measured_bead"]["area_mm2"] == pytest.approx(true_area, rel=0.12)
+
+
 def _write_marker_file(the_plan, path, defects_step=None):
     """A document writer for the test below: one small file, in the process it is handed to."""
     import os

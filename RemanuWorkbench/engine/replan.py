@@ -190,7 +190,8 @@ class DefectProgress:
     ``deposit_mm`` the median metal gained over its deepest layer's region, ``rise_per_layer_mm``
     that over the layers done, ``tracks`` the deposit along each bead of the top layer done
     ([{"layer", "bead", "deposit_mm"}]), ``overbuild_mm`` the highest point of its footprint
-    over the nominal."""
+    over the nominal, ``predicted_rise_mm`` what the model lays on that region after 0, 1, ...
+    of its planned layers (:func:`planned_rise`)."""
 
     defect: object
     layers_done: int
@@ -199,10 +200,12 @@ class DefectProgress:
     tracks: list
     overbuild_mm: float
     done_beads: list
+    predicted_rise_mm: list = ()
 
     def to_json(self) -> dict:
         return {"defect": self.defect.id, "layers_done": self.layers_done, "deposit_mm": round(self.deposit_mm, 4),
                 "rise_per_layer_mm": None if self.rise_per_layer_mm is None else round(self.rise_per_layer_mm, 4),
+                "predicted_rise_mm": [round(x, 4) for x in self.predicted_rise_mm],
                 "max_height_mm": round(self.overbuild_mm, 4), "tracks": self.tracks}
 
 
@@ -215,21 +218,26 @@ def sample_map(dmap, uv: np.ndarray) -> np.ndarray:
     return out
 
 
-def measure_progress(record: JobRecord, after: defect_mod.DeviationMap) -> list[DefectProgress]:
+def measure_progress(record: JobRecord, after: defect_mod.DeviationMap, process) -> list[DefectProgress]:
     """How far each planned defect of ``record`` is filled on the as-built map ``after`` (see
-    :class:`DefectProgress`)."""
+    :class:`DefectProgress`): the metal gained over its deepest layer's region against what the
+    deposition model (``process``'s bead) lays there after 1, 2, ... of its planned layers
+    (:func:`planned_rise`); the nearest count is the layers done. Not the planned slabs' tops: the
+    planner fills each layer against the surface left below it, and a re-plan's layers (tuned,
+    on a deposit) rise by other amounts than their slabs (a rest of 1.06 mm slabs rose 0.8 mm a
+    layer on a pocket, and 3 layers done were taken for 2)."""
     out = []
     before = record.before
     for d in record.defects:
         planned = sorted((lvl, base, top) for dd, lvl, base, top in record.layers.values() if dd == d.id)
-        floor = planned[0][1] if planned else -d.max_depth_mm
-        tops = np.array([floor] + [top for _, _, top in planned])     # the planned surface after k layers
+        first_slab = planned[0][2] - planned[0][1] if planned else 0.0
         uv = before.cell_centres(d.rows, d.cols)
         # The deepest layer's region: every layer done covers it, so the metal gained there is theirs.
-        deepest = d.core & (d.depth > d.max_depth_mm - (tops[1] - tops[0] if len(tops) > 1 else 0.0))
+        deepest = d.core & (d.depth > d.max_depth_mm - first_slab)
         rise = sample_map(after, uv) - before.raw[d.rows, d.cols]
         gained = float(np.nanmedian(rise[deepest])) if deepest.any() else 0.0
-        done = int(np.argmin(np.abs(tops - (floor + gained))))
+        expected = planned_rise(record, d, deepest, len(planned), process)
+        done = int(np.argmin(np.abs(np.asarray(expected) - gained)))
         level_done = [b for lvl, b in record.beads.get(d.id, []) if lvl < done]
         tracks = []
         if done:
@@ -244,8 +252,33 @@ def measure_progress(record: JobRecord, after: defect_mod.DeviationMap) -> list[
         height_now = np.nanmax(sample_map(after, uv[d.core])) if d.core.any() else 0.0
         out.append(DefectProgress(defect=d, layers_done=done, deposit_mm=gained,
                                   rise_per_layer_mm=gained / done if done else None, tracks=tracks,
-                                  overbuild_mm=float(height_now), done_beads=level_done))
+                                  overbuild_mm=float(height_now), done_beads=level_done,
+                                  predicted_rise_mm=[float(x) for x in expected]))
     return out
+
+
+def planned_rise(record: JobRecord, defect, deepest: np.ndarray, levels: int, process) -> list[float]:
+    """[0, after 1 layer, after 2, ...] (``levels`` of them): the median metal the deposition model
+    lays over the map cells ``deepest`` (a mask over ``defect``'s cells) when ``defect``'s planned
+    beads are welded layer by layer onto the first scan (``process``'s bead, or a bead's own area)."""
+    bead = beads_mod.process_bead(process)
+    grid = beads_mod.surface_grid(record.before, defect, bead.width_mm)
+    surface = grid.scanned.copy()
+    deep = np.zeros(record.before.shape, bool)
+    deep[defect.rows[deepest], defect.cols[deepest]] = True
+    rows, cols = record.before.cell_index(grid.points)
+    under = np.zeros(len(rows), bool)
+    under[rows >= 0] = deep[rows[rows >= 0], cols[rows >= 0]]
+    under &= np.isfinite(grid.scanned.ravel())
+    rise = [0.0]
+    pool = beads_mod.pool_length(process, bead)
+    for level in range(levels):
+        laid = [b for lvl, b in record.beads.get(defect.id, []) if lvl == level]
+        beads_mod.lay_beads(surface, grid, laid, bead, pool, getattr(process, "run_on_mm", 0.0),
+                            getattr(process, "run_off_mm", 0.0))
+        gained = (surface - grid.scanned).ravel()[under]
+        rise.append(float(np.median(gained)) if len(gained) else rise[-1])
+    return rise
 
 
 @dataclass(frozen=True)
@@ -493,7 +526,7 @@ def replan(jobdir, scan, out=None, process=None, robot: str = "kr5_arc", marker_
     nominal = record.nominal
     with job_mod._timer(timings, "defects"):
         after = job_mod.map_part(nominal, cloud, the_process.map_cell_mm)
-        progress = measure_progress(record, after)
+        progress = measure_progress(record, after, the_process)
     with job_mod._timer(timings, "bead_fit"):
         fit = fit_bead(record, after, progress, the_process)
     corrected = with_speed_window(the_process if fit is None else fit.process(the_process), speed_factor)

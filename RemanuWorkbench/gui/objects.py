@@ -1217,13 +1217,19 @@ class AsBuiltResult:
 
     def planned_heights(self) -> dict[int, list[float]]:
         """{defect id: [0, height after 1 layer, after 2, ...]}: the metal the planned layers of
-        each defect lay on its deepest region (mm), as ``replan.measure_progress`` compares it."""
+        each defect lay on its deepest region (mm), as ``replan.measure_progress`` predicts and
+        compares it (its ``predicted_rise_mm``), else (a record written before) the planned slabs'
+        tops."""
         tops: dict[int, list[float]] = {}
         floors: dict[int, float] = {}
         for layer in self.planned.get("layers", []):
             d = int(layer["defect"])
             floors.setdefault(d, float(layer["base_mm"]))
             tops.setdefault(d, [0.0]).append(float(layer["base_mm"]) + float(layer["height_mm"]) - floors[d])
+        for p in self.record.get("per_defect", []):
+            predicted = p.get("measured", {}).get("predicted_rise_mm")
+            if predicted:
+                tops[int(p["defect"])] = [float(x) for x in predicted]
         return tops
 
     def per_defect(self) -> list[dict]:
