@@ -1109,9 +1109,10 @@ def tune(dmap, defect, process, flatness_target_mm: float = 0.5, spacings_mm=Non
     bead it measured: :func:`replan.tune_rest`). When no setting meets the target, the flattest
     is then the one whose predicted flatness plus that error times its layers is least: the
     model's error adds up layer by layer, so more layers must predict flatter by more than they
-    add to be chosen (re-planning the sample plate's pocket after 2 layers of test_replan.py's
-    true process, that process ended 0.96 mm flat with 6 layers predicted at 0.41 mm, and 0.76 mm
-    with 4 predicted at 0.43 mm)."""
+    add to be chosen (re-planning the demo's pocket after 2 layers of test_replan.py's true
+    process, benches/bench_replan.py --candidates: 5 layers predicted at 0.42 mm ended 0.81 mm
+    flat, 4 predicted at 0.44 mm ended 0.71 mm; the expected flatness ranks all the settings as
+    that process does)."""
     from .layers import layer_count, slice_defect
 
     bead = bead_model.process_bead(process)
