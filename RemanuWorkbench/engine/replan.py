@@ -10,9 +10,10 @@ INTERFACE.md (``remanu replan``), written by :func:`job.write_outputs`.
    seen in both when the job lists them, else a global search; then trimmed ICP on the first
    scan's surface, which leaves out the metal deposited since.
 2. Measure per defect on the nominal's grid what was deposited (as-built minus first scan):
-   how many of the planned layers are done (the deposit's top over the deepest layer's region
-   against the planned layer tops), the elevation gained per layer, and the deposit along each
-   track of the top layer done.
+   how many of the planned layers are done (the metal gained over the deepest layer's region
+   against what the deposition model lays there after 1, 2, ... of the planned layers,
+   :func:`planned_rise`), the elevation gained per layer, and the deposit along each track of
+   the top layer done.
 3. Fit the real bead to the layers done: its area from the volume (the deposition model keeps
    volume), its width by laying the done beads with the model (:func:`beads.predict_deposition`)
    and matching the measured surface; the height follows through the profile, and with it the
