@@ -138,6 +138,27 @@ def test_a_refusal_in_the_helper_process_comes_back_as_one_line():
         future.result()
 
 
+def test_a_helper_that_dies_is_one_line_and_the_next_surface_gets_a_new_one():
+    """The helper process killed under its work (out of memory, a signal): the stage fails as one
+    internal error naming it, and the next surface is built by a fresh helper."""
+    import os
+
+    from RemanuWorkbench.engine import job
+    from RemanuWorkbench.engine.errors import InternalError
+    from RemanuWorkbench.engine.frames import Frame
+    from RemanuWorkbench.engine.nominal import PlaneNominal
+
+    job.allow_helper_process()
+    first = job._helper_pool()
+    with pytest.raises(InternalError, match="internal error in stage 'surface'"):
+        job._beside_process({}, "surface", os._exit, 3).result()      # the helper exits under its work
+    assert job._helper_pool() is not first
+    xy = np.random.default_rng(2).uniform(-30, 30, (20_000, 2))
+    scan = cloud.Cloud(points=np.column_stack([xy, np.zeros(len(xy))]))
+    mesh = job.surface_beside({}, scan, PlaneNominal(Frame(np.eye(4)), 0.0, 1.0), 1.0).result()
+    assert len(mesh.faces) > 100
+
+
 def test_a_script_without_a_main_guard_builds_its_surface_in_a_thread(tmp_path):
     """Outside the command line no helper process is started: a fresh Python imports the main
     module again, and a user's script that plans at its top level would then run twice."""

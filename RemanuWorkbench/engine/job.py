@@ -1102,7 +1102,9 @@ class _HelperResult:
         try:
             value, seconds, refused = self._future.result()
         except BrokenProcessPool as exc:            # the helper died (killed, out of memory): a new one next time
-            _HELPER = None
+            broken, _HELPER = _HELPER, None
+            if broken is not None:
+                broken.shutdown(wait=False, cancel_futures=True)
             from .errors import stage_error
 
             raise stage_error(self._stage, exc) from exc
