@@ -162,6 +162,7 @@ def test_a_helper_that_dies_is_one_line_and_the_next_surface_gets_a_new_one():
 def test_a_script_without_a_main_guard_builds_its_surface_in_a_thread(tmp_path):
     """Outside the command line no helper process is started: a fresh Python imports the main
     module again, and a user's script that plans at its top level would then run twice."""
+    import os
     import subprocess
     import sys
     from pathlib import Path
@@ -180,6 +181,6 @@ def test_a_script_without_a_main_guard_builds_its_surface_in_a_thread(tmp_path):
         "print('surface', len(mesh.faces) > 100)\n")
     root = Path(__file__).resolve().parents[1]
     done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, cwd=root, timeout=300,
-                          env={**__import__("os").environ, "PYTHONPATH": str(root)})
+                          env={**os.environ, "PYTHONPATH": str(root)})
     assert done.returncode == 0, done.stderr
     assert done.stdout.count("surface True") == 1

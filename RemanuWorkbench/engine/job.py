@@ -515,11 +515,18 @@ def findings(dmap, nominal, cleaned: cloud_mod.Cloud, threshold_mm: float, min_a
              rim_mm: float = 3.0):
     """What the map shows: (defects, overbuild regions, the fit check), all at ``threshold_mm``
     and ``min_area_mm2`` (``rim_mm``: the defects' volume rim)."""
+    overbuild, fit = overbuild_and_fit(dmap, nominal, cleaned, threshold_mm, min_area_mm2)
+    defects = defect_mod.find_defects(dmap, threshold_mm=threshold_mm, min_area_mm2=min_area_mm2, rim_mm=rim_mm)
+    return defects, overbuild, fit
+
+
+def overbuild_and_fit(dmap, nominal, cleaned: cloud_mod.Cloud, threshold_mm: float, min_area_mm2: float):
+    """Of :func:`findings`, all but the defects: (overbuild regions, the fit check), for a caller
+    that finds its defects another way (a re-plan, :func:`replan.remaining_defects`)."""
     if threshold_mm <= 0:
         raise RemanuError(f"the defect threshold must be positive, got {threshold_mm}")
-    defects = defect_mod.find_defects(dmap, threshold_mm=threshold_mm, min_area_mm2=min_area_mm2, rim_mm=rim_mm)
     overbuild = defect_mod.find_overbuild(dmap, threshold_mm=threshold_mm, min_area_mm2=min_area_mm2)
-    return defects, overbuild, check_fit(nominal, dmap, cleaned, threshold_mm)
+    return overbuild, check_fit(nominal, dmap, cleaned, threshold_mm)
 
 
 MODEL_REACH_MM = 10.0       # scan points farther than this from a registered model are not the part
@@ -579,12 +586,7 @@ def surface_beside(timings: dict, cleaned: cloud_mod.Cloud, nominal, cell_mm: fl
     try:
         hinted = hinted_points(cleaned, nominal, cell_mm)
     except Exception as exc:
-        from .errors import stage_error
-
-        reported = stage_error("surface", exc)
-        if reported is exc:
-            raise
-        raise reported from exc
+        _raise_from_stage("surface", exc)
     finally:
         timings["surface"] = timings.get("surface", 0.0) + time.perf_counter() - t0
     return _beside_process(timings, "surface", surface_of_hinted, hinted)
@@ -992,6 +994,16 @@ def compare_with_truth(inspection: Inspection, truth: list[dict]) -> list[dict]:
 
 
 # --- helpers ---------------------------------------------------------------------------------------
+def _raise_from_stage(stage: str, exc: Exception):
+    """Raise ``exc``, which escaped the stage ``stage``, as :func:`errors.stage_error` reports it."""
+    from .errors import stage_error
+
+    reported = stage_error(stage, exc)
+    if reported is exc:
+        raise exc
+    raise reported from exc
+
+
 def _beside(timings: dict, stage: str, work: Callable, *args):
     """``work(*args)`` started in a thread of its own: a future whose ``result()`` is its value,
     or the :class:`InternalError` naming ``stage`` (as :class:`_timer` raises it); its own time
@@ -1004,12 +1016,7 @@ def _beside(timings: dict, stage: str, work: Callable, *args):
         try:
             return work(*args)
         except Exception as exc:
-            from .errors import stage_error
-
-            reported = stage_error(stage, exc)
-            if reported is exc:
-                raise
-            raise reported from exc
+            _raise_from_stage(stage, exc)
         finally:
             timings[stage] = timings.get(stage, 0.0) + time.perf_counter() - t0
 
@@ -1055,17 +1062,23 @@ def _helper_pool():
     where none may be started (:func:`allow_helper_process`)."""
     global _HELPER
     import multiprocessing
-    import sys
 
     if _HELPER is None:
-        if (not _HELPER_ALLOWED or not Path(sys.executable).name.lower().startswith("python")
-                or multiprocessing.current_process().daemon):
+        if not _HELPER_ALLOWED or not _spawns_python() or multiprocessing.current_process().daemon:
             return None
         from concurrent.futures import ProcessPoolExecutor
 
         _HELPER = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"))
         atexit.register(_stop_helper)
     return _HELPER
+
+
+def _spawns_python() -> bool:
+    """Whether a ``spawn`` process started from here is a Python: not under an interpreter that
+    is not Python (FreeCAD's own, whose executable would start FreeCAD)."""
+    import sys
+
+    return Path(sys.executable).name.lower().startswith("python")
 
 
 def _stop_helper() -> None:
@@ -1077,13 +1090,14 @@ def _stop_helper() -> None:
         _HELPER = None
 
 
-def _timed_work(work: Callable, args: tuple):
-    """``work(*args)`` in the helper process: (its value, its seconds, None), or (None, seconds,
-    the message) of the :class:`RemanuError` it raised (which crosses back as text, as
-    :func:`_write_document`'s)."""
+def _timed_work(work: Callable, args: tuple, keywords: dict | None = None):
+    """``work(*args, **keywords)`` in a spawned process (the helper, a :class:`DocumentProcess`):
+    (its value, its seconds, None), or (None, seconds, the message) of the :class:`RemanuError`
+    it raised (which crosses back as text: its subclasses are built from other arguments than
+    their message)."""
     t0 = time.perf_counter()
     try:
-        value = work(*args)
+        value = work(*args, **(keywords or {}))
     except RemanuError as exc:
         return None, time.perf_counter() - t0, str(exc)
     return value, time.perf_counter() - t0, None
@@ -1101,37 +1115,16 @@ class _HelperResult:
         global _HELPER
         try:
             value, seconds, refused = self._future.result()
-        except BrokenProcessPool as exc:            # the helper died (killed, out of memory): a new one next time
-            broken, _HELPER = _HELPER, None
-            if broken is not None:
-                broken.shutdown(wait=False, cancel_futures=True)
-            from .errors import stage_error
-
-            raise stage_error(self._stage, exc) from exc
         except Exception as exc:
-            from .errors import stage_error
-
-            reported = stage_error(self._stage, exc)
-            if reported is exc:
-                raise
-            raise reported from exc
+            if isinstance(exc, BrokenProcessPool):  # the helper died (killed, out of memory): a new one next time
+                broken, _HELPER = _HELPER, None
+                if broken is not None:
+                    broken.shutdown(wait=False, cancel_futures=True)
+            _raise_from_stage(self._stage, exc)
         self._timings[self._stage] = self._timings.get(self._stage, 0.0) + seconds
         if refused is not None:
             raise RemanuError(refused)
         return value
-
-
-def _write_document(document_writer: DocumentWriter, the_plan: Plan, path: Path, defects_step: Path):
-    """``document_writer(the_plan, path, defects_step=...)`` in the process of a
-    :class:`DocumentProcess`: (its value, its seconds, None), or (None, seconds, the message) of
-    the :class:`RemanuError` it raised (which crosses back as text: its subclasses are built
-    from other arguments than their message)."""
-    t0 = time.perf_counter()
-    try:
-        name = document_writer(the_plan, path, defects_step=defects_step)
-    except RemanuError as exc:
-        return None, time.perf_counter() - t0, str(exc)
-    return name, time.perf_counter() - t0, None
 
 
 def _ready(document_writer: DocumentWriter) -> None:
@@ -1149,11 +1142,10 @@ class DocumentProcess:
 
     def __init__(self, document_writer: DocumentWriter):
         import multiprocessing
-        import sys
         from concurrent.futures import ProcessPoolExecutor
 
         self.writer = document_writer
-        self.started = Path(sys.executable).name.lower().startswith("python")
+        self.started = _spawns_python()
         self._pool = None
         if self.started:
             self._pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"))
@@ -1162,7 +1154,8 @@ class DocumentProcess:
     def submit(self, the_plan: Plan, path: Path, defects_step: Path) -> Callable:
         """Start writing; returns a function that waits for it: (the writer's value, its seconds),
         or raises what the writer raised (a :class:`RemanuError` with its message)."""
-        future = self._pool.submit(_write_document, self.writer, the_plan, Path(path), Path(defects_step))
+        future = self._pool.submit(_timed_work, self.writer, (the_plan, Path(path)),
+                                   {"defects_step": Path(defects_step)})
         self.close()
 
         def result():

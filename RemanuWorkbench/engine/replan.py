@@ -530,6 +530,7 @@ def replan(jobdir, scan, out=None, process=None, robot: str = "kr5_arc", marker_
         progress = measure_progress(record, after, the_process)
     with job_mod._timer(timings, "bead_fit"):
         fit = fit_bead(record, after, progress, the_process)
+    layer_error = model_error_per_layer(fit, progress)
     corrected = with_speed_window(the_process if fit is None else fit.process(the_process), speed_factor)
     model_before, model_after = beads_mod.process_bead(the_process), beads_mod.process_bead(corrected)
     for p in progress:
@@ -539,8 +540,8 @@ def replan(jobdir, scan, out=None, process=None, robot: str = "kr5_arc", marker_
                f"{fit.area_mm2:.2f} mm2 (model: {model_before.width_mm:.2f} x {model_before.height_mm:.2f} mm, "
                f"{model_before.area_mm2:.2f} mm2); flat layer {corrected.layer_height_mm:.3f} mm")
     with job_mod._timer(timings, "defects"):
-        _, overbuild, fit_check = job_mod.findings(after, nominal, cloud, corrected.defect_threshold_mm,
-                                                   corrected.min_defect_area_mm2)
+        overbuild, fit_check = job_mod.overbuild_and_fit(after, nominal, cloud, corrected.defect_threshold_mm,
+                                                         corrected.min_defect_area_mm2)
         remaining = remaining_defects(record, after, corrected)
     inspection = job_mod.Inspection(source=str(scan), cloud=cloud, nominal=nominal, deviation=after,
                                     defects=remaining, points_read=points_read, timings=timings, markers=markers,
@@ -553,7 +554,7 @@ def replan(jobdir, scan, out=None, process=None, robot: str = "kr5_arc", marker_
             defect_plans = job_mod.plan_defects(inspection, corrected, pattern=pattern, alternate=alternate)
         else:
             defect_plans = tune_rest(inspection, corrected, flatness_target_mm, pattern=pattern, alternate=alternate,
-                                     tuning=tuning, layer_error_mm=model_error_per_layer(fit, progress))
+                                     tuning=tuning, layer_error_mm=layer_error)
     for dp in defect_plans:
         report(dp.summary_line())
     spec = job_mod.JobSpec(scan=Path(scan), process=the_process.name if process is None else str(process),
@@ -590,7 +591,7 @@ def replan(jobdir, scan, out=None, process=None, robot: str = "kr5_arc", marker_
         "measured_bead": None if fit is None else {"width_mm": round(fit.width_mm, 4), "height_mm": round(fit.height_mm, 4),
                                                    "area_mm2": round(fit.area_mm2, 4), "profile": fit.kind,
                                                    "fit_rms_mm": round(fit.rms_mm, 4),
-                                                   "error_per_layer_mm": round(model_error_per_layer(fit, progress), 4)},
+                                                   "error_per_layer_mm": round(layer_error, 4)},
         "model": {"before": _model_json(the_process, model_before), "after": _model_json(corrected, model_after)},
         "remaining_volume_mm3": round(sum(dp.defect.volume_mm3 for dp in defect_plans), 1),
         "travel_speed_window_m_min": [round(corrected.min_travel_speed_m_min, 4),
