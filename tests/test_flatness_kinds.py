@@ -17,10 +17,10 @@ from RemanuWorkbench.engine import cloud, job, sample
 from RemanuWorkbench.engine.process import load_process
 
 POINTS = 40_000
-#: Kinds whose default plan is not yet within 0.5 mm with the paper's fixed travel speed (see
-#: the report of issue 15): kept as strict expected failures, so a fix shows up.
-NOT_YET = {"shallow_wear": "a 1.2 mm shallow cap needs a thinner last layer than paw-a3's 0.92 mm "
-                           "bead lays at a stable spacing (0.80 mm predicted on the bench's scan)"}
+#: Kinds whose default plan is not yet within 0.5 mm with the paper's fixed travel speed: kept
+#: as strict expected failures, so a fix shows up (none now: the 1.2 mm shallow cap, 0.685 mm in
+#: two sliced layers, is planned as one layer of level rings, 0.448 mm).
+NOT_YET: dict = {}
 
 
 def _kinds():

@@ -692,13 +692,35 @@ def slice_defects(inspection: Inspection, process: Process, heights: str = "even
 
 def plan_defect_beads(inspection: Inspection, sliced: list, process: Process, pattern: str = "zigzag",
                       alternate: str = "reverse", angle_deg: float | None = None) -> list[DefectPlan]:
-    """Beads in every layer of every sliced defect, and the deposition prediction they give."""
-    plans = []
+    """Beads in every layer of every sliced defect, and the deposition prediction they give.
+
+    With the default pattern (``zigzag``), a defect shallow enough for one layer of level rings
+    (:func:`toolpath.level_rings_fit`: long shallow wear, a worn cap) is also planned so
+    (:func:`toolpath.plan_level_rings`), and that one layer replaces its sliced layers when it
+    predicts flatter with no underfill; the layers of the defects after it are numbered on from
+    it."""
+    plans, removed = [], 0
     for d, layers in sliced:
+        if removed:
+            layers = [replace(layer, index=layer.index - removed) for layer in layers]
         beads = toolpath.plan_beads(layers, process, pattern=pattern, angle_deg=angle_deg, alternate=alternate)
-        plans.append(DefectPlan(d, layers, beads,
-                                beads_mod.predict_deposition(inspection.map_of(d), d, beads, process)))
+        dmap = inspection.map_of(d)
+        planned = DefectPlan(d, layers, beads, beads_mod.predict_deposition(dmap, d, beads, process))
+        if pattern == "zigzag" and layers and toolpath.level_rings_fit(dmap, d, process):
+            rings = toolpath.plan_level_rings(dmap, d, process, first_layer=layers[0].index)
+            if rings is not None:
+                ringed = DefectPlan(d, *rings, beads_mod.predict_deposition(dmap, d, rings[1], process))
+                if _flatter(ringed.prediction, planned.prediction):
+                    removed += len(layers) - len(ringed.layers)
+                    planned = ringed
+        plans.append(planned)
     return plans
+
+
+def _flatter(prediction, than) -> bool:
+    """``prediction`` leaves no underfill and is flatter than ``than`` (or ``than`` underfills)."""
+    return prediction.underfill_area_mm2 == 0.0 and (than.underfill_area_mm2 > 0.0
+                                                      or prediction.flatness_mm < than.flatness_mm)
 
 
 def plan_defects(inspection: Inspection, process: Process, pattern: str = "zigzag", alternate: str = "reverse",

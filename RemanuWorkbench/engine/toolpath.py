@@ -787,6 +787,218 @@ class _LayerPlanner:
         return best
 
 
+#: Level rings (:func:`plan_level_rings`): neighbouring rings from this share of the bead width
+#: apart (each laid on the last one's flank: the thickest layer a ring plan can lay is A over this
+#: spacing) out to Ding's critical spacing, placed in steps of ``LEVEL_RING_STEP_MM`` and then moved
+#: by ``LEVEL_RING_REFINE_MM``; the layer's top tried at each of ``LEVEL_RING_TOP_SHARES`` of the
+#: bead height over the nominal (which comes out flattest is not monotonic in it: on
+#: test_flatness_kinds.py's 1.2 mm shallow wear 0.47, 0.47, 0.46, 0.52, 0.44 mm flat for tops
+#: 0.4-0.8 mm).
+LEVEL_RING_MIN_SHARE = 0.3
+LEVEL_RING_STEP_MM = 0.4
+LEVEL_RING_REFINE_MM = (0.4, 0.2)
+LEVEL_RING_TOP_SHARES = (0.45, 0.55, 0.65, 0.75, 0.85)
+
+
+def level_rings_fit(dmap, defect, process) -> bool:
+    """Whether one layer of level rings (:func:`plan_level_rings`) can fill ``defect``: its depth
+    plus the overbuild no more than the thickest layer rings lay, and its footprint not all round
+    a closed surface (a band round a shaft has no inside to ring towards)."""
+    bead = bead_model.process_bead(process)
+    thickest = bead.area_mm2 / (LEVEL_RING_MIN_SHARE * bead.width_mm)
+    if dmap.closed and np.unique(np.asarray(defect.cols) % dmap.shape[1]).size == dmap.shape[1]:
+        return False
+    return defect.max_depth_mm + process.overbuild_mm <= thickest
+
+
+def plan_level_rings(dmap, defect, process, first_layer: int = 1, cell_mm: float = 0.2):
+    """One layer of closed contour rings that fills a shallow, smooth defect (a worn cap, long
+    shallow wear) level: ([layer], beads), or None when no ring fits.
+
+    Straight passes of one bead lay the same thickness all along them, so a cap that needs 0.2 mm
+    at its rim and 1.2 mm at its centre can only be stepped in layers, each step the height of a
+    layer (0.69 mm flat on test_flatness_kinds.py's 1.2 mm wear, 0.80 on bench_defect_kinds.py's).
+    Rings follow its iso-depth lines instead, and their spacing L sets the thickness they lay,
+    A / L: closer where deeper. They are placed one by one from the outline inward, each at the
+    offset (from one :data:`LEVEL_RING_MIN_SHARE` bead width to Ding's critical spacing past the
+    last) where the deposition model says the cells out to it come nearest the layer's top, the
+    next ring laid provisionally at the same spacing (it covers them too); at the centre, what
+    gives the whole layer the fewest cells below the nominal and then the least flatness is
+    taken: no more ring, one more, or a bead of the minimum length where a ring would be too short.
+    Then each ring is moved in and out while that improves the whole layer (fewer cells below the
+    nominal, then flatter). The top is tried at each of :data:`LEVEL_RING_TOP_SHARES` of the bead
+    height; the flattest without underfill is kept. Every ring follows the surface under it (its
+    points at the predicted height there before it is laid), so the torch keeps its stand-off
+    from rim to centre. No library plans by a deposition model, hence written here."""
+    from .layers import slice_defect
+
+    bead = bead_model.process_bead(process)
+    total = defect.max_depth_mm + process.overbuild_mm
+    (layer,) = slice_defect(dmap, defect, total + 1e-6, process.overbuild_mm, first_index=first_layer)[:1] or (None,)
+    if layer is None:
+        return None
+    rings = _LevelRings.of(layer, process, bead, cell_mm)
+    if rings is None:
+        return None
+    best = None
+    for share in LEVEL_RING_TOP_SHARES:
+        found = rings.plan(share * bead.height_mm)
+        if found is not None and (best is None or found[0] < best[0]):
+            best = found
+    if best is None:
+        return None
+    _, offsets, paths = best
+    layer = replace(layer, height_mm=total)
+    beads = [Bead(layer=layer.index, defect=layer.defect, index=i + 1, start=p[0], end=p[-1], path=p)
+             for i, p in enumerate(paths)]
+    return [layer], beads
+
+
+@dataclass(frozen=True, eq=False)
+class _LevelRings:
+    """What the level ring plans of one layer share (:func:`plan_level_rings`): the grid, the
+    footprint's outline and each cell's distance inside it, and the tracks of the rings laid."""
+
+    layer: object
+    process: object
+    bead: bead_model.BeadShape
+    pool_mm: float
+    grid: bead_model.SurfaceGrid
+    region: object
+    depth_in: np.ndarray            # (ny, nx) mm from the outline, 0 outside
+    tracks: bead_model.TrackCache
+    gauge: bead_model.FlatnessGauge
+    found: dict = field(default_factory=dict, repr=False)
+
+    @classmethod
+    def of(cls, layer, process, bead, cell_mm):
+        grid = layer_surface([layer], bead.width_mm, cell_mm)
+        if not grid.inside.any():
+            return None
+        region = cells_to_region(grid, *np.nonzero(grid.inside)).simplify(cell_mm / 2)
+        depth_in = ndimage.distance_transform_edt(grid.inside) * cell_mm
+        return cls(layer, process, bead, bead_model.pool_length(process, bead), grid, region, depth_in,
+                   bead_model.TrackCache(grid, size=4096), bead_model.FlatnessGauge(grid.u, grid.v, grid.inside))
+
+    def rings_at(self, offset: float) -> list:
+        """The (k, 2) centre lines of the rings ``offset`` mm inside the outline (each part of
+        what is left; a part too small for a ring of the minimum length: a straight bead of that
+        length through its middle along u)."""
+        key = round(offset, 6)
+        if key not in self.found:
+            inner = self.region.buffer(-offset, quad_segs=8)
+            found = []
+            least = self.process.min_bead_length_mm
+            for part in [] if inner.is_empty else getattr(inner, "geoms", [inner]):
+                if not isinstance(part, Polygon) or part.is_empty:
+                    continue
+                points = np.asarray(orient(part, sign=1.0).exterior.coords)[:, :2]
+                if bead_model.path_length(points) >= least:
+                    found.append(points)
+                else:
+                    middle = np.asarray(part.centroid.coords[0])
+                    found.append(np.array([middle - (least / 2, 0.0), middle + (least / 2, 0.0)]))
+            self.found[key] = found
+        return self.found[key]
+
+    def lay(self, surface: np.ndarray, offsets) -> np.ndarray:
+        laid = surface.copy()
+        for offset in offsets:
+            for ring in self.rings_at(offset):
+                bead_model.lay_track(laid, self.tracks.track(ring, self.bead, self.pool_mm))
+        return laid
+
+    def score(self, surface: np.ndarray) -> tuple:
+        """(cells below the nominal, flatness to 0.1 µm) over the footprint: smaller is better."""
+        return int(np.count_nonzero(surface[self.grid.inside] < 0.0)), round(self.gauge(surface), 4)
+
+    def plan(self, top_mm: float):
+        """(score, offsets, (k, 3) bead paths) of the rings for the layer's top at ``top_mm``
+        over the nominal, or None when none fits."""
+        grid, inside, depth_in = self.grid, self.grid.inside, self.depth_in
+        deepest = float(depth_in[inside].max())
+        closest = LEVEL_RING_MIN_SHARE * self.bead.width_mm
+        farthest = CRITICAL_SPACING_SHARE * self.bead.width_mm
+        step = LEVEL_RING_STEP_MM
+        surface, offsets, last = grid.scanned.copy(), [], 0.0
+        while True:
+            first = last + closest if offsets else grid.cell_mm
+            if last + farthest >= deepest - closest / 2:
+                # the centre: no more ring, or one more anywhere inside, on the whole layer's score
+                options = [(self.score(surface), None, surface)]
+                for x in _grid_steps(first, deepest, step):
+                    laid = self.lay(surface, [x])
+                    options.append((self.score(laid), x, laid))
+                _, x, surface = min(options, key=lambda o: o[0])
+                if x is not None:
+                    offsets.append(float(x))
+                break
+            best = None
+            for x in _grid_steps(first, last + farthest + 1e-9, step):
+                laid = self.lay(surface, [x])
+                ahead = x + max(x - last, closest)
+                judged = self.lay(laid, [ahead]) if ahead < deepest else laid
+                band = inside & (depth_in <= x) & (depth_in > max(last - 1.0, 0.0))
+                if not band.any():
+                    continue
+                dev = judged[band] - top_mm
+                short = np.clip(-judged[band], 0.0, None)
+                fit = float(np.sqrt(np.mean(dev * dev)) + 5.0 * np.mean(short))
+                if best is None or fit < best[0]:
+                    best = (fit, float(x), laid)
+            if best is None:
+                break
+            _, last, surface = best
+            offsets.append(last)
+        if not offsets:
+            return None
+        # before[i]: the surface before ring i, so that a ring moved is laid again from there on
+        before = [grid.scanned]
+        for x in offsets[:-1]:
+            before.append(self.lay(before[-1], [x]))
+        score = self.score(surface)
+        for move in LEVEL_RING_REFINE_MM:
+            for i in range(len(offsets)):
+                for sign in (1.0, -1.0):
+                    trial = list(offsets)
+                    trial[i] = round(trial[i] + sign * move, 6)
+                    if not (0.0 < trial[i] < deepest) or trial != sorted(trial) or len(set(trial)) < len(trial):
+                        continue
+                    found = self.score(self.lay(before[i], trial[i:]))
+                    if found < score:
+                        score, offsets = found, trial
+                        for j in range(i + 1, len(offsets)):
+                            before[j] = self.lay(before[j - 1], [offsets[j - 1]])
+        return score, offsets, self._paths(offsets)
+
+    def _paths(self, offsets) -> list:
+        """The rings of ``offsets`` as welded, outside in (as laid in planning: each from its own
+        first point), their points at the predicted surface's height under them before each is
+        laid."""
+        surface = self.grid.scanned.copy()
+        paths = []
+        for offset in offsets:
+            for ring in self.rings_at(offset):
+                paths.append(np.column_stack([ring, _height_under(self.grid, surface, ring)]))
+                bead_model.lay_track(surface, self.tracks.track(ring, self.bead, self.pool_mm))
+        return paths
+
+
+def _grid_steps(low: float, high: float, step: float) -> np.ndarray:
+    """The multiples of ``step`` in [low, high): offsets on one grid, so that the rings of one
+    offset are traced once whatever the top or the ring before."""
+    return np.arange(math.ceil(low / step - 1e-9), math.ceil(high / step - 1e-9)) * step
+
+
+def _height_under(grid, surface: np.ndarray, line: np.ndarray) -> np.ndarray:
+    """The height of ``surface`` (on ``grid``) at the cells holding the points of ``line``
+    (k, 2); off the part (NaN) the nominal's 0."""
+    cols = np.clip(np.rint((line[:, 0] - grid.u[0]) / grid.cell_mm).astype(int), 0, len(grid.u) - 1)
+    rows = np.clip(np.rint((line[:, 1] - grid.v[0]) / grid.cell_mm).astype(int), 0, len(grid.v) - 1)
+    height = surface[rows, cols]
+    return np.where(np.isfinite(height), height, 0.0)
+
+
 class _ScoreBound:
     """A lower bound of a layer's score (:func:`_layer_score`) while its passes (``arcs``:
     (path, shape) as :func:`beads.bead_paths` gives them) are laid from pass ``kept`` on. A cell
@@ -991,6 +1203,11 @@ class TuneCandidate:
     max_overbuild_mm: float
     deposited_mm3: float
     arc_time_s: float
+    level_rings: bool = False       # one layer of level rings (:func:`plan_level_rings`)
+
+    @property
+    def described(self) -> str:
+        return "1 layer of level rings" if self.level_rings else f"{self.layers} layers"
 
     def meets(self, flatness_target_mm: float) -> bool:
         return self.underfill_area_mm2 == 0.0 and self.flatness_mm <= flatness_target_mm
@@ -1131,12 +1348,24 @@ def tune(dmap, defect, process, flatness_target_mm: float = 0.5, spacings_mm=Non
         counts = {layer_count(defect.max_depth_mm, area / spacing, process.overbuild_mm) + extra
                   for spacing in spacings_mm for extra in extra_layers}
         settings += [(count, float(speed)) for count in sorted(counts)]
+    # with the default pattern, one layer of level rings at each speed too, where it fits
+    rings = plan_options.get("pattern", "zigzag") == "zigzag"
+    settings += [(None, float(speed)) for speed in travel_speeds_m_min if rings and
+                 level_rings_fit(dmap, defect, _process_at(process, bead, float(speed), total))]
     candidates, plans, predictions = [], [], []
     for count, speed in settings:
-        height = total / count
-        variant = _process_at(process, bead, speed, height)
-        layers = slice_defect(dmap, defect, height, process.overbuild_mm, first_index=first_layer, heights=heights)
-        beads = plan_beads(layers, variant, **plan_options)
+        if count is None:                               # level rings
+            variant = _process_at(process, bead, speed, total)
+            found = plan_level_rings(dmap, defect, variant, first_layer=first_layer)
+            if found is None:
+                continue
+            (layers, beads), height = found, total
+        else:
+            height = total / count
+            variant = _process_at(process, bead, speed, height)
+            layers = slice_defect(dmap, defect, height, process.overbuild_mm, first_index=first_layer,
+                                  heights=heights)
+            beads = plan_beads(layers, variant, **plan_options)
         prediction = bead_model.predict_deposition(dmap, defect, beads, variant)
         path = sum(b.length_mm for b in beads)
         candidates.append(TuneCandidate(
@@ -1144,7 +1373,8 @@ def tune(dmap, defect, process, flatness_target_mm: float = 0.5, spacings_mm=Non
             travel_speed_m_min=speed, bead_area_mm2=variant.centre_spacing_mm * height, beads=len(beads),
             flatness_mm=prediction.flatness_mm, underfill_area_mm2=prediction.underfill_area_mm2,
             min_overbuild_mm=prediction.min_overbuild_mm, max_overbuild_mm=prediction.max_overbuild_mm,
-            deposited_mm3=prediction.deposited_mm3, arc_time_s=path / variant.travel_speed_mm_s))
+            deposited_mm3=prediction.deposited_mm3, arc_time_s=path / variant.travel_speed_mm_s,
+            level_rings=count is None))
         plans.append((variant, layers, beads))
         predictions.append(prediction)
     meeting = [i for i, c in enumerate(candidates) if c.meets(flatness_target_mm)]
@@ -1153,7 +1383,7 @@ def tune(dmap, defect, process, flatness_target_mm: float = 0.5, spacings_mm=Non
         pick = min(meeting, key=lambda i: (candidates[i].deposited_mm3, candidates[i].arc_time_s))
         c = candidates[pick]
         reason = (f"{len(meeting)} of {len(candidates)} settings meet flatness <= {flatness_target_mm} mm with no "
-                  f"underfill; least metal: {c.layers} layers of {c.layer_height_mm:.3f} mm at "
+                  f"underfill; least metal: {c.described} of {c.layer_height_mm:.3f} mm at "
                   f"{c.travel_speed_m_min:g} m/min, flatness {c.flatness_mm:.3f} mm, {c.deposited_mm3:.0f} mm3")
     elif sound:
         def expected(i):
@@ -1164,7 +1394,7 @@ def tune(dmap, defect, process, flatness_target_mm: float = 0.5, spacings_mm=Non
         counted = (f", counting the bead model's measured error of {layer_error_mm:.3f} mm per layer "
                    f"({expected(pick):.3f} mm expected)" if layer_error_mm > 0 else "")
         reason = (f"no setting in the window reaches flatness <= {flatness_target_mm} mm; the flattest without "
-                  f"underfill gives {c.flatness_mm:.3f} mm ({c.layers} layers at {c.travel_speed_m_min:g} m/min"
+                  f"underfill gives {c.flatness_mm:.3f} mm ({c.described} at {c.travel_speed_m_min:g} m/min"
                   f"{counted}); "
                   + flatness_limit(predictions[pick], plans[pick][2], bead_model.process_bead(plans[pick][0]),
                                    travel_speeds_m_min))
