@@ -28,6 +28,12 @@ islands (connected parts, planned one after the other). The pass pattern (``PATT
 
 An island too narrow for a ring gets raster passes.
 
+A shallow, smooth defect that one layer of rings can fill (:func:`level_rings_fit`) can also be
+planned as *level rings* (:func:`plan_level_rings`): one layer of contour rings placed one by one
+from the outline inward by the deposition model, their spacing following what is missing under
+them (closer where deeper), so a cap is not stepped in layers; :func:`job.plan_defect_beads` (the
+default ``zigzag``) and :func:`tune` keep them when they predict flatter.
+
 Variants of each layer (:class:`RasterChoice`: a pass fewer or more, outer passes pulled to the
 walls, the passes shifted across by part of a spacing, and in the wider search for a flatness
 target, for the last two layers, passes added until no two neighbours are farther apart than
