@@ -319,6 +319,26 @@ def test_tune_picks_the_least_metal_that_meets_the_target(process):
     assert impossible.choice is not None and impossible.choice.underfill_area_mm2 == 0.0
 
 
+def test_with_a_layer_error_more_layers_stop_once_one_more_did_not_pay(process):
+    """A re-plan's tuning (a bead model known to miss by e per layer): the layer counts of a speed
+    are tried from the fewest up and stop after the first expected (predicted + e x layers) no
+    flatter than one with fewer layers; without the error every count of the window is tried."""
+    dmap, (defect,) = depth_map(slot(30, 16, 3.0), size_mm=(60.0, 40.0))
+    spacings = np.linspace(3.0, 5.5, 6)
+    every = toolpath.tune(dmap, defect, process, 0.05, spacings_mm=spacings, extra_layers=(0, 1))
+    error = 0.2
+    tried = toolpath.tune(dmap, defect, process, 0.05, spacings_mm=spacings, extra_layers=(0, 1),
+                          layer_error_mm=error)
+    counts = [c.layers for c in tried.candidates if not c.level_rings]
+    assert counts == sorted(counts) and len(counts) < len([c for c in every.candidates if not c.level_rings])
+    expected = [c.flatness_mm + error * c.layers for c in tried.candidates if not c.level_rings]
+    assert all(expected[j] < min(expected[:j]) for j in range(1, len(expected) - 1))
+    assert expected[-1] >= min(expected[:-1])
+    # the same choice as over every count: what was left out was expected worse still
+    everywhere = min(every.candidates, key=lambda c: c.flatness_mm + error * c.layers)
+    assert tried.choice.layers == everywhere.layers
+
+
 def test_capped_spacing_adds_passes_until_no_neighbours_are_wider_apart(process):
     """A layer whose missing cross-section tapers to nothing at both sides (a shallow cap's):
     at equal shares its outer passes spread past Ding's critical spacing; capped, passes are

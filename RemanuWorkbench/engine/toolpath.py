@@ -1335,7 +1335,12 @@ def tune(dmap, defect, process, flatness_target_mm: float = 0.5, spacings_mm=Non
     add to be chosen (re-planning the demo's pocket after 2 layers of test_replan.py's true
     process, benches/bench_replan.py --candidates: 5 layers predicted at 0.42 mm ended 0.81 mm
     flat, 4 predicted at 0.44 mm ended 0.71 mm; the expected flatness ranks all the settings as
-    that process does)."""
+    that process does). With it, the layer counts of one speed are tried from the fewest up and
+    stop at the first that is expected no flatter than one with fewer layers, while no setting
+    meets the target: each layer more adds the error again, and the prediction of the demo's
+    rests fell by 0.02 mm a layer at most (the same --candidates: the pocket's 5 layers were
+    expected 0.918 mm against 4 layers' 0.836, and 6 and 7 worse again; the groove's 3 layers
+    0.801 against 2 layers' 0.577)."""
     from .layers import layer_count, slice_defect
 
     bead = bead_model.process_bead(process)
@@ -1359,7 +1364,11 @@ def tune(dmap, defect, process, flatness_target_mm: float = 0.5, spacings_mm=Non
     settings += [(None, float(speed)) for speed in travel_speeds_m_min if rings and
                  level_rings_fit(dmap, defect, _process_at(process, bead, float(speed), total))]
     candidates, plans, predictions = [], [], []
+    best_at: dict = {}                          # speed -> the least expected flatness so far, sound
+    stopped: set = set()
     for count, speed in settings:
+        if count is not None and speed in stopped:
+            continue
         if count is None:                               # level rings
             variant = _process_at(process, bead, speed, total)
             found = plan_level_rings(dmap, defect, variant, first_layer=first_layer)
@@ -1383,6 +1392,13 @@ def tune(dmap, defect, process, flatness_target_mm: float = 0.5, spacings_mm=Non
             level_rings=count is None))
         plans.append((variant, layers, beads))
         predictions.append(prediction)
+        if count is not None and layer_error_mm > 0 and prediction.underfill_area_mm2 == 0.0:
+            # more layers at this speed once one more did not pay (docstring); not while one may meet
+            expected = prediction.flatness_mm + layer_error_mm * len(layers)
+            if speed in best_at and expected >= best_at[speed] and not any(
+                    c.meets(flatness_target_mm) for c in candidates):
+                stopped.add(speed)
+            best_at[speed] = min(best_at.get(speed, math.inf), expected)
     meeting = [i for i, c in enumerate(candidates) if c.meets(flatness_target_mm)]
     sound = [i for i, c in enumerate(candidates) if c.underfill_area_mm2 == 0.0]
     if meeting:
