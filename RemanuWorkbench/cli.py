@@ -312,8 +312,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="tune the rest's layers and speed to this predicted flatness (default 0.3; the speed "
                          "within the process's window, else 25 %% either way of its speed)")
     sp.add_argument("--tuning", choices=["seeded", "full"], default="seeded",
-                    help="the settings the rest is tuned over: seeded (default: every layer count at the fast end "
-                         "of the speed window) or the full window")
+                    help="the settings the rest is tuned over: seeded (default: the layer counts at the fast end "
+                         "of the speed window, fewest first, until one more layer is expected no flatter) or "
+                         "the full window")
     sp.add_argument("--out", default=None, metavar="DIR", help="default JOBDIR/replan-1, -2, ...")
     sp.set_defaults(func=_cmd_replan)
 

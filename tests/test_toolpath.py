@@ -320,15 +320,16 @@ def test_tune_picks_the_least_metal_that_meets_the_target(process):
 
 
 def test_with_a_layer_error_more_layers_stop_once_one_more_did_not_pay(process):
-    """A re-plan's tuning (a bead model known to miss by e per layer): the layer counts of a speed
-    are tried from the fewest up and stop after the first expected (predicted + e x layers) no
-    flatter than one with fewer layers; without the error every count of the window is tried."""
+    """A re-plan's seeded tuning (a bead model known to miss by e per layer, ``early_stop``): the
+    layer counts of a speed are tried from the fewest up and stop after the first expected
+    (predicted + e x layers) no flatter than one with fewer layers; without it every count of the
+    window is tried."""
     dmap, (defect,) = depth_map(slot(30, 16, 3.0), size_mm=(60.0, 40.0))
     spacings = np.linspace(3.0, 5.5, 6)
     every = toolpath.tune(dmap, defect, process, 0.05, spacings_mm=spacings, extra_layers=(0, 1))
     error = 0.2
     tried = toolpath.tune(dmap, defect, process, 0.05, spacings_mm=spacings, extra_layers=(0, 1),
-                          layer_error_mm=error)
+                          layer_error_mm=error, early_stop=True)
     counts = [c.layers for c in tried.candidates if not c.level_rings]
     assert counts == sorted(counts) and len(counts) < len([c for c in every.candidates if not c.level_rings])
     expected = [c.flatness_mm + error * c.layers for c in tried.candidates if not c.level_rings]

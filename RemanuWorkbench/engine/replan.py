@@ -408,9 +408,10 @@ def tune_rest(inspection, process, flatness_target_mm: float, pattern: str = "zi
     :func:`job.tune_defects` tunes them (the planner's rule among the settings: the least metal
     that meets the target, else the flattest without underfill; a defect every setting leaves
     underfilled keeps the process's own layers, whose underfill then stops the program), with
-    ``tuning`` "full": over the planner's whole window, or "seeded": every layer count of the
-    window (its spacings, as :func:`toolpath.tune` takes them) at one speed, :func:`seeded_speed`
-    (a third of the settings, each a full plan and prediction); ``layer_error_mm``: the measured
+    ``tuning`` "full": over the planner's whole window, or "seeded": the layer counts of the
+    window (its spacings, as :func:`toolpath.tune` takes them) at one speed, :func:`seeded_speed`,
+    from the fewest up until one more layer is expected no flatter (``early_stop``: on the demo 2
+    settings of the pocket's 4 and of the groove's 3, the same choice); ``layer_error_mm``: the measured
     bead's error per layer (:func:`model_error_per_layer`), which a setting's layers add to its
     predicted flatness when the flattest is chosen (:func:`toolpath.tune`)."""
     if tuning not in TUNINGS:
@@ -419,7 +420,8 @@ def tune_rest(inspection, process, flatness_target_mm: float, pattern: str = "zi
         return job_mod.tune_defects(inspection, process, flatness_target_mm, pattern=pattern, alternate=alternate,
                                     layer_error_mm=layer_error_mm)
     return job_mod.tune_defects(inspection, process, flatness_target_mm, pattern=pattern, alternate=alternate,
-                                travel_speeds_m_min=[seeded_speed(process)], wide=False, layer_error_mm=layer_error_mm)
+                                travel_speeds_m_min=[seeded_speed(process)], wide=False, layer_error_mm=layer_error_mm,
+                                early_stop=True)
 
 
 def model_error_per_layer(fit: "BeadFit | None", progress: list) -> float:

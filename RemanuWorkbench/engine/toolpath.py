@@ -1314,7 +1314,7 @@ def _process_at(process, bead: bead_model.BeadShape, travel_speed_m_min: float, 
 
 def tune(dmap, defect, process, flatness_target_mm: float = 0.5, spacings_mm=None, travel_speeds_m_min=None,
          extra_layers=(0, 1), heights: str = "even", first_layer: int = 1, layer_error_mm: float = 0.0,
-         **plan_options) -> TuneResult:
+         early_stop: bool = False, **plan_options) -> TuneResult:
     """Choose the layer count (hence the spacing) and the travel speed for ``defect`` that give no
     underfill and a predicted flatness ≤ ``flatness_target_mm`` with the least metal.
 
@@ -1335,8 +1335,8 @@ def tune(dmap, defect, process, flatness_target_mm: float = 0.5, spacings_mm=Non
     add to be chosen (re-planning the demo's pocket after 2 layers of test_replan.py's true
     process, benches/bench_replan.py --candidates: 5 layers predicted at 0.42 mm ended 0.81 mm
     flat, 4 predicted at 0.44 mm ended 0.71 mm; the expected flatness ranks all the settings as
-    that process does). With it, the layer counts of one speed are tried from the fewest up and
-    stop at the first that is expected no flatter than one with fewer layers, while no setting
+    that process does). With it and ``early_stop`` (a re-plan's seeded tuning), the layer counts
+    of one speed are tried from the fewest up and stop at the first that is expected no flatter than one with fewer layers, while no setting
     meets the target: each layer more adds the error again, and the prediction of the demo's
     rests fell by 0.02 mm a layer at most (the same --candidates: the pocket's 5 layers were
     expected 0.918 mm against 4 layers' 0.836, and 6 and 7 worse again; the groove's 3 layers
@@ -1392,7 +1392,7 @@ def tune(dmap, defect, process, flatness_target_mm: float = 0.5, spacings_mm=Non
             level_rings=count is None))
         plans.append((variant, layers, beads))
         predictions.append(prediction)
-        if count is not None and layer_error_mm > 0 and prediction.underfill_area_mm2 == 0.0:
+        if early_stop and count is not None and layer_error_mm > 0 and prediction.underfill_area_mm2 == 0.0:
             # more layers at this speed once one more did not pay (docstring); not while one may meet
             expected = prediction.flatness_mm + layer_error_mm * len(layers)
             if speed in best_at and expected >= best_at[speed] and not any(
