@@ -43,6 +43,13 @@ def test_only_a_defect_one_ring_layer_can_fill_is_ringed(process):
     assert toolpath.level_rings_fit(dmap, defect, process)
     deep, (slot_defect,) = depth_map(slot(40, 20, thickest))             # deeper than one ring layer lays
     assert not toolpath.level_rings_fit(deep, slot_defect, process)
+    # long wear: offsets of its outline do not follow its depth (100 x 50 mm: rings 1.15 mm flat
+    # against two sliced layers' 0.79), so it is not ringed; 80 x 60 mm still is
+    for (a, b), fits in (((50.0, 25.0), False), ((40.0, 30.0), True)):
+        def wear(u, v):
+            return np.clip(DEPTH * (1 - (u / a) ** 2 - (v / b) ** 2), 0.0, None)
+        dmap, (defect,) = depth_map(wear, size_mm=(2 * a + 30, 2 * b + 30))
+        assert toolpath.level_rings_fit(dmap, defect, process) is fits, (a, b)
 
 
 def test_rings_follow_the_depth_inward_closer_where_deeper(cap, process):

@@ -804,17 +804,31 @@ LEVEL_RING_MIN_SHARE = 0.3
 LEVEL_RING_STEP_MM = 0.4
 LEVEL_RING_REFINE_MM = (0.4, 0.2)
 LEVEL_RING_TOP_SHARES = (0.45, 0.55, 0.65, 0.75, 0.85)
+#: The longest footprint (long over short principal axis) level rings are tried on: rings are
+#: inward offsets of the outline, which follow the depth only round a roundish defect. Paraboloid
+#: wear 1.2 mm deep (tests/test_layers.py's maps), rings against two sliced layers: 60 x 60 mm
+#: 0.40 against 0.78 mm (and underfill), 80 x 60 mm 0.74 against 0.88, 100 x 50 mm 1.15 against
+#: 0.79, 120 x 40 mm 1.12 against 0.72.
+LEVEL_RING_MAX_ASPECT = 1.5
 
 
 def level_rings_fit(dmap, defect, process) -> bool:
     """Whether one layer of level rings (:func:`plan_level_rings`) can fill ``defect``: its depth
     plus the overbuild no more than the thickest layer rings lay, and its footprint not all round
-    a closed surface (a band round a shaft has no inside to ring towards)."""
+    a closed surface (a band round a shaft has no inside to ring towards), and roundish: no longer
+    than :data:`LEVEL_RING_MAX_ASPECT` times its width."""
     bead = bead_model.process_bead(process)
     thickest = bead.area_mm2 / (LEVEL_RING_MIN_SHARE * bead.width_mm)
-    if dmap.closed and np.unique(np.asarray(defect.cols) % dmap.shape[1]).size == dmap.shape[1]:
+    if defect.max_depth_mm + process.overbuild_mm > thickest:
         return False
-    return defect.max_depth_mm + process.overbuild_mm <= thickest
+    cols = np.asarray(defect.cols)
+    if dmap.closed and np.unique(cols % dmap.shape[1]).size == dmap.shape[1]:
+        return False
+    centres = dmap.cell_centres(defect.rows, dmap.contiguous_cols(cols))
+    if len(centres) < 3:
+        return False
+    spread = np.linalg.eigvalsh(np.cov(centres.T))              # squares of the principal half-axes, up to a factor
+    return bool(spread[0] > 0 and math.sqrt(spread[1] / spread[0]) <= LEVEL_RING_MAX_ASPECT)
 
 
 def plan_level_rings(dmap, defect, process, first_layer: int = 1, cell_mm: float = 0.2):
