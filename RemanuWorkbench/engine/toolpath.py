@@ -797,9 +797,10 @@ class _LayerPlanner:
 #: apart (each laid on the last one's flank: the thickest layer a ring plan can lay is A over this
 #: spacing) out to Ding's critical spacing, placed in steps of ``LEVEL_RING_STEP_MM`` and then moved
 #: by ``LEVEL_RING_REFINE_MM``; the layer's top tried at each of ``LEVEL_RING_TOP_SHARES`` of the
-#: bead height over the nominal (which comes out flattest is not monotonic in it: on
-#: test_flatness_kinds.py's 1.2 mm shallow wear 0.47, 0.47, 0.46, 0.52, 0.44 mm flat for tops
-#: 0.4-0.8 mm).
+#: bead height over the nominal (which comes out flattest is not monotonic in it: tops 0.42,
+#: 0.51, 0.60, 0.69 and 0.79 mm give 0.448, 0.449, 0.517, 0.475 and 0.490 mm flat on
+#: test_flatness_kinds.py's 1.2 mm shallow wear, 0.975, 0.418, 0.433, 0.452 and 0.413 mm on
+#: bench_defect_kinds.py's).
 LEVEL_RING_MIN_SHARE = 0.3
 LEVEL_RING_STEP_MM = 0.4
 LEVEL_RING_REFINE_MM = (0.4, 0.2)
@@ -838,17 +839,18 @@ def plan_level_rings(dmap, defect, process, first_layer: int = 1, cell_mm: float
     Straight passes of one bead lay the same thickness all along them, so a cap that needs 0.2 mm
     at its rim and 1.2 mm at its centre can only be stepped in layers, each step the height of a
     layer (0.69 mm flat on test_flatness_kinds.py's 1.2 mm wear, 0.80 on bench_defect_kinds.py's).
-    Rings follow its iso-depth lines instead, and their spacing L sets the thickness they lay,
-    A / L: closer where deeper. They are placed one by one from the outline inward, each at the
-    offset (from one :data:`LEVEL_RING_MIN_SHARE` bead width to Ding's critical spacing past the
-    last) where the deposition model says the cells out to it come nearest the layer's top, the
-    next ring laid provisionally at the same spacing (it covers them too); at the centre, what
-    gives the whole layer the fewest cells below the nominal and then the least flatness is
-    taken: no more ring, one more, or a bead of the minimum length where a ring would be too short.
-    Then each ring is moved in and out while that improves the whole layer (fewer cells below the
-    nominal, then flatter). The top is tried at each of :data:`LEVEL_RING_TOP_SHARES` of the bead
-    height; the flattest without underfill is kept. Every ring follows the surface under it (its
-    points at the predicted height there before it is laid), so the torch keeps its stand-off
+    Rings follow its iso-depth lines instead (on a roundish footprint, the outline's inward
+    offsets), and their spacing L sets the thickness they lay, A / L: closer where deeper. They
+    are placed one by one from the outline inward, each at the offset (from one
+    :data:`LEVEL_RING_MIN_SHARE` bead width to Ding's critical spacing past the last) where the
+    deposition model says the cells out to it come nearest the layer's top, the next ring laid
+    provisionally at the same spacing (it covers them too); at the centre, what gives the whole
+    layer the fewest cells below the nominal and then the least flatness is taken: no more ring,
+    one more, or a bead of the minimum length where a ring would be too short. Then each ring is
+    moved in and out while that improves the whole layer (fewer cells below the nominal, then
+    flatter). The top is tried at each of :data:`LEVEL_RING_TOP_SHARES` of the bead height; the
+    flattest without underfill is kept. Every ring follows the surface under it (its points at
+    the predicted height there before it is laid), so the torch keeps its stand-off
     from rim to centre. No library plans by a deposition model, hence written here."""
     from .layers import slice_defect
 
@@ -879,7 +881,6 @@ class _LevelRings:
     """What the level ring plans of one layer share (:func:`plan_level_rings`): the grid, the
     footprint's outline and each cell's distance inside it, and the tracks of the rings laid."""
 
-    layer: object
     process: object
     bead: bead_model.BeadShape
     pool_mm: float
@@ -897,7 +898,7 @@ class _LevelRings:
             return None
         region = cells_to_region(grid, *np.nonzero(grid.inside)).simplify(cell_mm / 2)
         depth_in = ndimage.distance_transform_edt(grid.inside) * cell_mm
-        return cls(layer, process, bead, bead_model.pool_length(process, bead), grid, region, depth_in,
+        return cls(process, bead, bead_model.pool_length(process, bead), grid, region, depth_in,
                    bead_model.TrackCache(grid, size=4096), bead_model.FlatnessGauge(grid.u, grid.v, grid.inside))
 
     def rings_at(self, offset: float) -> list:
@@ -1350,11 +1351,11 @@ def tune(dmap, defect, process, flatness_target_mm: float = 0.5, spacings_mm=Non
     process, benches/bench_replan.py --candidates: 5 layers predicted at 0.42 mm ended 0.81 mm
     flat, 4 predicted at 0.44 mm ended 0.71 mm; the expected flatness ranks all the settings as
     that process does). With it and ``early_stop`` (a re-plan's seeded tuning), the layer counts
-    of one speed are tried from the fewest up and stop at the first that is expected no flatter than one with fewer layers, while no setting
-    meets the target: each layer more adds the error again, and the prediction of the demo's
-    rests fell by 0.02 mm a layer at most (the same --candidates: the pocket's 5 layers were
-    expected 0.918 mm against 4 layers' 0.836, and 6 and 7 worse again; the groove's 3 layers
-    0.801 against 2 layers' 0.577)."""
+    of one speed are tried from the fewest up and stop at the first that is expected no flatter
+    than one with fewer layers, while no setting meets the target: each layer more adds the error
+    again, and the prediction of the demo's rests fell by 0.02 mm a layer at most (the same
+    --candidates: the pocket's 5 layers were expected 0.918 mm against 4 layers' 0.836, and 6 and
+    7 worse again; the groove's 3 layers 0.801 against 2 layers' 0.577)."""
     from .layers import layer_count, slice_defect
 
     bead = bead_model.process_bead(process)
