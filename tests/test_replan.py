@@ -394,9 +394,15 @@ def test_a_second_rescan_counts_the_rests_layers_done(loop, tmp_path):
     _, extra = replan.replan(loop["jobdir"] / "replan-1", scan, out=tmp_path / "again")
     done = {p["defect"]: p["layers_done"] for p in extra["as_built"]["per_defect"]}
     assert done == last
-    # The bead fitted to those layers is the true one's size, not inflated by a miscount.
+    # The bead fitted to those layers is the true one's size, not inflated by a miscount, nor
+    # measured against the preset's bead rather than the one the rest was planned with (the first
+    # re-scan's: started from the preset, this fit came out 9 % small, replan.job_process).
     true_area = np.mean([TRUE.area_at(level + 2) for level in range(max(last.values()))])
-    assert extra["as_built"]["measured_bead"]["area_mm2"] == pytest.approx(true_area, rel=0.12)
+    bead = extra["as_built"]["measured_bead"]
+    assert bead["area_mm2"] == pytest.approx(true_area, rel=0.05)
+    assert bead["width_mm"] == pytest.approx(TRUE.width_mm, rel=0.05)
+    first = loop["summary"]["as_built"]["measured_bead"]
+    assert extra["as_built"]["model"]["before"]["bead_area_mm2"] == pytest.approx(first["area_mm2"], rel=1e-3)
 
 
 def _write_marker_file(the_plan, path, defects_step=None):
@@ -427,3 +433,22 @@ def test_the_document_written_beside_by_a_process_of_its_own(loop, tmp_path):
     with pytest.raises(RemanuError, match="this writer refuses"):
         job.write_outputs(the_plan, document_writer=_refuse, document_beside=True)
     assert not (tmp_path / "b" / "summary.json").exists()
+
+
+def test_a_replans_folder_plans_on_with_the_bead_it_measured(loop):
+    """A re-plan's folder is planned on with the process its re-plan corrected (the bead measured,
+    its spacing and layer height, its speed window), not the preset its summary names; a
+    process given by name is taken as it is; an incomplete record is refused naming the file."""
+    a = loop["summary"]["as_built"]
+    process = replan.job_process(loop["summary"])
+    bead = beads.process_bead(process)
+    assert bead.width_mm == pytest.approx(a["measured_bead"]["width_mm"], rel=1e-6)
+    assert bead.area_mm2 == pytest.approx(a["measured_bead"]["area_mm2"], rel=1e-3)
+    assert [process.min_travel_speed_m_min, process.max_travel_speed_m_min] == \
+        pytest.approx(a["travel_speed_window_m_min"])
+    assert process.centre_spacing_mm == pytest.approx(a["model"]["after"]["centre_spacing_mm"], rel=1e-3)
+    preset = replan.job_process(loop["summary"], "paw-a3")
+    assert beads.process_bead(preset).area_mm2 == pytest.approx(4.5)
+    broken = dict(loop["summary"], as_built=dict(a, measured_bead={"width_mm": 7.0}))
+    with pytest.raises(RemanuError, match=r"^/some/job/summary.json: the re-plan's \"as_built\" record is incomplete"):
+        replan.job_process(broken, source="/some/job/summary.json")

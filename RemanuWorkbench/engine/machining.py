@@ -409,7 +409,6 @@ def plan_machining(jobdir, scan=None, allowance_mm: float = 0.0, tool_diameter_m
     balls)."""
     from . import job as job_mod
     from . import replan as replan_mod
-    from .process import load_process
 
     if not (math.isfinite(allowance_mm) and allowance_mm >= 0):
         raise RemanuError(f"--allowance must be 0 or more mm above the nominal, got {allowance_mm}")
@@ -420,7 +419,7 @@ def plan_machining(jobdir, scan=None, allowance_mm: float = 0.0, tool_diameter_m
     if kind is not None and kind != "plane":
         raise InputFileError(jobdir / "summary.json", f"finish milling is planned on plane nominals for now; "
                                                       f"this job's is a {kind}")
-    process = load_process(summary.get("process") or "paw-a3")
+    process = replan_mod.job_process(summary, source=jobdir / "summary.json")
     record = replan_mod.load_job(jobdir, process, summary=summary)
     if not record.defects:
         raise InputFileError(jobdir / "summary.json", "the job has no defect to machine")

@@ -176,6 +176,31 @@ def job_part_thickness(summary: dict) -> float:
     return float(value) if isinstance(value, (int, float)) and value > 0 else 20.0
 
 
+def job_process(summary: dict, process=None, source="summary.json"):
+    """The process a job folder's plan was made with: ``process`` when given (a preset name or a
+    JSON file), else the one its summary names (paw-a3 for an older folder) and, for a re-plan's
+    folder (``"as_built"``), as that re-plan corrected it: the bead it measured and its travel-speed
+    window. The next re-scan then measures the bead against the one its layers were planned with:
+    started from the preset instead, the second re-scan of test_replan.py's job found the bead 9 %
+    smaller than the true process laid it (the first re-scan's correction, 4.92 mm2 against the
+    preset's 4.50, lost). ``source``: the summary's file, named when its record is incomplete."""
+    the_process = load_process(process or summary.get("process") or "paw-a3")
+    built = summary.get("as_built") if process is None else None
+    bead = built.get("measured_bead") if isinstance(built, dict) else None
+    if not isinstance(bead, dict):
+        return the_process
+    try:
+        fit = BeadFit(kind=str(bead["profile"]), area_mm2=float(bead["area_mm2"]), width_mm=float(bead["width_mm"]),
+                      height_mm=float(bead["height_mm"]), rms_mm=float(bead.get("fit_rms_mm", 0.0)))
+        low, high = (float(v) for v in built["travel_speed_window_m_min"])
+    except (KeyError, TypeError, ValueError) as e:
+        raise InputFileError(source, f"the re-plan's \"as_built\" record is incomplete ({e})") from None
+    corrected = fit.process(the_process)
+    if 0 < low < high:
+        corrected = replace(corrected, min_travel_speed_m_min=low, max_travel_speed_m_min=high)
+    return corrected
+
+
 def next_out(folder) -> Path:
     """``folder``/replan-1, or the first of -2, -3, ... not yet there."""
     k = 1
@@ -516,7 +541,7 @@ def replan(jobdir, scan, out=None, process=None, robot: str = "kr5_arc", marker_
         marker_diameter_mm = job_marker_diameter(summary)
     if not marker_diameter_mm or first_scan_markers(summary, jobdir / "summary.json") is None:
         raise _unregistered(scan)           # known before anything is read
-    the_process = load_process(process or summary.get("process") or "paw-a3")
+    the_process = job_process(summary, process, jobdir / "summary.json")
     robot_model = load_robot(robot)
     with job_mod._timer(timings, "read"):
         record = load_job(jobdir, the_process, summary=summary)
