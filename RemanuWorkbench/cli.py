@@ -313,8 +313,8 @@ def build_parser() -> argparse.ArgumentParser:
                          "within the process's window, else 25 %% either way of its speed)")
     sp.add_argument("--tuning", choices=["seeded", "full"], default="seeded",
                     help="the settings the rest is tuned over: seeded (default: the layer counts at the fast end "
-                         "of the speed window, fewest first, until one more layer is expected no flatter) or "
-                         "the full window")
+                         "of the speed window, from one fewer than the window's, until one more layer is expected "
+                         "no flatter) or the full window")
     sp.add_argument("--out", default=None, metavar="DIR", help="default JOBDIR/replan-1, -2, ...")
     sp.set_defaults(func=_cmd_replan)
 

@@ -356,3 +356,20 @@ def test_capped_spacing_adds_passes_until_no_neighbours_are_wider_apart(process)
     assert np.diff(free_x).max() > cap                      # the uncapped passes spread wider
     assert np.diff(capped_x).max() <= cap + 1e-9
     assert len(capped_x) > len(free_x)
+
+
+def test_one_layer_fewer_than_the_window_lays_a_thin_rest_denser(process):
+    """``extra_layers`` -1 (a re-plan's seeded tuning): the count one fewer than the window's
+    fewest is tried too, its passes closer than the window's closest; never fewer than one."""
+    dmap, (defect,) = depth_map(slot(30, 16, 1.6), size_mm=(60.0, 40.0))
+    spacings = [4.0, 5.0]
+    window = toolpath.tune(dmap, defect, process, 0.3, spacings_mm=spacings, extra_layers=(0,))
+    fewer = toolpath.tune(dmap, defect, process, 0.3, spacings_mm=spacings, extra_layers=(-1, 0))
+    counts = sorted(c.layers for c in window.candidates if not c.level_rings)
+    tried = sorted(c.layers for c in fewer.candidates if not c.level_rings)
+    assert tried == sorted(set(counts) | {max(1, counts[0] - 1)})
+    least = min(fewer.candidates, key=lambda c: c.layers)
+    assert least.centre_spacing_mm < min(spacings)
+    shallow, (pit,) = depth_map(slot(30, 16, 0.4), size_mm=(60.0, 40.0))
+    assert min(c.layers for c in toolpath.tune(shallow, pit, process, 0.3, spacings_mm=spacings,
+                                               extra_layers=(-1, 0)).candidates) == 1

@@ -733,7 +733,8 @@ def plan_defects(inspection: Inspection, process: Process, pattern: str = "zigza
 
 def tune_defects(inspection: Inspection, process: Process, flatness_target_mm: float, pattern: str = "zigzag",
                  alternate: str = "reverse", angle_deg: float | None = None, travel_speeds_m_min=None,
-                 wide: bool = True, layer_error_mm: float = 0.0, early_stop: bool = False) -> list[DefectPlan]:
+                 wide: bool = True, layer_error_mm: float = 0.0, early_stop: bool = False,
+                 extra_layers=(0, 1)) -> list[DefectPlan]:
     """Every defect planned with the layer count and travel speed :func:`toolpath.tune` chooses
     within the process window for ``flatness_target_mm`` (the least metal that meets it, else
     the flattest without underfill: its ``tuning`` says which); a defect that every setting
@@ -741,12 +742,13 @@ def tune_defects(inspection: Inspection, process: Process, flatness_target_mm: f
     ``travel_speeds_m_min``: the speeds tried (default the window's, :func:`toolpath.tune`);
     ``wide``: each setting's last layer searched wider (denser passes too), as a target asks;
     ``layer_error_mm``: the bead model's known error per layer, ``early_stop``: fewer layer counts
-    tried with it (:func:`toolpath.tune`)."""
+    tried with it, ``extra_layers``: the counts tried about the window's (:func:`toolpath.tune`)."""
     plans, next_layer = [], 1
     for d in inspection.defects:
         tuning = toolpath.tune(inspection.map_of(d), d, process, flatness_target_mm, first_layer=next_layer,
                                travel_speeds_m_min=travel_speeds_m_min, pattern=pattern, alternate=alternate,
-                               angle_deg=angle_deg, wide=wide, layer_error_mm=layer_error_mm, early_stop=early_stop)
+                               angle_deg=angle_deg, wide=wide, layer_error_mm=layer_error_mm, early_stop=early_stop,
+                               extra_layers=extra_layers)
         if tuning.choice is None:
             layers = layers_mod.slice_defect(inspection.map_of(d), d, process.layer_height_mm, process.overbuild_mm,
                                              first_index=next_layer)

@@ -415,6 +415,13 @@ def with_speed_window(process, factor: float):
 #: planner's whole window (:func:`job.tune_defects`).
 TUNINGS = ("seeded", "full")
 
+#: The layer counts the seeded tuning tries about the window's (:func:`toolpath.tune`): also one
+#: fewer. A rest is thin, and the bead lays a layer thicker than it at the window's widest
+#: spacing; one layer fewer lays it with passes closer (the demo's pocket: 3 layers predicted
+#: 0.408 mm ended 0.676 mm flat under the true process, where the window's 4 ended 0.705; on
+#: test_replan.py's job the groove 0.444 instead of 0.506 mm, the pocket 0.727 instead of 0.739).
+SEEDED_EXTRA_LAYERS = (-1, 0, 1)
+
 
 def seeded_speed(process) -> float:
     """The travel speed (m/min) the seeded tuning of the rest is welded at: the fast end of
@@ -435,8 +442,8 @@ def tune_rest(inspection, process, flatness_target_mm: float, pattern: str = "zi
     underfilled keeps the process's own layers, whose underfill then stops the program), with
     ``tuning`` "full": over the planner's whole window, or "seeded": the layer counts of the
     window (its spacings, as :func:`toolpath.tune` takes them) at one speed, :func:`seeded_speed`,
-    from the fewest up until one more layer is expected no flatter (``early_stop``: on the demo 2
-    settings of the pocket's 4 and of the groove's 3, the same choice); ``layer_error_mm``: the measured
+    from the fewest up, one fewer than the window's included (:data:`SEEDED_EXTRA_LAYERS`), until
+    one more layer is expected no flatter (``early_stop``); ``layer_error_mm``: the measured
     bead's error per layer (:func:`model_error_per_layer`), which a setting's layers add to its
     predicted flatness when the flattest is chosen (:func:`toolpath.tune`)."""
     if tuning not in TUNINGS:
@@ -446,7 +453,7 @@ def tune_rest(inspection, process, flatness_target_mm: float, pattern: str = "zi
                                     layer_error_mm=layer_error_mm)
     return job_mod.tune_defects(inspection, process, flatness_target_mm, pattern=pattern, alternate=alternate,
                                 travel_speeds_m_min=[seeded_speed(process)], wide=False, layer_error_mm=layer_error_mm,
-                                early_stop=True)
+                                early_stop=True, extra_layers=SEEDED_EXTRA_LAYERS)
 
 
 def model_error_per_layer(fit: "BeadFit | None", progress: list) -> float:

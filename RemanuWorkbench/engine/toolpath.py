@@ -1336,7 +1336,8 @@ def tune(dmap, defect, process, flatness_target_mm: float = 0.5, spacings_mm=Non
     The window: ``spacings_mm`` (default the process's ``min/max_centre_spacing_mm``, else 0.55 to
     0.75 bead widths, the range of stable overlap) and ``travel_speeds_m_min`` (default the
     process's ``min/max_travel_speed_m_min``, else the nominal speed only). Each spacing L gives
-    the layer height A/L and the count ceil((D + overbuild)·L/A), plus ``extra_layers``; every
+    the layer height A/L and the count ceil((D + overbuild)·L/A), plus ``extra_layers`` (at least
+    one layer; -1: one fewer, its passes closer than the window's closest); every
     distinct (count, speed) is sliced (layers numbered from ``first_layer``), planned
     (``plan_options`` go to :func:`plan_beads`: ``wide=True`` searches the last layer wider, as
     :func:`job.tune_defects` asks) and laid with the deposition model. The beads of
@@ -1371,7 +1372,7 @@ def tune(dmap, defect, process, flatness_target_mm: float = 0.5, spacings_mm=Non
     settings = []
     for speed in travel_speeds_m_min:
         area = _process_at(process, bead, float(speed), 1.0).centre_spacing_mm   # A at this speed
-        counts = {layer_count(defect.max_depth_mm, area / spacing, process.overbuild_mm) + extra
+        counts = {max(1, layer_count(defect.max_depth_mm, area / spacing, process.overbuild_mm) + extra)
                   for spacing in spacings_mm for extra in extra_layers}
         settings += [(count, float(speed)) for count in sorted(counts)]
     # with the default pattern, one layer of level rings at each speed too, where it fits
