@@ -27,9 +27,12 @@ prediction ranks what the true process does.
 ``--true model|taller|taller_drifting`` (default the test's, taller_drifting): the true process is
 the planner's own bead (what is left is the gap between the two deposition models), 20 % taller
 and 10 % narrower, or that growing 3 % a layer. ``--exact-bead``: the re-plan is given the true
-bead instead of the one it fits (what a perfect fit would buy).
+bead instead of the one it fits (what a perfect fit would buy). ``--twice``: the rest of the new
+re-plan welded but for each defect's last layer, the part scanned again (a third pose), the
+re-plan's folder re-planned (as `remanu replan DEMO/new --scan ...`, in this process) and that
+welded: its flatness against one re-scan's.
 
-    .venv/bin/python benches/bench_replan.py [--points N] [--candidates] [--true KIND] [--exact-bead]
+    .venv/bin/python benches/bench_replan.py [--points N] [--candidates] [--true KIND] [--exact-bead] [--twice]
 """
 from __future__ import annotations
 
@@ -40,6 +43,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -52,6 +56,8 @@ def main():
     ap.add_argument("--true", choices=["model", "taller", "taller_drifting"], default="taller_drifting",
                     help="the true process")
     ap.add_argument("--exact-bead", action="store_true", help="re-plan with the true bead, not the fitted one")
+    ap.add_argument("--twice", action="store_true",
+                    help="re-scan again before each rest's last layer, re-plan the re-plan's folder, weld that")
     args = ap.parse_args()
 
     from RemanuWorkbench.engine import beads, cloud, job, markers, replan, sample
@@ -172,6 +178,33 @@ def main():
                   f"{beads.flatness(final.x, final.y, final.z, inside):.3f} mm ({closed.min():+.3f} to "
                   f"{closed.max():+.3f}), open loop {beads.flatness(final.x, final.y, open_loop.z, inside):.3f} mm "
                   f"({opened.min():+.3f} to {opened.max():+.3f})")
+
+    if args.twice:
+        rest = runs["new"]["plan"]
+        again = sample.PlateField.of(case.grooves, *box)
+        again.z[:] = field.z
+        done = {}
+        for dp in rest.defect_plans:
+            done[dp.defect.id] = len(dp.layers) - 1
+            welded = sample.plan_tracks(replace(rest, defect_plans=[dp]), levels=range(done[dp.defect.id]),
+                                        level_offset=2)
+            sample.lay_tracks(again, welded, case.plate_in_scanner, true)
+        scan2 = root / "before_last.ply"
+        cloud.write_ply(scan2, sample.scan_as_built(again, sample.scanner_at([60.0, -90.0, 400.0], roll_deg=-25.0),
+                                                    n_points=args.points, seed=9, balls=case.cell.ball_centres_plate))
+        second = replan.run_replan(runs["new"]["out"], scan2, out=root / "twice", document_writer=writer).plan
+        for dp in second.defect_plans:
+            sample.lay_tracks(again, sample.plan_tracks(replace(second, defect_plans=[dp]),
+                                                        level_offset=2 + done[dp.defect.id]),
+                              case.plate_in_scanner, true)
+        a2 = json.loads((root / "twice" / "summary.json").read_text())["as_built"]
+        print(f"re-scanned again before each rest's last layer: layers done "
+              f"{[p['layers_done'] for p in a2['per_defect']]}, bead {a2['measured_bead']}")
+        for groove in case.grooves:
+            inside = (groove.depth_at(xy) > 0.2).reshape(xx.shape)
+            print(f"  {type(groove).__name__:<11} twice re-scanned flatness "
+                  f"{beads.flatness(again.x, again.y, again.z, inside):.3f} mm ({again.z[inside].min():+.3f} to "
+                  f"{again.z[inside].max():+.3f})")
 
     if args.candidates:
         rest = runs["new"]["plan"]
