@@ -378,7 +378,8 @@ def test_a_second_rescan_counts_the_rests_layers_done(loop, tmp_path):
     """The re-plan's folder is a job: its rest welded by the true process all but each defect's
     last layer, then scanned again. The layers done are counted against what the model lays per
     layer of that rest (its tuned layers on a deposit rise by other amounts than their slabs: the
-    slab tops took 3 layers done for 2, and the bead fitted to 2 was then half as large again)."""
+    slab tops took 3 layers done for 2, and the bead fitted to 2 was then half as large again);
+    the bead is measured; the rest of the rest, welded, is flatter than one re-scan left it."""
     case, rest = loop["case"], loop["outcome"].plan
     field = sample.PlateField.of(case.grooves, *FIELD_BOX)
     field.z[:] = loop["before_rest"]
@@ -391,9 +392,19 @@ def test_a_second_rescan_counts_the_rests_layers_done(loop, tmp_path):
     scan = tmp_path / "before_last.ply"
     cloud.write_ply(scan, sample.scan_as_built(field, sample.scanner_at([60.0, -90.0, 400.0], roll_deg=-25.0),
                                                seed=9, balls=case.cell.ball_centres_plate))
-    _, extra = replan.replan(loop["jobdir"] / "replan-1", scan, out=tmp_path / "again")
+    second, extra = replan.replan(loop["jobdir"] / "replan-1", scan, out=tmp_path / "again")
     done = {p["defect"]: p["layers_done"] for p in extra["as_built"]["per_defect"]}
     assert done == last
+    # Welded too, the twice re-planned rest ends flatter than the once re-planned one, and whole
+    # (on this job 0.375 and 0.539 mm against 0.444 and 0.727; benches/bench_replan.py --twice on
+    # the demo: 0.559 and 0.519 against 0.622 and 0.676)
+    for dp in second.defect_plans:
+        sample.lay_tracks(field, sample.plan_tracks(replace(second, defect_plans=[dp]),
+                                                    level_offset=2 + last[dp.defect.id]),
+                          case.plate_in_scanner, TRUE)
+    for inside in footprints(case, field):
+        twice, once = surface_figures(field, inside), surface_figures(loop["closed"], inside)
+        assert twice[1] >= 0.0 and twice[0] < once[0], (twice, once)
     # The bead fitted to those layers is the true one's size, not inflated by a miscount, nor
     # measured against the preset's bead rather than the one the rest was planned with (the first
     # re-scan's: started from the preset, this fit came out 9 % small, replan.job_process).
