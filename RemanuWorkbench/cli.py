@@ -284,8 +284,8 @@ def build_parser() -> argparse.ArgumentParser:
     # Checked by JobSpec against toolpath.PATTERNS / ALTERNATIONS (one line, exit 2), not by argparse
     # (usage and a second line); the help names them without importing the planner (a test keeps them equal).
     sp.add_argument("--pattern", default="zigzag", metavar="PATTERN",
-                    help="passes in a layer: zigzag (default; a shallow, smooth defect one layer of rings can fill "
-                         "also gets level rings when they predict flatter), one_way, contour (rings along the "
+                    help="passes in a layer: zigzag (default; a shallow, roundish defect one layer of rings can "
+                         "fill also gets level rings when they predict flatter), one_way, contour (rings along the "
                          "walls) or contour_raster (one ring, then raster passes inside it)")
     sp.add_argument("--alternate", default="reverse", metavar="HOW",
                     help="from one layer to the next: reverse (default: start from the other side), cross "

@@ -694,8 +694,8 @@ def plan_defect_beads(inspection: Inspection, sliced: list, process: Process, pa
                       alternate: str = "reverse", angle_deg: float | None = None) -> list[DefectPlan]:
     """Beads in every layer of every sliced defect, and the deposition prediction they give.
 
-    With the default pattern (``zigzag``), a defect shallow enough for one layer of level rings
-    (:func:`toolpath.level_rings_fit`: long shallow wear, a worn cap) is also planned so
+    With the default pattern (``zigzag``), a roundish defect shallow enough for one layer of level
+    rings (:func:`toolpath.level_rings_fit`: a worn cap or spot) is also planned so
     (:func:`toolpath.plan_level_rings`), and that one layer replaces its sliced layers when it
     predicts flatter with no underfill; the layers of the defects after it are numbered on from
     it."""

@@ -28,7 +28,7 @@ islands (connected parts, planned one after the other). The pass pattern (``PATT
 
 An island too narrow for a ring gets raster passes.
 
-A shallow, smooth defect that one layer of rings can fill (:func:`level_rings_fit`) can also be
+A shallow, roundish defect that one layer of rings can fill (:func:`level_rings_fit`) can also be
 planned as *level rings* (:func:`plan_level_rings`): one layer of contour rings placed one by one
 from the outline inward by the deposition model, their spacing following what is missing under
 them (closer where deeper), so a cap is not stepped in layers; :func:`job.plan_defect_beads` (the
@@ -833,8 +833,8 @@ def level_rings_fit(dmap, defect, process) -> bool:
 
 
 def plan_level_rings(dmap, defect, process, first_layer: int = 1, cell_mm: float = 0.2):
-    """One layer of closed contour rings that fills a shallow, smooth defect (a worn cap, long
-    shallow wear) level: ([layer], beads), or None when no ring fits.
+    """One layer of closed contour rings that fills a shallow, roundish defect (a worn cap or
+    spot) level: ([layer], beads), or None when no ring fits.
 
     Straight passes of one bead lay the same thickness all along them, so a cap that needs 0.2 mm
     at its rim and 1.2 mm at its centre can only be stepped in layers, each step the height of a
