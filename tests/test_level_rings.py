@@ -109,13 +109,8 @@ def test_the_ring_layer_is_flatter_than_sliced_layers_and_is_chosen(cap, process
     # the default planner takes the ring layer; a second defect's layers are numbered on from it
     twice = lambda u, v: np.maximum(cap_depth(u - 60.0, v), slot(30, 20, 3.0, centre=(-60.0, 0.0))(u, v))  # noqa: E731
     dmap2, found = depth_map(twice, size_mm=(200.0, 80.0))
-    sliced2 = []
-    next_index = 1
-    for d in found:
-        ls = layers.slice_defect(dmap2, d, process.layer_height_mm, process.overbuild_mm, first_index=next_index)
-        next_index += len(ls)
-        sliced2.append((d, ls))
-    plans = job.plan_defect_beads(_OneMap(dmap2), sliced2, process)
+    inspection = _OneMap(dmap2, found)
+    plans = job.plan_defect_beads(inspection, job.slice_defects(inspection, process), process)
     by_depth = sorted(plans, key=lambda dp: dp.defect.max_depth_mm)
     shallow, deep = by_depth
     assert len(shallow.layers) == 1 and all(b.closed or b.path is None or len(b.path) == 2 for b in shallow.beads)
@@ -128,10 +123,12 @@ def test_the_ring_layer_is_flatter_than_sliced_layers_and_is_chosen(cap, process
 
 
 class _OneMap:
-    """What job.plan_defect_beads reads of an inspection: the map of each defect (one here)."""
+    """What job.slice_defects and job.plan_defect_beads read of an inspection: its defects and
+    the map of each (one here)."""
 
-    def __init__(self, dmap):
+    def __init__(self, dmap, defects):
         self.dmap = dmap
+        self.defects = defects
 
     def map_of(self, defect):
         return self.dmap

@@ -92,6 +92,11 @@ class DeviationMap:
         start = present[(k + 1) % len(present)]
         return start + (cols - start) % nx
 
+    def all_round(self, cols) -> bool:
+        """True when the columns ``cols`` (as :meth:`contiguous_cols` takes them) cover every
+        column of a closed map: a region going all round it."""
+        return self.closed and np.unique(np.asarray(cols) % self.shape[1]).size == self.shape[1]
+
     def cell_index(self, uv) -> tuple[np.ndarray, np.ndarray]:
         """(rows, cols) of the cells holding surface points ``uv`` (k, 2) mm, u taken round the
         seam of a closed map; −1 where a point lies off the map."""
@@ -641,7 +646,7 @@ def solid_grid(dmap: DeviationMap, defect: Defect) -> SolidGrid:
     below = defect.depth > 0
     rows, depth = defect.rows[below], defect.depth[below]
     cols = dmap.contiguous_cols(defect.cols[below])
-    ring = dmap.closed and np.unique(cols % dmap.shape[1]).size == dmap.shape[1]
+    ring = dmap.all_round(cols)
     r0, c0 = rows.min(), cols.min()
     ny, nx = rows.max() - r0 + 1, cols.max() - c0 + 1
     cell = np.zeros((ny + 2, nx + 2), bool)

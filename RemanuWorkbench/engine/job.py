@@ -694,7 +694,7 @@ def plan_defect_beads(inspection: Inspection, sliced: list, process: Process, pa
                       alternate: str = "reverse", angle_deg: float | None = None) -> list[DefectPlan]:
     """Beads in every layer of every sliced defect, and the deposition prediction they give.
 
-    With the default pattern (``zigzag``), a roundish defect shallow enough for one layer of level
+    Under the default pattern (``zigzag``), a roundish defect shallow enough for one layer of level
     rings (:func:`toolpath.level_rings_fit`: a worn cap or spot) is also planned so
     (:func:`toolpath.plan_level_rings`), and that one layer replaces its sliced layers when it
     predicts flatter with no underfill; the layers of the defects after it are numbered on from
@@ -706,7 +706,7 @@ def plan_defect_beads(inspection: Inspection, sliced: list, process: Process, pa
         beads = toolpath.plan_beads(layers, process, pattern=pattern, angle_deg=angle_deg, alternate=alternate)
         dmap = inspection.map_of(d)
         planned = DefectPlan(d, layers, beads, beads_mod.predict_deposition(dmap, d, beads, process))
-        if pattern == "zigzag" and layers and toolpath.level_rings_fit(dmap, d, process):
+        if layers and toolpath.level_rings_fit(dmap, d, process, pattern):
             rings = toolpath.plan_level_rings(dmap, d, process, first_layer=layers[0].index)
             if rings is not None:
                 ringed = DefectPlan(d, *rings, beads_mod.predict_deposition(dmap, d, rings[1], process))

@@ -813,19 +813,18 @@ LEVEL_RING_TOP_SHARES = (0.45, 0.55, 0.65, 0.75, 0.85)
 LEVEL_RING_MAX_ASPECT = 1.5
 
 
-def level_rings_fit(dmap, defect, process) -> bool:
-    """Whether one layer of level rings (:func:`plan_level_rings`) can fill ``defect``: its depth
+def level_rings_fit(dmap, defect, process, pattern: str = "zigzag") -> bool:
+    """Whether one layer of level rings (:func:`plan_level_rings`) is tried for ``defect``: only
+    under the default ``pattern`` (zigzag; another is the user's choice), and only if it can fill
+    the defect: its depth
     plus the overbuild no more than the thickest layer rings lay, and its footprint not all round
     a closed surface (a band round a shaft has no inside to ring towards), and roundish: no longer
     than :data:`LEVEL_RING_MAX_ASPECT` times its width."""
     bead = bead_model.process_bead(process)
     thickest = bead.area_mm2 / (LEVEL_RING_MIN_SHARE * bead.width_mm)
-    if defect.max_depth_mm + process.overbuild_mm > thickest:
+    if pattern != "zigzag" or defect.max_depth_mm + process.overbuild_mm > thickest or dmap.all_round(defect.cols):
         return False
-    cols = np.asarray(defect.cols)
-    if dmap.closed and np.unique(cols % dmap.shape[1]).size == dmap.shape[1]:
-        return False
-    centres = dmap.cell_centres(defect.rows, dmap.contiguous_cols(cols))
+    centres = dmap.cell_centres(defect.rows, dmap.contiguous_cols(defect.cols))
     if len(centres) < 3:
         return False
     spread = np.linalg.eigvalsh(np.cov(centres.T))              # squares of the principal half-axes, up to a factor
@@ -856,9 +855,10 @@ def plan_level_rings(dmap, defect, process, first_layer: int = 1, cell_mm: float
 
     bead = bead_model.process_bead(process)
     total = defect.max_depth_mm + process.overbuild_mm
-    (layer,) = slice_defect(dmap, defect, total + 1e-6, process.overbuild_mm, first_index=first_layer)[:1] or (None,)
-    if layer is None:
+    sliced = slice_defect(dmap, defect, total, process.overbuild_mm, first_index=first_layer)    # one layer
+    if not sliced:
         return None
+    (layer,) = sliced
     rings = _LevelRings.of(layer, process, bead, cell_mm)
     if rings is None:
         return None
@@ -869,8 +869,7 @@ def plan_level_rings(dmap, defect, process, first_layer: int = 1, cell_mm: float
             best = found
     if best is None:
         return None
-    _, offsets, paths = best
-    layer = replace(layer, height_mm=total)
+    paths = best[2]
     beads = [Bead(layer=layer.index, defect=layer.defect, index=i + 1, start=p[0], end=p[-1], path=p)
              for i, p in enumerate(paths)]
     return [layer], beads
@@ -1375,10 +1374,10 @@ def tune(dmap, defect, process, flatness_target_mm: float = 0.5, spacings_mm=Non
         counts = {max(1, layer_count(defect.max_depth_mm, area / spacing, process.overbuild_mm) + extra)
                   for spacing in spacings_mm for extra in extra_layers}
         settings += [(count, float(speed)) for count in sorted(counts)]
-    # with the default pattern, one layer of level rings at each speed too, where it fits
-    rings = plan_options.get("pattern", "zigzag") == "zigzag"
-    settings += [(None, float(speed)) for speed in travel_speeds_m_min if rings and
-                 level_rings_fit(dmap, defect, _process_at(process, bead, float(speed), total))]
+    # one layer of level rings at each speed too, where it is tried
+    pattern = plan_options.get("pattern", "zigzag")
+    settings += [(None, float(speed)) for speed in travel_speeds_m_min
+                 if level_rings_fit(dmap, defect, _process_at(process, bead, float(speed), total), pattern)]
     candidates, plans, predictions = [], [], []
     best_at: dict = {}                          # speed -> the least expected flatness so far, sound
     stopped: set = set()
