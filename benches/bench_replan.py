@@ -7,14 +7,15 @@ the command writes (the FreeCAD document too, when FreeCAD is there):
 
 - baseline, the path before issue 15's speed work, in this process: the markers found with the
   old vote sample (a twelfth of the radius), the rest tuned over the planner's full window, the
+  as-built surface a Poisson reconstruction (beside the tuning, in the helper process), the
   document written after the report;
 - new, in this process: the defaults (votes at a sixth of the radius, the tuning "seeded": every
-  layer count of the window at its fast speed only, the document written by a process of its own,
-  started before the re-plan, beside the report);
+  layer count of the window at its fast speed only, the surface the as-built map's grid, the
+  document written by a process of its own, started before the re-plan, beside the report);
 - new, as a user runs it: `remanu replan` in a fresh interpreter (its start and imports counted).
 
-Printed: the seconds per stage of baseline and new (summary.json's ``timings_s``; "surface"
-runs beside the tuning, "document" beside the report in the new path, so stages overlap and do
+Printed: the seconds per stage of baseline and new (summary.json's ``timings_s``; the baseline's
+"surface" runs beside the tuning, "document" beside the report in the new path, so stages overlap and do
 not add up to the wall time), the wall times, the KRL check of each program written, and the
 flatness the true process ends with when it welds each re-plan, against open loop. The machine's
 load is printed with them: the numbers are only comparable within one run.
@@ -99,12 +100,24 @@ def main():
 
     runs = {}
     new_share = markers.VOTE_SPACING_SHARE
+    seen_as_built, map_mesh = replan.register_as_built, replan.map_mesh
+
+    def poisson_beside(*args, **keywords):
+        """The baseline's surface: the registered as-built cloud's Poisson, started after the registration."""
+        seen = seen_as_built(*args, **keywords)
+        record, timings = args[0], args[4] if len(args) > 4 else keywords.get("timings", {})
+        future = job.surface_beside(timings, seen.cloud, record.nominal, first.process.map_cell_mm)
+        replan.map_mesh = lambda _map: future.result()
+        return seen
+
     for name, share, options in (("baseline", 1 / 12, {"tuning": "full", "document_beside": False}),
                                  ("new", new_share, {"tuning": "seeded", "document_beside": True})):
         markers.VOTE_SPACING_SHARE = share
+        replan.register_as_built = poisson_beside if name == "baseline" else seen_as_built
         load = os.getloadavg()[0]
         t0 = time.perf_counter()
         outcome = replan.run_replan(demo_dir, scan, out=root / name, document_writer=writer, **options)
+        replan.map_mesh = map_mesh
         runs[name] = {"wall": time.perf_counter() - t0, "load": load, "plan": outcome.plan, "out": root / name,
                       "status": outcome.exit_status}
     markers.VOTE_SPACING_SHARE = new_share

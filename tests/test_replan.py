@@ -204,6 +204,15 @@ def test_the_replan_folder_is_a_job_for_the_next_rescan(loop):
     assert gaps.max() < 0.05
     assert sorted(d.id for d in record.defects) == sorted(d["id"] for d in loop["summary"]["defects"])
     assert sum(len(b) for b in record.beads.values()) == sum(len(L["beads"]) for L in loop["summary"]["layers"])
+    # Its surface is the as-built map's own (surface.map_mesh): against the simulated part it was
+    # scanned from (the field after the 2 layers, plate frame), to the scanner's noise averaged per cell.
+    vertices = np.asarray(cloud.read_mesh(out / "surface.ply").vertices)
+    assert 0.99 * np.isfinite(record.before.raw).sum() < len(vertices) <= np.isfinite(record.before.raw).sum()
+    plate = loop["case"].plate_in_scanner.inverse().apply(vertices)
+    scanned = replace(loop["closed"], z=loop["before_rest"])
+    error = plate[:, 2] - scanned.heights_at(plate[:, :2])
+    assert np.median(np.abs(error)) < 0.02
+    assert np.percentile(np.abs(error), 99) < 0.15
 
 
 def test_the_true_process_keeps_its_area_and_its_shape():

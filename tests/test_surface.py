@@ -184,3 +184,49 @@ def test_a_script_without_a_main_guard_builds_its_surface_in_a_thread(tmp_path):
                           env={**os.environ, "PYTHONPATH": str(root)})
     assert done.returncode == 0, done.stderr
     assert done.stdout.count("surface True") == 1
+
+
+def test_the_map_mesh_is_the_maps_own_cells_on_a_plate_and_round_a_shaft():
+    """surface.map_mesh (a re-plan's surface.ply): the truth is the sampled surface itself. On a
+    plane, a dimple w = -(1 - r²/100) sampled on the grid: every vertex lies at its cell centre at
+    the cell's mean (no smoothing: the deepest vertex is the deepest cell), the normals point to
+    the outside (+w), and a corner the scan did not see is left open. Round a shaft (a closed map), the mesh
+    closes over the seam: no open border, and its area is the cylinder's to the grid's chord error."""
+    from RemanuWorkbench.engine.defect import deviation_map
+    from RemanuWorkbench.engine.frames import Frame
+    from RemanuWorkbench.engine.nominal import CylinderNominal, PlaneNominal
+
+    rng = np.random.default_rng(0)
+    plane = PlaneNominal(Frame.identity(), 0.0, 1.0)
+    uv = rng.uniform(-20, 20, (200_000, 2))
+    uv = uv[(uv[:, 0] < 15) | (uv[:, 1] < 15)]                          # a 5 x 5 mm corner not scanned
+    r2 = (uv ** 2).sum(axis=1)
+    w = np.where(r2 < 100, -(1 - r2 / 100), 0.0)
+    dmap = deviation_map(np.column_stack([uv, w]), plane, 0.5)
+    mesh = surface.map_mesh(dmap)
+    seen = np.isfinite(dmap.raw)
+    assert len(mesh.vertices) == seen.sum()
+    rows, cols = dmap.cell_index(np.asarray(mesh.vertices)[:, :2])
+    assert (rows >= 0).all()
+    np.testing.assert_allclose(np.asarray(mesh.vertices)[:, 2], dmap.raw[rows, cols], atol=1e-12)
+    assert np.asarray(mesh.vertices)[:, 2].min() == pytest.approx(np.nanmin(dmap.raw), abs=1e-12)
+    assert (np.asarray(mesh.face_normals)[:, 2] > 0.97).all()            # the dimple's steepest slope is 0.2
+    row, col = dmap.cell_index(np.array([[18.25, 18.25]]))
+    assert not seen[row[0], col[0]]
+    # no surface is made up over the corner the scan did not see: its middle is 3 mm from the mesh
+    foot, _, _ = MeshSurface.from_trimesh(mesh).closest(np.array([[18.0, 18.0, 0.0]]))
+    assert np.linalg.norm(foot[0] - [18.0, 18.0, 0.0]) > 2.5
+
+    shaft = CylinderNominal(Frame.identity(), 30.0, 0.0, 1, 0.0, 1.0)
+    theta = rng.uniform(0, 2 * np.pi, 300_000)
+    z = rng.uniform(0, 40, len(theta))
+    points = np.column_stack([30 * np.cos(theta), 30 * np.sin(theta), z])
+    ring = deviation_map(points, shaft, 1.0)
+    assert ring.closed
+    mesh = surface.map_mesh(ring)
+    edges = mesh.edges_sorted
+    _, uses = np.unique(edges, axis=0, return_counts=True)
+    open_edges = (uses == 1).sum()
+    assert open_edges == 2 * ring.shape[1]                            # only the two ends of the shaft
+    centres = 39 * ring.cell_mm                     # first to last row of cell centres (the cell fits the period)
+    assert mesh.area == pytest.approx(2 * np.pi * 30 * centres, rel=2e-4)

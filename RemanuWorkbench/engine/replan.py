@@ -43,6 +43,7 @@ from .errors import InputFileError, RemanuError
 from .frames import Frame
 from .nominal import PlaneNominal
 from .process import load_process
+from .surface import map_mesh
 from .toolpath import Bead
 
 
@@ -609,9 +610,12 @@ def replan(jobdir, scan, out=None, process=None, robot: str = "kr5_arc", marker_
     inspection = job_mod.Inspection(source=str(scan), cloud=cloud, nominal=nominal, deviation=after,
                                     defects=remaining, points_read=points_read, timings=timings, markers=markers,
                                     overbuild=overbuild, fit=fit_check, segmentation=segmentation)
-    # The as-built surface (first scanner frame) beside the planning, as `plan` builds it: the
-    # output folder is then a job folder itself, which the next re-scan is registered to.
-    surface = job_mod.surface_beside(timings, cloud, nominal, after.cell_mm)
+    # The as-built surface (first scanner frame): the output folder is then a job folder itself,
+    # which the next re-scan is registered to. It is the map's surface (what the rest is measured
+    # on and deviation.npz keeps), not a Poisson reconstruction as `plan` builds: that took 3.6 s
+    # of CPU beside the tuning, on 2 cores the one this command waits for.
+    with job_mod._timer(timings, "surface"):
+        surface = map_mesh(after)
     with job_mod._timer(timings, "layers_beads_prediction"):
         if flatness_target_mm is None:
             defect_plans = job_mod.plan_defects(inspection, corrected, pattern=pattern, alternate=alternate)
@@ -630,7 +634,7 @@ def replan(jobdir, scan, out=None, process=None, robot: str = "kr5_arc", marker_
             source=Path(scan).name, part_thickness_mm=part_thickness_mm)
     the_plan = job_mod.Plan(spec=spec, inspection=inspection, process=corrected, defect_plans=defect_plans,
                             program=program, simulation=simulation, placement=placement, problems=problems,
-                            timings=timings, surface=surface.result())
+                            timings=timings, surface=surface)
     planned = {dp.defect.id: dp for dp in defect_plans}
     per_defect = []
     for p in progress:

@@ -2,9 +2,9 @@
 
 In: a :class:`~.cloud.Cloud` (mm, scanner frame) with or without normals, or a triangle mesh.
 Out: ``trimesh.Trimesh`` display meshes in the same frame (Open3D screened Poisson with trimming of
-the low-density, extrapolated parts; ball pivoting), and :class:`MeshSurface`, the exact
-closest-point and ray queries on a mesh (Open3D's BVH ``RaycastingScene``) that registration and
-mesh nominals measure against.
+the low-density, extrapolated parts; ball pivoting; a deviation map's grid), and
+:class:`MeshSurface`, the exact closest-point and ray queries on a mesh (Open3D's BVH
+``RaycastingScene``) that registration and mesh nominals measure against.
 """
 from __future__ import annotations
 
@@ -43,6 +43,35 @@ def poisson_mesh(cloud: Cloud, depth: int = 9, density_drop: float = 0.5, max_ga
     invented = (gap > reach) | (densities < np.median(densities) - density_drop)
     mesh.remove_vertices_by_mask(invented)
     return clean_mesh(mesh)
+
+
+def map_mesh(dmap):
+    """The surface a :class:`~.defect.DeviationMap` measured, as a ``trimesh.Trimesh`` (mm, the
+    map's nominal's frame, the scanner's): a vertex at each cell's centre raised by its mean
+    deviation (``raw``, the scan's own points averaged: no smoothing), two triangles between every
+    four neighbouring cells that all hold points (a closed map's last column joins its first),
+    turning counter-clockwise in (u, v) (normals to the part's outside). Cells the map leaves empty
+    (beyond what the scan covered; inside it the map fills a cell from its neighbours) are holes. Where the map is what was measured (a re-plan's, against which the next re-scan is
+    measured) this is the scan's surface at the map's resolution in a few milliseconds, without a
+    reconstruction (Poisson: 3.6 s of CPU on the demo's re-scan) that rounds groove floors."""
+    import trimesh
+
+    height = np.asarray(dmap.raw, float)
+    ny, nx = height.shape
+    seen = np.isfinite(height)
+    rows, cols = np.nonzero(seen)
+    index = np.full((ny, nx), -1, np.int64)
+    index[rows, cols] = np.arange(len(rows))
+    vertices = dmap.nominal.from_surface(np.column_stack([dmap.cell_centres(rows, cols), height[rows, cols]]))
+    if dmap.closed:
+        index = np.hstack([index, index[:, :1]])          # the seam: column nx - 1 meets column 0
+    a, b, c, d = index[:-1, :-1], index[:-1, 1:], index[1:, 1:], index[1:, :-1]
+    whole = (a >= 0) & (b >= 0) & (c >= 0) & (d >= 0)
+    a, b, c, d = a[whole], b[whole], c[whole], d[whole]
+    faces = np.vstack([np.column_stack([a, b, c]), np.column_stack([a, c, d])])
+    mesh = trimesh.Trimesh(vertices=np.asarray(vertices, float), faces=faces, process=False)
+    mesh.remove_unreferenced_vertices()
+    return mesh
 
 
 def ball_pivoting_mesh(cloud: Cloud, radii_mm=None):
