@@ -396,6 +396,46 @@ class RepairJobCase(PlanChecks, unittest.TestCase):
             self.assertTrue(doc.getObject(f"Defect{d.id}").Shape.isValid())
         self.assertEqual(doc.getObject("Program").Source.splitlines()[0], "&ACCESS RVP")
 
+    def test_a_document_prepared_ahead_is_the_one_written_without(self):
+        """prepare_repair_document (replan's document process, while the rest is tuned) makes the
+        defect solids and defects.step of the inspection; the document then takes them, and holds
+        what it holds without (the same solids, the same STEP volumes). Prepared for another
+        inspection (one defect fewer), nothing of it is taken and the STEP holds every defect."""
+        from dataclasses import replace
+        from pathlib import Path
+
+        import Part
+
+        from RemanuWorkbench.cad import shapes
+        from RemanuWorkbench.gui import document
+
+        made = []
+        self.addCleanup(shapes.make_ahead, [])
+
+        def written(name, prepared=None):
+            if prepared is not None:
+                document.prepare_repair_document(prepared)
+                made.append(document._STEP_AHEAD[0][1])
+            path, step = (os.path.join(self.tmp, f"{name}.{ext}") for ext in ("FCStd", "step"))
+            document.write_repair_document(self.plan, path, defects_step=Path(step))
+            doc = FreeCAD.openDocument(path)
+            self.addCleanup(lambda: FreeCAD.closeDocument(doc.Name))
+            solids = [round(doc.getObject(f"Defect{d.id}").Shape.Volume, 6) for d in self.plan.inspection.defects]
+            read = Part.Shape()
+            read.read(step)
+            return solids, sorted(round(s.Volume, 3) for s in read.Solids)
+
+        plain = written("plain")
+        self.assertGreater(len(plain[1]), 0)
+        ahead = written("ahead", self.plan.inspection)
+        self.assertEqual(ahead, plain)
+        self.assertEqual(len(shapes._AHEAD), len(self.plan.inspection.defects) + len(self.plan.inspection.overbuild))
+        self.assertEqual(document._STEP_AHEAD, [])              # taken, and its temporary folder removed
+        self.assertFalse(made[0].parent.exists())
+        fewer = replace(self.plan.inspection, defects=self.plan.inspection.defects[:-1])
+        self.assertEqual(written("other", fewer), plain)
+        self.assertFalse(made[1].parent.exists())
+
     def test_defect_solids_are_compact_and_hold_the_engines_volume(self):
         """Each defect's document solid: per connected solid one face on the (plane) nominal, a
         planar wall per straight run of the outline, the scanned floor in fewer triangles than the

@@ -176,6 +176,32 @@ _SIDES = (((0, 0), (0, 1), (-1, 0)), ((0, 1), (1, 1), (0, 1)),
           ((1, 1), (1, 0), (1, 0)), ((1, 0), (0, 0), (0, -1)))
 
 
+#: Solids made ahead of the document that shows them (:func:`make_ahead`), by :func:`grid_key`.
+_AHEAD: dict = {}
+
+
+def grid_key(grid) -> bytes:
+    """A digest of everything a grid's solid (:func:`defect_shape`) is made from: its cells, its
+    corners on the nominal and below it (scanner frame), whether it goes all round."""
+    import hashlib
+
+    digest = hashlib.blake2b(digest_size=20)
+    for array in (grid.cell, grid.corners(False), grid.corners(True)):
+        digest.update(repr(array.shape).encode())
+        digest.update(np.ascontiguousarray(array).tobytes())
+    digest.update(b"ring" if grid.ring else b"open")
+    return digest.digest()
+
+
+def make_ahead(grids) -> None:
+    """Make the solids of ``grids`` (engine ``SolidGrid``) now, for :func:`defect_shape` to take
+    when the document asks for them: a process that writes a document makes them while the plan
+    it waits for is still being made (``job.DocumentProcess.prepare``). Those made before are dropped."""
+    _AHEAD.clear()
+    for grid in grids:
+        _AHEAD[grid_key(grid)] = defect_shape(grid)
+
+
 def defect_shape(grid, tolerance_mm: float = SURFACE_TOLERANCE_MM) -> Part.Shape:
     """The solid of a defect or an overbuild region (engine ``SolidGrid``, scanner frame, mm) as
     Part solids with as few faces as its geometry allows: on the nominal one planar face (holes
@@ -184,9 +210,14 @@ def defect_shape(grid, tolerance_mm: float = SURFACE_TOLERANCE_MM) -> Part.Shape
     triangles through the grid's corners, fewer where it is flat (:func:`thin_out`: each corner
     stays within ``tolerance_mm``, mm, of them; the outline keeps its shape, and its corners where
     it turns). The faces share their edges: a shell as built, no sewing. One Part solid per
-    connected group of cells (a compound of several); an empty shape for no cell."""
+    connected group of cells (a compound of several); an empty shape for no cell. A solid
+    :func:`make_ahead` made of the same grid is taken as it is (a copy)."""
     from scipy import ndimage
 
+    if _AHEAD and tolerance_mm == SURFACE_TOLERANCE_MM:
+        made = _AHEAD.get(grid_key(grid))
+        if made is not None:
+            return made.copy()
     groups, count = ndimage.label(grid.cell)
     if count == 0:
         return Part.Shape()

@@ -1177,6 +1177,15 @@ class DocumentProcess:
             self._pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"))
             self._pool.submit(_ready, document_writer)
 
+    def prepare(self, inspection: Inspection) -> None:
+        """Hand the process the ``inspection`` the plan is being made from, so that it makes what
+        the document needs of it alone (the writer's ``prepare``, when it has one) while this
+        process plans; the scan's points stay here. Nothing waits for it: :meth:`submit`'s work
+        comes after it, and a failure in it only leaves the writer to do it all."""
+        prepare = getattr(self.writer, "prepare", None)
+        if self._pool is not None and prepare is not None:
+            self._pool.submit(_timed_work, prepare, (replace(inspection, cloud=None),))
+
     def submit(self, the_plan: Plan, path: Path, defects_step: Path) -> Callable:
         """Start writing; returns a function that waits for it: (the writer's value, its seconds),
         or raises what the writer raised (a :class:`RemanuError` with its message)."""

@@ -547,7 +547,7 @@ def _assign_ids(remaining: list, record: JobRecord, after) -> list:
 def replan(jobdir, scan, out=None, process=None, robot: str = "kr5_arc", marker_diameter_mm: float | None = None,
            flatness_target_mm: float | None = FLATNESS_TARGET_MM, pattern: str = "zigzag", alternate: str = "reverse",
            part_thickness_mm: float | None = None, speed_factor: float = SPEED_FACTOR, report=lambda s: None,
-           tuning: str = "seeded"):
+           tuning: str = "seeded", inspected=lambda inspection: None):
     """Register ``scan`` (the as-built part) to the job of ``jobdir``, measure what was deposited,
     fit the bead and plan what is left (module docstring). ``process``: the job's preset (default
     the one its summary names); ``marker_diameter_mm``: the tooling balls' diameter, to find them
@@ -557,8 +557,9 @@ def replan(jobdir, scan, out=None, process=None, robot: str = "kr5_arc", marker_
     the process's own heights), its travel speed within the process's window or, when it gives
     none, within ``speed_factor`` of its speed either way (:func:`with_speed_window`), over the
     settings ``tuning`` names (:func:`tune_rest`: "seeded" from the measured bead, or "full"); the rest as
-    ``plan`` takes them. Returns (the :class:`job.Plan` of the rest, its ``{"as_built": ...}``
-    summary record); nothing is written."""
+    ``plan`` takes them; ``inspected``: called with the rest's :class:`job.Inspection` as soon as
+    it is made, before the tuning (:meth:`job.DocumentProcess.prepare`). Returns (the
+    :class:`job.Plan` of the rest, its ``{"as_built": ...}`` summary record); nothing is written."""
     from .robot.model import load_robot
 
     t0 = time.perf_counter()
@@ -614,6 +615,7 @@ def replan(jobdir, scan, out=None, process=None, robot: str = "kr5_arc", marker_
     # which the next re-scan is registered to. It is the map's surface (what the rest is measured
     # on and deviation.npz keeps), not a Poisson reconstruction as `plan` builds: that took 3.6 s
     # of CPU beside the tuning, on 2 cores the one this command waits for.
+    inspected(inspection)
     with job_mod._timer(timings, "surface"):
         surface = map_mesh(after)
     with job_mod._timer(timings, "layers_beads_prediction"):
@@ -694,6 +696,8 @@ def run_replan(jobdir, scan, out=None, report=lambda s: None, document_writer=No
     # Started first, the document's process imports what it needs while the rest is re-planned.
     beside = job_mod.DocumentProcess(document_writer) if document_writer is not None and document_beside else False
     try:
+        if beside:
+            options["inspected"] = beside.prepare
         the_plan, extra = replan(jobdir, scan, out=out, report=report, **options)
         return job_mod.write_outputs(the_plan, report, extra, document_writer=document_writer,
                                      document_beside=beside)

@@ -49,10 +49,11 @@ def map_mesh(dmap):
     """The surface a :class:`~.defect.DeviationMap` measured, as a ``trimesh.Trimesh`` (mm, the
     map's nominal's frame, the scanner's): a vertex at each cell's centre raised by its mean
     deviation (``raw``, the scan's own points averaged: no smoothing), two triangles between every
-    four neighbouring cells that all hold points (a closed map's last column joins its first),
+    four neighbouring cells that all have a height (a closed map's last column joins its first),
     turning counter-clockwise in (u, v) (normals to the part's outside). Cells the map leaves empty
-    (beyond what the scan covered; inside it the map fills a cell from its neighbours) are holes. Where the map is what was measured (a re-plan's, against which the next re-scan is
-    measured) this is the scan's surface at the map's resolution in a few milliseconds, without a
+    (beyond what the scan covered; inside it the map fills a cell from its neighbours) are holes.
+    Where the map is what was measured (a re-plan's, against which the next re-scan is measured)
+    this is the scan's surface at the map's resolution in a few milliseconds, without a
     reconstruction (Poisson: 3.6 s of CPU on the demo's re-scan) that rounds groove floors."""
     import trimesh
 

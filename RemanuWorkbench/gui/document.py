@@ -40,7 +40,8 @@ def _recompute_and_save(doc, path: Path) -> None:
 def write_repair_document(the_plan, path: Path, defects_step: Path | None = None) -> str | None:
     """Write ``the_plan`` as a RepairJob document at ``path`` (atomically); returns its file name,
     or None when FreeCAD is not installed. With ``defects_step``, the defect solids (Part solids,
-    scanner frame, mm) are also exported there as one STEP file, for CAM or inspection software."""
+    scanner frame, mm) are also exported there as one STEP file, for CAM or inspection software.
+    What :func:`prepare_repair_document` made of the plan's inspection beforehand is taken."""
     App = import_freecad()
     if App is None:
         return None
@@ -54,19 +55,75 @@ def write_repair_document(the_plan, path: Path, defects_step: Path | None = None
         if defects_step is not None:
             solids = [o for o in doc.Objects if isinstance(getattr(o, "Proxy", None), Defect)]
             if solids:
-                export_step([o.Shape for o in solids], Path(defects_step))
+                export_step([o.Shape for o in solids], Path(defects_step),
+                            grids=[o.Proxy.cached()[1] for o in solids])
     finally:
         App.closeDocument(doc.Name)
     return path.name
 
 
-def export_step(shapes, path: Path) -> None:
-    """Write Part shapes as one STEP file, atomically (temporary file, then rename)."""
-    import Part
+#: The defects' STEP file :func:`prepare_repair_document` wrote ahead: (its grids' keys, its path).
+_STEP_AHEAD: list = []
+
+
+def prepare_repair_document(inspection) -> None:
+    """What the document of a plan needs of its ``inspection`` alone, made while the plan is: the
+    solids of its defects and overbuild regions (:func:`cad.shapes.make_ahead`) and the defects'
+    STEP file (in a temporary folder, moved into place by :func:`export_step` when the document's
+    solids are the same). ``replan`` hands it to the process that writes its document
+    (``job.DocumentProcess.prepare``) before the rest is tuned; the 2 s this takes on the demo's
+    re-plan then no longer follow the plan."""
+    if import_freecad() is None:
+        return
+    import tempfile
+
+    from ..cad import shapes, stages
+    from ..engine.defect import solid_grid
+
+    grids = [solid_grid(inspection.map_of(d), d) for d in inspection.defects]
+    shapes.make_ahead(grids + [stages.overbuild_solid(inspection, region) for region in inspection.overbuild])
+    if grids:
+        from multiprocessing.util import Finalize
+
+        folder = tempfile.mkdtemp(prefix="remanu-step-")
+        _forget_step_ahead()
+        Finalize(None, _forget_step_ahead, exitpriority=0)     # gone at exit when no document took it
+        _STEP_AHEAD.append(([shapes.grid_key(g) for g in grids], Path(folder) / "defects.step"))
+        _export_compound([shapes.defect_shape(g) for g in grids], _STEP_AHEAD[0][1])
+
+
+def _forget_step_ahead() -> None:
+    import shutil
+
+    for _, made in _STEP_AHEAD:
+        shutil.rmtree(made.parent, ignore_errors=True)
+    _STEP_AHEAD.clear()
+
+
+def export_step(shapes, path: Path, grids=None) -> None:
+    """Write Part shapes as one STEP file, atomically (temporary file, then rename). ``grids``:
+    the engine grids the shapes were made from, when they are defect solids: the file
+    :func:`prepare_repair_document` wrote of the same grids is then taken instead."""
+    import shutil
+
+    from ..cad.shapes import grid_key
 
     tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
-    Part.Compound(list(shapes)).exportStep(str(tmp))
+    if grids is not None and _STEP_AHEAD and _STEP_AHEAD[0][0] == [grid_key(g) for g in grids]:
+        shutil.copyfile(_STEP_AHEAD[0][1], tmp)
+    else:
+        _export_compound(shapes, tmp)
+    _forget_step_ahead()
     os.replace(tmp, path)
+
+
+def _export_compound(shapes, path: Path) -> None:
+    import Part
+
+    Part.Compound(list(shapes)).exportStep(str(path))
+
+
+write_repair_document.prepare = prepare_repair_document     # see job.DocumentProcess.prepare
 
 
 def run_job_file(job_file, out=None) -> Path:
