@@ -516,3 +516,24 @@ def test_a_replans_folder_plans_on_with_the_bead_it_measured(loop):
     broken = dict(loop["summary"], as_built=dict(a, measured_bead={"width_mm": 7.0}))
     with pytest.raises(RemanuError, match=r"^/some/job/summary.json: the re-plan's \"as_built\" record is incomplete"):
         replan.job_process(broken, source="/some/job/summary.json")
+
+
+def test_the_rests_tuned_beside_in_the_helper_are_the_ones_tuned_here(loop, monkeypatch):
+    """`replan` tunes the defects after the first in the helper process while it tunes the first
+    (job.tune_defects' ``beside``): each defect alone, numbered on afterwards. The plans are the
+    ones tuned one after the other in this process, layer for layer and bead for bead."""
+    rest = loop["outcome"].plan
+    error = loop["summary"]["as_built"]["measured_bead"]["error_per_layer_mm"]
+    job.allow_helper_process()                           # as the command line does (pytest's main is guarded)
+    assert len(rest.inspection.defects) == 2 and job._helper_pool() is not None
+    beside = replan.tune_rest(rest.inspection, rest.process, replan.FLATNESS_TARGET_MM, layer_error_mm=error)
+    monkeypatch.setattr(job, "_helper_pool", lambda: None)
+    here = replan.tune_rest(rest.inspection, rest.process, replan.FLATNESS_TARGET_MM, layer_error_mm=error)
+
+    def described(plans):
+        return [(dp.defect.id, [(L.index, L.level, L.base_mm, L.top_mm) for L in dp.layers],
+                 [(b.layer, b.index, *np.round(b.start, 9), *np.round(b.end, 9)) for b in dp.beads],
+                 dp.prediction.flatness_mm, dp.tuning.reason) for dp in plans]
+
+    assert described(beside) == described(here)
+    assert [L.index for dp in beside for L in dp.layers] == list(range(1, 1 + sum(len(dp.layers) for dp in beside)))

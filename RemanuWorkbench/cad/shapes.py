@@ -30,21 +30,37 @@ def display_points(points: np.ndarray, max_points: int = MAX_DISPLAY_POINTS) -> 
     return np.asarray(points)[::step]
 
 
+#: The kernels :func:`point_kernel` made last, by a digest of their points (a scan's points are
+#: drawn by two objects, Scan and Deviation; the document's process makes them ahead).
+_KERNELS: dict = {}
+
+
 def point_kernel(points: np.ndarray) -> Points.Points:
-    """(n, 3) points (mm) as a FreeCAD Points.Points (draw :func:`display_points` of a scan)."""
-    return Points.Points(list(map(tuple, np.asarray(points, float).tolist())))
+    """(n, 3) points (mm) as a FreeCAD Points.Points (draw :func:`display_points` of a scan); the
+    same points again give a copy of the kernel made the last times."""
+    import hashlib
+
+    points = np.ascontiguousarray(points, float)
+    key = hashlib.blake2b(points.tobytes(), digest_size=20).digest() + repr(points.shape).encode()
+    if key not in _KERNELS:
+        if len(_KERNELS) >= 4:
+            _KERNELS.clear()
+        _KERNELS[key] = Points.Points(list(map(tuple, points.tolist())))
+    return _KERNELS[key].copy()
 
 
-def deviation_colors(deviation_mm: np.ndarray, limit_mm: float, band_mm: float) -> list[tuple]:
-    """RGB per point: blue where material is missing (down to -``limit_mm``), red where it stands
-    proud, light grey within +-``band_mm`` of the nominal."""
+def deviation_colors(deviation_mm: np.ndarray, limit_mm: float, band_mm: float) -> list[int]:
+    """Colour per point, as the packed 0xRRGGBBAA integers a colour list takes (8 bits a channel,
+    what is drawn; a third of the time of RGB tuples): blue where material is missing (down to
+    -``limit_mm``), red where it stands proud, light grey within +-``band_mm`` of the nominal."""
     d = np.clip(np.asarray(deviation_mm, float) / max(limit_mm, 1e-9), -1.0, 1.0)
     grey = np.array([0.82, 0.84, 0.86])
     blue, red = np.array([0.05, 0.2, 0.95]), np.array([0.9, 0.15, 0.1])
     t = np.abs(d)[:, None]
     rgb = np.where(d[:, None] < 0, grey + (blue - grey) * t, grey + (red - grey) * t)
     rgb[np.abs(deviation_mm) < band_mm] = grey
-    return [tuple(c) for c in rgb.tolist()]
+    q = np.rint(rgb * 255).astype(np.uint32)
+    return ((q[:, 0] << 24) | (q[:, 1] << 16) | (q[:, 2] << 8)).tolist()
 
 
 #: The 12 edges of a box as pairs of corner indices (:func:`box_corners`), -1 ending each polyline.

@@ -734,7 +734,7 @@ def plan_defects(inspection: Inspection, process: Process, pattern: str = "zigza
 def tune_defects(inspection: Inspection, process: Process, flatness_target_mm: float, pattern: str = "zigzag",
                  alternate: str = "reverse", angle_deg: float | None = None, travel_speeds_m_min=None,
                  wide: bool = True, layer_error_mm: float = 0.0, early_stop: bool = False,
-                 extra_layers=(0, 1)) -> list[DefectPlan]:
+                 extra_layers=(0, 1), beside: bool = False) -> list[DefectPlan]:
     """Every defect planned with the layer count and travel speed :func:`toolpath.tune` chooses
     within the process window for ``flatness_target_mm`` (the least metal that meets it, else
     the flattest without underfill: its ``tuning`` says which); a defect that every setting
@@ -742,13 +742,25 @@ def tune_defects(inspection: Inspection, process: Process, flatness_target_mm: f
     ``travel_speeds_m_min``: the speeds tried (default the window's, :func:`toolpath.tune`);
     ``wide``: each setting's last layer searched wider (denser passes too), as a target asks;
     ``layer_error_mm``: the bead model's known error per layer, ``early_stop``: fewer layer counts
-    tried with it, ``extra_layers``: the counts tried about the window's (:func:`toolpath.tune`)."""
+    tried with it, ``extra_layers``: the counts tried about the window's (:func:`toolpath.tune`).
+    ``beside``: the defects after the first are tuned in the helper process (:func:`_beside_process`)
+    while this one tunes the first, for a caller that gives the helper nothing else meanwhile
+    (``replan``; ``plan``'s helper builds the surface then). Each defect is tuned alone, so the
+    plans are the same either way (its layers numbered on afterwards)."""
+    options = dict(travel_speeds_m_min=travel_speeds_m_min, pattern=pattern, alternate=alternate, angle_deg=angle_deg,
+                   wide=wide, layer_error_mm=layer_error_mm, early_stop=early_stop, extra_layers=extra_layers)
+    ahead = {}
+    if beside and _helper_pool() is not None:        # (in a thread they would only take turns)
+        for d in inspection.defects[1:]:
+            ahead[d.id] = _beside_process({}, "layers_beads_prediction", _tune_alone, inspection.map_of(d), d,
+                                          process, flatness_target_mm, options)
     plans, next_layer = [], 1
     for d in inspection.defects:
-        tuning = toolpath.tune(inspection.map_of(d), d, process, flatness_target_mm, first_layer=next_layer,
-                               travel_speeds_m_min=travel_speeds_m_min, pattern=pattern, alternate=alternate,
-                               angle_deg=angle_deg, wide=wide, layer_error_mm=layer_error_mm, early_stop=early_stop,
-                               extra_layers=extra_layers)
+        if d.id in ahead:
+            tuning = ahead.pop(d.id).result().renumbered(next_layer - 1)
+        else:
+            tuning = toolpath.tune(inspection.map_of(d), d, process, flatness_target_mm, first_layer=next_layer,
+                                   **options)
         if tuning.choice is None:
             layers = layers_mod.slice_defect(inspection.map_of(d), d, process.layer_height_mm, process.overbuild_mm,
                                              first_index=next_layer)
@@ -760,6 +772,11 @@ def tune_defects(inspection: Inspection, process: Process, flatness_target_mm: f
         next_layer += len(planned.layers)
         plans.append(replace(planned, tuning=tuning))
     return plans
+
+
+def _tune_alone(dmap, defect, process: Process, flatness_target_mm: float, options: dict):
+    """:func:`toolpath.tune` of one defect, its layers numbered from 1 (:func:`tune_defects`'s ``beside``)."""
+    return toolpath.tune(dmap, defect, process, flatness_target_mm, first_layer=1, **options)
 
 
 def robot_program(inspection: Inspection, defect_plans: list, process: Process, robot, tool: Frame | None = None,
@@ -1153,9 +1170,31 @@ class _HelperResult:
         return value
 
 
-def _ready(document_writer: DocumentWriter) -> None:
-    """Nothing: handed ``document_writer``, the process has imported its module (and with it what
-    it builds the document with) before the plan comes."""
+def _ready(work: Callable) -> None:
+    """Nothing: handed ``work`` (a document writer, a helper's work), the process has imported its
+    module (and with it what the work needs) before the work comes."""
+
+
+def start_helper() -> None:
+    """Start the helper process now, where one may be (:func:`allow_helper_process`): its start
+    and imports are then done, beside what this process does meanwhile, when the first work comes
+    (``replan`` starts it before it reads the as-built scan, and tunes in it)."""
+    pool = _helper_pool()
+    if pool is not None:
+        pool.submit(_ready, _tune_alone)
+
+
+#: How much lower the document process runs than the planning (``os.nice``): what it makes ahead
+#: (:meth:`DocumentProcess.prepare`) then takes what the tuning leaves of 2 cores, not half of it.
+DOCUMENT_NICENESS = 10
+
+
+def _yielding() -> None:
+    """The document process's start: below the planning (:data:`DOCUMENT_NICENESS`)."""
+    import os
+
+    if hasattr(os, "nice"):
+        os.nice(DOCUMENT_NICENESS)
 
 
 class DocumentProcess:
@@ -1174,17 +1213,18 @@ class DocumentProcess:
         self.started = _spawns_python()
         self._pool = None
         if self.started:
-            self._pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"))
+            self._pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"),
+                                             initializer=_yielding)
             self._pool.submit(_ready, document_writer)
 
     def prepare(self, inspection: Inspection) -> None:
         """Hand the process the ``inspection`` the plan is being made from, so that it makes what
         the document needs of it alone (the writer's ``prepare``, when it has one) while this
-        process plans; the scan's points stay here. Nothing waits for it: :meth:`submit`'s work
-        comes after it, and a failure in it only leaves the writer to do it all."""
+        process plans. Nothing waits for it: :meth:`submit`'s work comes after it, and a failure
+        in it only leaves the writer to do it all."""
         prepare = getattr(self.writer, "prepare", None)
         if self._pool is not None and prepare is not None:
-            self._pool.submit(_timed_work, prepare, (replace(inspection, cloud=None),))
+            self._pool.submit(_timed_work, prepare, (inspection,))
 
     def submit(self, the_plan: Plan, path: Path, defects_step: Path) -> Callable:
         """Start writing; returns a function that waits for it: (the writer's value, its seconds),

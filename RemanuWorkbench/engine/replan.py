@@ -471,7 +471,7 @@ def tune_rest(inspection, process, flatness_target_mm: float, pattern: str = "zi
                                     layer_error_mm=layer_error_mm)
     return job_mod.tune_defects(inspection, process, flatness_target_mm, pattern=pattern, alternate=alternate,
                                 travel_speeds_m_min=[seeded_speed(process)], wide=False, layer_error_mm=layer_error_mm,
-                                early_stop=True, extra_layers=SEEDED_EXTRA_LAYERS)
+                                early_stop=True, extra_layers=SEEDED_EXTRA_LAYERS, beside=True)
 
 
 def model_error_per_layer(fit: "BeadFit | None", progress: list) -> float:
@@ -731,6 +731,10 @@ def register_as_built(record: JobRecord, scan, process, marker_diameter_mm: floa
     cleaned, points_read, markers, segmentation = job_mod.read_part(
         scan, marker_diameter_mm=marker_diameter_mm, resolution_mm=job_mod.GRID_SHARE * process.map_cell_mm,
         timings=timings)
+    # The helper that tunes beside the re-plan (:func:`tune_rest`), started now: its imports then
+    # overlap the registration and the bead fit, not the reading and the document process's own
+    # imports (started earlier on 2 cores, all three took turns: 0.4 s later to the tuning).
+    job_mod.start_helper()
     with job_mod._timer(timings, "register"):
         registration = register_rescan(cleaned.points, record.surface, markers, record.marker_centres,
                                        source=str(scan))

@@ -1254,6 +1254,18 @@ class TuneResult:
     beads: list | None = None
     candidate_plans: tuple = ()
 
+    def renumbered(self, offset: int) -> "TuneResult":
+        """The same tuning with its layers numbered ``offset`` on (a defect tuned from layer 1
+        apart from those before it: the plans do not depend on the numbers)."""
+        def layers(of):
+            return None if of is None else [replace(layer, index=layer.index + offset) for layer in of]
+
+        def beads(of):
+            return None if of is None else [replace(b, layer=b.layer + offset) for b in of]
+
+        return replace(self, layers=layers(self.layers), beads=beads(self.beads),
+                       candidate_plans=tuple((p, layers(ls), beads(bs)) for p, ls, bs in self.candidate_plans))
+
 
 def flatness_limit(prediction, beads, bead: bead_model.BeadShape, travel_speeds_m_min=(),
                    speed_window_m_min: tuple | None = None) -> str:

@@ -68,11 +68,11 @@ _STEP_AHEAD: list = []
 
 def prepare_repair_document(inspection) -> None:
     """What the document of a plan needs of its ``inspection`` alone, made while the plan is: the
-    solids of its defects and overbuild regions (:func:`cad.shapes.make_ahead`) and the defects'
+    solids of its defects and overbuild regions (:func:`cad.shapes.make_ahead`), the defects'
     STEP file (in a temporary folder, moved into place by :func:`export_step` when the document's
-    solids are the same). ``replan`` hands it to the process that writes its document
-    (``job.DocumentProcess.prepare``) before the rest is tuned; the 2 s this takes on the demo's
-    re-plan then no longer follow the plan."""
+    solids are the same) and the scan's drawn points (:func:`cad.shapes.point_kernel` keeps them).
+    ``replan`` hands it to the process that writes its document (``job.DocumentProcess.prepare``)
+    before the rest is tuned; the 2 s this takes on the demo's re-plan then no longer follow the plan."""
     if import_freecad() is None:
         return
     import tempfile
@@ -80,6 +80,8 @@ def prepare_repair_document(inspection) -> None:
     from ..cad import shapes, stages
     from ..engine.defect import solid_grid
 
+    if inspection.cloud is not None:
+        shapes.point_kernel(shapes.display_points(inspection.cloud.points))
     grids = [solid_grid(inspection.map_of(d), d) for d in inspection.defects]
     shapes.make_ahead(grids + [stages.overbuild_solid(inspection, region) for region in inspection.overbuild])
     if grids:
