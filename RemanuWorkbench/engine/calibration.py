@@ -160,7 +160,9 @@ def find_one_outlier(residuals_mm, fit_without, unknowns: int,
     None when the kept items cannot determine a solution. A plain residual threshold would miss a
     wrong item that pulls the solution towards itself; leaving it out shows it.
     """
-    from scipy.stats import f as f_distribution
+    # The F distribution's quantile from scipy.special (fdtri, what scipy.stats.f.ppf calls):
+    # importing scipy.stats takes 0.26 s, a fifth of a re-plan's registration on the command line.
+    from scipy.special import fdtri
 
     residuals_mm = np.asarray(residuals_mm, float)
     n = len(residuals_mm)
@@ -182,7 +184,7 @@ def find_one_outlier(residuals_mm, fit_without, unknowns: int,
     sigma2 = float(np.sum(np.delete(residuals, i) ** 2)) / dof
     with np.errstate(divide="ignore"):
         statistic = float(residuals[i] ** 2 / (3.0 * sigma2 * inflation[i]))
-    critical = float(f_distribution.ppf(1.0 - test.significance / n, 3, dof))
+    critical = float(fdtri(3, dof, 1.0 - test.significance / n))
     outlier = Outlier(i, float(residuals[i]), _rms(residuals_mm), rms_without, statistic, critical)
     if (outlier.rms_with_mm >= test.rms_ratio * rms_without and statistic > critical
             and outlier.residual_mm >= test.floor_mm):
