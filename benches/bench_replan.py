@@ -7,12 +7,14 @@ the command writes (the FreeCAD document too, when FreeCAD is there):
 
 - baseline, the path before issue 15's speed work, in this process: the markers found with the
   old vote sample (a twelfth of the radius), the rest tuned over the planner's full window, the
-  as-built surface a Poisson reconstruction (beside the tuning, in the helper process), the
+  as-built surface a Poisson reconstruction (beside the tuning, in a thread as from a script), the
   document written after the report;
 - new, in this process: the defaults (votes at a sixth of the radius, the tuning "seeded": every
   layer count of the window at its fast speed only, the surface the as-built map's grid, the
-  document written by a process of its own, started before the re-plan, beside the report);
-- new, as a user runs it: `remanu replan` in a fresh interpreter (its start and imports counted).
+  document written by a process of its own, started before the re-plan, which makes the defect
+  solids while the rest is tuned); all defects tuned here, as from a script (no helper process);
+- new, as a user runs it: `remanu replan` in a fresh interpreter (its start and imports counted),
+  the defects after the first tuned in the helper process beside the first.
 
 Printed: the seconds per stage of baseline and new (summary.json's ``timings_s``; the baseline's
 "surface" runs beside the tuning, "document" beside the report in the new path, so stages overlap and do

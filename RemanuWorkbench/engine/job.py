@@ -1178,7 +1178,7 @@ def _ready(work: Callable) -> None:
 def start_helper() -> None:
     """Start the helper process now, where one may be (:func:`allow_helper_process`): its start
     and imports are then done, beside what this process does meanwhile, when the first work comes
-    (``replan`` starts it before it reads the as-built scan, and tunes in it)."""
+    (``replan`` starts it once it has read the as-built scan, and tunes in it)."""
     pool = _helper_pool()
     if pool is not None:
         pool.submit(_ready, _tune_alone)

@@ -611,11 +611,11 @@ def replan(jobdir, scan, out=None, process=None, robot: str = "kr5_arc", marker_
     inspection = job_mod.Inspection(source=str(scan), cloud=cloud, nominal=nominal, deviation=after,
                                     defects=remaining, points_read=points_read, timings=timings, markers=markers,
                                     overbuild=overbuild, fit=fit_check, segmentation=segmentation)
+    inspected(inspection)
     # The as-built surface (first scanner frame): the output folder is then a job folder itself,
     # which the next re-scan is registered to. It is the map's surface (what the rest is measured
     # on and deviation.npz keeps), not a Poisson reconstruction as `plan` builds: that took 3.6 s
     # of CPU beside the tuning, on 2 cores the one this command waits for.
-    inspected(inspection)
     with job_mod._timer(timings, "surface"):
         surface = map_mesh(after)
     with job_mod._timer(timings, "layers_beads_prediction"):

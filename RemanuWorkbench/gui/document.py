@@ -72,7 +72,8 @@ def prepare_repair_document(inspection) -> None:
     STEP file (in a temporary folder, moved into place by :func:`export_step` when the document's
     solids are the same) and the scan's drawn points (:func:`cad.shapes.point_kernel` keeps them).
     ``replan`` hands it to the process that writes its document (``job.DocumentProcess.prepare``)
-    before the rest is tuned; the 2 s this takes on the demo's re-plan then no longer follow the plan."""
+    before the rest is tuned: the 2 s this takes on the demo's re-plan are then spent on what the
+    tuning leaves of the cores (that process runs niced), most of it before the plan is done."""
     if import_freecad() is None:
         return
     import tempfile
