@@ -920,6 +920,36 @@ class RescanCase(unittest.TestCase):
         self.assertEqual({o.Name: o.Status for o in doc.Objects if "Invalid" in o.State}, {})
 
 
+class DrawnPointsCase(unittest.TestCase):
+    """The scan's points and their deviation colours as the document draws them (cad.shapes)."""
+
+    def test_deviation_colours_are_the_colours_meant_and_points_are_drawn_once(self):
+        """Packed integers (cad.shapes.deviation_colors) read back from a colour list as the RGB
+        the colour scale gives (to 8 bits): blue at the limit below, grey within the band, red at
+        the limit above, half way between grey and blue half way down. The same points give a
+        copy of one kernel (its points are theirs), other points another kernel."""
+        import numpy as np
+
+        from RemanuWorkbench.cad import shapes
+
+        doc = FreeCAD.newDocument("Colours")
+        self.addCleanup(lambda: FreeCAD.closeDocument(doc.Name))
+        holder = doc.addObject("App::FeaturePython", "Holder")
+        holder.addProperty("App::PropertyColorList", "Colors")
+        holder.Colors = shapes.deviation_colors(np.array([-2.0, -1.0, 0.05, 2.0]), 2.0, 0.1)
+        grey, blue, red = np.array([0.82, 0.84, 0.86]), np.array([0.05, 0.2, 0.95]), np.array([0.9, 0.15, 0.1])
+        expected = [blue, (grey + blue) / 2, grey, red]
+        for got, want in zip(holder.Colors, expected):
+            np.testing.assert_allclose(got[:3], want, atol=0.5 / 255 + 1e-6)
+        points = np.random.default_rng(0).normal(size=(1000, 3))
+        first, again = shapes.point_kernel(points), shapes.point_kernel(points.copy())
+        self.assertIsNot(first, again)
+        self.assertEqual([tuple(p) for p in again.Points], [tuple(p) for p in first.Points])
+        np.testing.assert_allclose(np.array([tuple(p) for p in first.Points]), points)
+        other = shapes.point_kernel(points[:-1])
+        self.assertEqual(other.CountPoints, 999)
+
+
 class DefectShapeCase(unittest.TestCase):
     """Defect solids (cad.shapes.defect_shape) of exactly known deviation maps, on a plane and all
     round a shaft, and the thinning of a scanned surface (cad.shapes.thin_out)."""

@@ -38,15 +38,25 @@ _KERNELS: dict = {}
 def point_kernel(points: np.ndarray) -> Points.Points:
     """(n, 3) points (mm) as a FreeCAD Points.Points (draw :func:`display_points` of a scan); the
     same points again give a copy of the kernel made the last times."""
-    import hashlib
-
-    points = np.ascontiguousarray(points, float)
-    key = hashlib.blake2b(points.tobytes(), digest_size=20).digest() + repr(points.shape).encode()
+    points = np.asarray(points, float)
+    key = _digest(points)
     if key not in _KERNELS:
         if len(_KERNELS) >= 4:
             _KERNELS.clear()
         _KERNELS[key] = Points.Points(list(map(tuple, points.tolist())))
     return _KERNELS[key].copy()
+
+
+def _digest(*arrays, tail: bytes = b"") -> bytes:
+    """A digest of numpy arrays (their shapes and values) and ``tail``: what is made of them is kept under it."""
+    import hashlib
+
+    digest = hashlib.blake2b(digest_size=20)
+    for array in arrays:
+        digest.update(repr(array.shape).encode())
+        digest.update(np.ascontiguousarray(array).tobytes())
+    digest.update(tail)
+    return digest.digest()
 
 
 def deviation_colors(deviation_mm: np.ndarray, limit_mm: float, band_mm: float) -> list[int]:
@@ -199,14 +209,7 @@ _AHEAD: dict = {}
 def grid_key(grid) -> bytes:
     """A digest of everything a grid's solid (:func:`defect_shape`) is made from: its cells, its
     corners on the nominal and below it (scanner frame), whether it goes all round."""
-    import hashlib
-
-    digest = hashlib.blake2b(digest_size=20)
-    for array in (grid.cell, grid.corners(False), grid.corners(True)):
-        digest.update(repr(array.shape).encode())
-        digest.update(np.ascontiguousarray(array).tobytes())
-    digest.update(b"ring" if grid.ring else b"open")
-    return digest.digest()
+    return _digest(grid.cell, grid.corners(False), grid.corners(True), tail=b"ring" if grid.ring else b"open")
 
 
 def make_ahead(grids) -> None:
