@@ -18,7 +18,9 @@ the command writes (the FreeCAD document too, when FreeCAD is there):
 
 Printed: the seconds per stage of baseline and new (summary.json's ``timings_s``; the baseline's
 "surface" runs beside the tuning, "document" beside the report in the new path, so stages overlap and do
-not add up to the wall time), the wall times, the KRL check of each program written, and the
+not add up to the wall time), the wall times, the CPU seconds of the command-line run (its helper
+and document processes included: on 2 cores the wall time is at least half of it), the KRL check
+of each program written, and the
 flatness the true process ends with when it welds each re-plan, against open loop. The machine's
 load is printed with them: the numbers are only comparable within one run.
 
@@ -42,6 +44,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -125,11 +128,14 @@ def main():
     markers.VOTE_SPACING_SHARE = new_share
 
     load = os.getloadavg()[0]
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     cli = subprocess.run([sys.executable, "-m", "RemanuWorkbench.cli", "replan", str(demo_dir), "--scan", str(scan),
                           "--out", str(root / "cli"), "--quiet"], capture_output=True, text=True)
     runs["new (CLI)"] = {"wall": time.perf_counter() - t0, "load": load, "plan": None, "out": root / "cli",
                          "status": cli.returncode}
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)        # the command and the processes it waited for
+    cli_cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     if cli.returncode != 0:
         print(cli.stderr.strip())
 
@@ -163,6 +169,8 @@ def main():
     print(f"{'KRL pair accepted':<26}" + "".join(f"{str(r['krl']):>12}" for r in runs.values()))
     print(f"new / baseline wall: {runs['new']['wall'] / runs['baseline']['wall']:.2f} (in process), "
           f"{runs['new (CLI)']['wall'] / runs['baseline']['wall']:.2f} (CLI)")
+    print(f"CPU of the CLI run, its helper and document processes included: {cli_cpu:.1f} s "
+          f"({cli_cpu / runs['new (CLI)']['wall']:.2f} of the {os.cpu_count()} cores busy on average)")
     for name in ("baseline", "new"):
         tuning = runs[name]["summary"].get("tuning", [])
         print(f"tuning {name}: " + "; ".join(f"defect {t['defect']}: {t['settings_tried']} settings, "
