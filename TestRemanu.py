@@ -415,7 +415,8 @@ class RepairJobCase(PlanChecks, unittest.TestCase):
         def written(name, prepared=None):
             if prepared is not None:
                 document.prepare_repair_document(prepared)
-                made.append(document._STEP_AHEAD[0][1])
+                (path,) = document._STEP_AHEAD.values()
+                made.append(path)
             path, step = (os.path.join(self.tmp, f"{name}.{ext}") for ext in ("FCStd", "step"))
             document.write_repair_document(self.plan, path, defects_step=Path(step))
             doc = FreeCAD.openDocument(path)
@@ -430,7 +431,7 @@ class RepairJobCase(PlanChecks, unittest.TestCase):
         ahead = written("ahead", self.plan.inspection)
         self.assertEqual(ahead, plain)
         self.assertEqual(len(shapes._AHEAD), len(self.plan.inspection.defects) + len(self.plan.inspection.overbuild))
-        self.assertEqual(document._STEP_AHEAD, [])              # taken, and its temporary folder removed
+        self.assertEqual(document._STEP_AHEAD, {})              # taken, and its temporary folder removed
         self.assertFalse(made[0].parent.exists())
         fewer = replace(self.plan.inspection, defects=self.plan.inspection.defects[:-1])
         self.assertEqual(written("other", fewer), plain)

@@ -62,8 +62,8 @@ def write_repair_document(the_plan, path: Path, defects_step: Path | None = None
     return path.name
 
 
-#: The defects' STEP file :func:`prepare_repair_document` wrote ahead: (its grids' keys, its path).
-_STEP_AHEAD: list = []
+#: The defects' STEP file :func:`prepare_repair_document` wrote ahead: {its grids' keys: its path}.
+_STEP_AHEAD: dict = {}
 
 
 def prepare_repair_document(inspection) -> None:
@@ -91,14 +91,14 @@ def prepare_repair_document(inspection) -> None:
         folder = tempfile.mkdtemp(prefix="remanu-step-")
         _forget_step_ahead()
         Finalize(None, _forget_step_ahead, exitpriority=0)     # gone at exit when no document took it
-        _STEP_AHEAD.append(([shapes.grid_key(g) for g in grids], Path(folder) / "defects.step"))
-        _export_compound([shapes.defect_shape(g) for g in grids], _STEP_AHEAD[0][1])
+        made = _STEP_AHEAD[tuple(shapes.grid_key(g) for g in grids)] = Path(folder) / "defects.step"
+        _export_compound([shapes.defect_shape(g) for g in grids], made)
 
 
 def _forget_step_ahead() -> None:
     import shutil
 
-    for _, made in _STEP_AHEAD:
+    for made in _STEP_AHEAD.values():
         shutil.rmtree(made.parent, ignore_errors=True)
     _STEP_AHEAD.clear()
 
@@ -112,8 +112,9 @@ def export_step(shapes, path: Path, grids=None) -> None:
     from ..cad.shapes import grid_key
 
     tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
-    if grids is not None and _STEP_AHEAD and _STEP_AHEAD[0][0] == [grid_key(g) for g in grids]:
-        shutil.copyfile(_STEP_AHEAD[0][1], tmp)
+    made = None if grids is None or not _STEP_AHEAD else _STEP_AHEAD.get(tuple(grid_key(g) for g in grids))
+    if made is not None:
+        shutil.copyfile(made, tmp)
     else:
         _export_compound(shapes, tmp)
     _forget_step_ahead()
