@@ -39,8 +39,16 @@ re-plan's folder re-planned (as `remanu replan DEMO/new --scan ...`, in this pro
 welded: its flatness against one re-scan's. ``--job test``: tests/test_replan.py's job (the
 sample planned in the calibrated cell, tests/sample_jobs.py) instead of the demo's.
 
+``--layer-variants``: for each rest planned in one layer, every variant of that layer the planner's
+search lays (:meth:`toolpath._LayerPlanner.search`), each fine-tuned as the planner fine-tunes its
+choice, welded by the true process: the predicted flatness against the true one, and how well the
+first ranks the second (Spearman's rho) over all of them and over those predicted within 0.1 mm of
+the best: whether the model can still choose between plans that it finds about as flat.
+``--repeat N``: the command-line re-plan run N times (its wall times and their median printed):
+on this 2-core machine one run's wall time moves by 1-2 s from run to run.
+
     .venv/bin/python benches/bench_replan.py [--points N] [--candidates] [--true KIND] [--exact-bead] [--twice]
-                                             [--job demo|test]
+                                             [--job demo|test] [--layer-variants] [--repeat N]
 """
 from __future__ import annotations
 
@@ -69,6 +77,9 @@ def main():
                     help="re-scan again before each rest's last layer, re-plan the re-plan's folder, weld that")
     ap.add_argument("--job", choices=["demo", "test"], default="demo",
                     help="the job welded: the demo's, or tests/test_replan.py's (the sample planned in the cell)")
+    ap.add_argument("--layer-variants", action="store_true",
+                    help="weld every variant of the layer of each one-layer rest: predicted against true flatness")
+    ap.add_argument("--repeat", type=int, default=1, help="run the command-line re-plan this many times")
     args = ap.parse_args()
 
     from RemanuWorkbench.engine import beads, cloud, job, markers, replan, sample
@@ -138,19 +149,25 @@ def main():
     markers.VOTE_SPACING_SHARE = new_share
 
     load = os.getloadavg()[0]
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    t0 = time.perf_counter()
-    cli = subprocess.run([sys.executable, "-m", "RemanuWorkbench.cli", "replan", str(demo_dir), "--scan", str(scan),
-                          "--out", str(root / "cli"), "--quiet"], capture_output=True, text=True)
-    runs["new (CLI)"] = {"wall": time.perf_counter() - t0, "load": load, "plan": None, "out": root / "cli",
-                         "status": cli.returncode}
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)        # the command and the processes it waited for
-    cli_cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    if cli.returncode != 0:
-        print(cli.stderr.strip())
+    walls, cpus = [], []
+    for repeat in range(max(1, args.repeat)):
+        out_cli = root / ("cli" if repeat == 0 else f"cli{repeat}")
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        t0 = time.perf_counter()
+        cli = subprocess.run([sys.executable, "-m", "RemanuWorkbench.cli", "replan", str(demo_dir), "--scan",
+                              str(scan), "--out", str(out_cli), "--quiet"], capture_output=True, text=True)
+        walls.append(time.perf_counter() - t0)
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)    # the command and the processes it waited for
+        cpus.append((after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime))
+        if cli.returncode != 0:
+            print(cli.stderr.strip())
+            break
+    runs["new (CLI)"] = {"wall": walls[0], "load": load, "plan": None, "out": root / "cli", "status": cli.returncode}
+    cli_cpu = cpus[0]
 
     for r in runs.values():
-        r["summary"] = json.loads((r["out"] / "summary.json").read_text()) if (r["out"] / "summary.json").is_file() else {}
+        written = r["out"] / "summary.json"
+        r["summary"] = json.loads(written.read_text()) if written.is_file() else {}
         src = r["out"] / "REPAIR.src"
         r["krl"] = src.is_file() and krl_check.check_file(src).ok
 
@@ -181,6 +198,10 @@ def main():
           f"{runs['new (CLI)']['wall'] / runs['baseline']['wall']:.2f} (CLI)")
     print(f"CPU of the CLI run, its helper and document processes included: {cli_cpu:.1f} s "
           f"({cli_cpu / runs['new (CLI)']['wall']:.2f} of the {os.cpu_count()} cores busy on average)")
+    if len(walls) > 1:
+        print(f"command-line re-plan run {len(walls)} times: wall {', '.join(f'{w:.2f}' for w in walls)} s, "
+              f"median {np.median(walls):.2f} s ({sum(w < 10.0 for w in walls)} under 10 s); "
+              f"CPU median {np.median(cpus):.1f} s")
     for name in ("baseline", "new"):
         tuning = runs[name]["summary"].get("tuning", [])
         print(f"tuning {name}: " + "; ".join(f"defect {t['defect']}: {t['settings_tried']} settings, "
@@ -261,6 +282,62 @@ def main():
                 print(f"  {kind:<11} {c.described} at {c.travel_speed_m_min:g} m/min: predicted "
                       f"{c.flatness_mm:.3f} mm, expected {c.flatness_mm + error * c.layers:.3f} mm, "
                       f"true {flat:.3f} mm{chosen}")
+
+    if args.layer_variants:
+        layer_variants(runs["new"]["plan"], case, field, box, true, xy, xx.shape)
+
+
+def layer_variants(rest, case, field, box, true, xy, shape) -> None:
+    """``--layer-variants`` (module docstring): each one-layer rest's layer variants, fine-tuned,
+    predicted and welded by ``true`` on ``field`` (the part after the 2 layers)."""
+    from scipy.stats import spearmanr
+
+    from RemanuWorkbench.engine import beads, sample, toolpath
+
+    print("every variant of the layer of each rest planned in one layer, fine-tuned, welded by the true process:")
+    for dp in rest.defect_plans:
+        if len(dp.layers) != 1:
+            continue
+        variant = dp.tuning.process
+        dmap = rest.inspection.map_of(dp.defect)
+        planner = toolpath._LayerPlanner.of(dp.layers, variant, rest.spec.pattern, rest.spec.raster_angle_deg,
+                                            rest.spec.alternate, None, 0.2)
+        surface = planner.grid.scanned.copy()
+        area = beads.process_bead(variant).area_mm2
+        scale = area / beads.process_bead(rest.process).area_mm2      # as sample.plan_tracks welds it
+        nominal = dmap.nominal
+        centre = case.plate_in_scanner.inverse().apply(np.asarray(dp.defect.centroid, float)[None])[0, :2]
+        (groove,) = [g for g in case.grooves if g.depth_at(centre[None])[0] > 0.2]
+        inside = (groove.depth_at(xy) > 0.2).reshape(shape)
+        rows = []
+        trials = planner.search(surface, 0)
+        chosen_score = planner.refine(surface, 0, trials[0]).score        # what plan_beads lays
+        for trial in trials:
+            if trial.surface is None or trial.score[0] > 0:          # given up, or underfilled
+                continue
+            tuned = planner.refine(surface, 0, trial)
+            laid = [replace(toolpath._bead(dp.layers[0], i + 1, path), area_mm2=area)
+                    for i, path in enumerate(tuned.passes)]
+            predicted = beads.predict_deposition(dmap, dp.defect, laid, variant)
+            if predicted.underfill_area_mm2 > 0:
+                continue
+            welded = sample.PlateField.of(case.grooves, *box)
+            welded.z[:] = field.z
+            sample.lay_tracks(welded, [(nominal.from_surface(beads.centre_line(b)), 2, scale) for b in laid],
+                              case.plate_in_scanner, true)
+            rows.append((predicted.flatness_mm, beads.flatness(welded.x, welded.y, welded.z, inside), len(laid),
+                         tuned.score == chosen_score))
+        rows.sort()
+        for predicted, flat, count, chosen in rows:
+            print(f"  {type(groove).__name__:<11} {count:2d} passes: predicted {predicted:.3f} mm, true {flat:.3f} mm"
+                  + ("  <- the planner's" if chosen else ""))
+        near = [r for r in rows if r[0] <= rows[0][0] + 0.1]
+        rho = spearmanr([r[0] for r in rows], [r[1] for r in rows]).correlation if len(rows) > 2 else float("nan")
+        rho_near = (spearmanr([r[0] for r in near], [r[1] for r in near]).correlation if len(near) > 2
+                    else float("nan"))
+        print(f"  {type(groove).__name__:<11} Spearman's rho of predicted and true flatness: {rho:+.2f} over "
+              f"{len(rows)} variants, {rho_near:+.2f} over the {len(near)} predicted within 0.1 mm of the best "
+              f"(true {min(r[1] for r in near):.3f} to {max(r[1] for r in near):.3f} mm)")
 
 
 def peaks_and_dips(field, inside) -> str:
