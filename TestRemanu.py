@@ -950,6 +950,29 @@ class DrawnPointsCase(unittest.TestCase):
         other = shapes.point_kernel(points[:-1])
         self.assertEqual(other.CountPoints, 999)
 
+    def test_a_mesh_is_drawn_with_its_own_points_and_facets(self):
+        """cad.shapes.mesh_kernel (read through a PLY file) of a sphere far from the origin with a
+        point no facet uses among its points: the points the facets use, in their order, at single
+        precision (what Mesh keeps), and every facet over the same three of them; the area is the
+        mesh's. A mesh of no facet gives an empty kernel."""
+        import numpy as np
+        import trimesh
+
+        from RemanuWorkbench.cad import shapes
+
+        sphere = trimesh.creation.icosphere(subdivisions=3, radius=12.5)
+        vertices = np.insert(sphere.vertices + [100.123456789, -50.5, 300.0], 5, [7.0, 8.0, 9.0], axis=0)
+        faces = np.where(sphere.faces >= 5, sphere.faces + 1, sphere.faces)
+        kernel = shapes.mesh_kernel(trimesh.Trimesh(vertices, faces, process=False))
+        used = np.delete(vertices, 5, axis=0)
+        drawn = np.array([(p.x, p.y, p.z) for p in kernel.Points])
+        np.testing.assert_array_equal(drawn, used.astype(np.float32).astype(float))
+        corners = np.array([f.PointIndices for f in kernel.Facets])
+        np.testing.assert_array_equal(corners, np.where(faces > 5, faces - 1, faces))
+        self.assertAlmostEqual(kernel.Area / sphere.area, 1.0, delta=1e-5)      # summed in single precision
+        empty = shapes.mesh_kernel(trimesh.Trimesh(np.zeros((0, 3)), np.zeros((0, 3), int), process=False))
+        self.assertEqual((empty.CountPoints, empty.CountFacets), (0, 0))
+
 
 class DefectShapeCase(unittest.TestCase):
     """Defect solids (cad.shapes.defect_shape) of exactly known deviation maps, on a plane and all
