@@ -44,6 +44,7 @@ search lays (:meth:`toolpath._LayerPlanner.search`), each fine-tuned as the plan
 choice, welded by the true process: the predicted flatness against the true one, and how well the
 first ranks the second (Spearman's rho) over all of them and over those predicted within 0.1 mm of
 the best: whether the model can still choose between plans that it finds about as flat.
+With ``--twice``, the same for the re-plan after the second re-scan (each rest's last layer).
 ``--repeat N``: the command-line re-plan run N times (its wall times and their median printed):
 on this 2-core machine one run's wall time moves by 1-2 s from run to run.
 
@@ -249,6 +250,8 @@ def main():
         cloud.write_ply(scan2, sample.scan_as_built(again, sample.scanner_at([60.0, -90.0, 400.0], roll_deg=-25.0),
                                                     n_points=args.points, seed=9, balls=case.cell.ball_centres_plate))
         second = replan.run_replan(runs["new"]["out"], scan2, out=root / "twice", document_writer=writer).plan
+        before_last = sample.PlateField.of(case.grooves, *box)
+        before_last.z[:] = again.z
         for dp in second.defect_plans:
             sample.lay_tracks(again, sample.plan_tracks(replace(second, defect_plans=[dp]),
                                                         level_offset=2 + done[dp.defect.id]),
@@ -261,6 +264,9 @@ def main():
             print(f"  {type(groove).__name__:<11} twice re-scanned flatness "
                   f"{beads.flatness(again.x, again.y, again.z, inside):.3f} mm ({again.z[inside].min():+.3f} to "
                   f"{again.z[inside].max():+.3f})")
+        if args.layer_variants:
+            print("(the re-plan after the second re-scan)")
+            layer_variants(second, case, before_last, box, true, xy, xx.shape, lambda d: 2 + done[d.id])
 
     if args.candidates:
         rest = runs["new"]["plan"]
@@ -287,9 +293,10 @@ def main():
         layer_variants(runs["new"]["plan"], case, field, box, true, xy, xx.shape)
 
 
-def layer_variants(rest, case, field, box, true, xy, shape) -> None:
+def layer_variants(rest, case, field, box, true, xy, shape, level_of=lambda defect: 2) -> None:
     """``--layer-variants`` (module docstring): each one-layer rest's layer variants, fine-tuned,
-    predicted and welded by ``true`` on ``field`` (the part after the 2 layers)."""
+    predicted and welded by ``true`` on ``field`` (the part before the rest) as the layer
+    ``level_of(defect)`` of the defect (the 2 layers welded before a first re-plan's rest)."""
     from scipy.stats import spearmanr
 
     from RemanuWorkbench.engine import beads, sample, toolpath
@@ -313,31 +320,35 @@ def layer_variants(rest, case, field, box, true, xy, shape) -> None:
         trials = planner.search(surface, 0)
         chosen_score = planner.refine(surface, 0, trials[0]).score        # what plan_beads lays
         for trial in trials:
-            if trial.surface is None or trial.score[0] > 0:          # given up, or underfilled
+            if trial.surface is None:                                # given up by the search
                 continue
             tuned = planner.refine(surface, 0, trial)
             laid = [replace(toolpath._bead(dp.layers[0], i + 1, path), area_mm2=area)
                     for i, path in enumerate(tuned.passes)]
             predicted = beads.predict_deposition(dmap, dp.defect, laid, variant)
-            if predicted.underfill_area_mm2 > 0:
-                continue
             welded = sample.PlateField.of(case.grooves, *box)
             welded.z[:] = field.z
-            sample.lay_tracks(welded, [(nominal.from_surface(beads.centre_line(b)), 2, scale) for b in laid],
-                              case.plate_in_scanner, true)
+            sample.lay_tracks(welded, [(nominal.from_surface(beads.centre_line(b)), level_of(dp.defect), scale)
+                                       for b in laid], case.plate_in_scanner, true)
             rows.append((predicted.flatness_mm, beads.flatness(welded.x, welded.y, welded.z, inside), len(laid),
-                         tuned.score == chosen_score))
+                         tuned.score == chosen_score, predicted.underfill_area_mm2))
         rows.sort()
-        for predicted, flat, count, chosen in rows:
-            print(f"  {type(groove).__name__:<11} {count:2d} passes: predicted {predicted:.3f} mm, true {flat:.3f} mm"
+        for predicted, flat, count, chosen, underfill in rows:
+            print(f"  {type(groove).__name__:<11} {count:2d} passes: predicted {predicted:.3f} mm"
+                  + (f" with {underfill:.1f} mm2 underfilled" if underfill > 0 else "") + f", true {flat:.3f} mm"
                   + ("  <- the planner's" if chosen else ""))
-        near = [r for r in rows if r[0] <= rows[0][0] + 0.1]
-        rho = spearmanr([r[0] for r in rows], [r[1] for r in rows]).correlation if len(rows) > 2 else float("nan")
-        rho_near = (spearmanr([r[0] for r in near], [r[1] for r in near]).correlation if len(near) > 2
-                    else float("nan"))
-        print(f"  {type(groove).__name__:<11} Spearman's rho of predicted and true flatness: {rho:+.2f} over "
-              f"{len(rows)} variants, {rho_near:+.2f} over the {len(near)} predicted within 0.1 mm of the best "
-              f"(true {min(r[1] for r in near):.3f} to {max(r[1] for r in near):.3f} mm)")
+        sound = [r for r in rows if r[4] == 0]
+        if not sound:
+            print(f"  {type(groove).__name__:<11} every variant underfills in the prediction")
+            continue
+        near = [r for r in sound if r[0] <= sound[0][0] + 0.1]
+
+        def rho(of):
+            return spearmanr([r[0] for r in of], [r[1] for r in of]).correlation if len(of) > 2 else float("nan")
+
+        print(f"  {type(groove).__name__:<11} Spearman's rho of predicted and true flatness over the variants "
+              f"predicted sound: {rho(sound):+.2f} over {len(sound)}, {rho(near):+.2f} over the {len(near)} predicted "
+              f"within 0.1 mm of the best (true {min(r[1] for r in near):.3f} to {max(r[1] for r in near):.3f} mm)")
 
 
 def peaks_and_dips(field, inside) -> str:
