@@ -216,9 +216,7 @@ def main():
 
     def true_flatness(welded, defect):
         """Flatness over the footprint of the groove ``defect`` (of a plan) lies in."""
-        centre = case.plate_in_scanner.inverse().apply(np.asarray(defect.centroid, float)[None])[0, :2]
-        (groove,) = [g for g in case.grooves if g.depth_at(centre[None])[0] > 0.2]
-        inside = (groove.depth_at(xy) > 0.2).reshape(xx.shape)
+        groove, inside = groove_footprint(case, defect, xy, xx.shape)
         return type(groove).__name__, beads.flatness(welded.x, welded.y, welded.z, inside)
 
     for name in ("baseline", "new"):
@@ -293,10 +291,19 @@ def main():
         layer_variants(runs["new"]["plan"], case, field, box, true, xy, xx.shape)
 
 
-def layer_variants(rest, case, field, box, true, xy, shape, level_of=lambda defect: 2) -> None:
+def groove_footprint(case, defect, xy, shape):
+    """(the groove of ``case`` the planned ``defect`` lies in, its footprint on the plate field of
+    cell centres ``xy``, a ``shape`` mask): where the true flatness is measured."""
+    centre = case.plate_in_scanner.inverse().apply(np.asarray(defect.centroid, float)[None])[0, :2]
+    (groove,) = [g for g in case.grooves if g.depth_at(centre[None])[0] > 0.2]
+    return groove, (groove.depth_at(xy) > 0.2).reshape(shape)
+
+
+def layer_variants(rest, case, field, box, true, xy, shape, welded_before=lambda defect: 2) -> None:
     """``--layer-variants`` (module docstring): each one-layer rest's layer variants, fine-tuned,
-    predicted and welded by ``true`` on ``field`` (the part before the rest) as the layer
-    ``level_of(defect)`` of the defect (the 2 layers welded before a first re-plan's rest)."""
+    predicted and welded by ``true`` on ``field`` (the part before the rest) as
+    :func:`sample.plan_tracks` welds the rest, after ``welded_before(defect)`` layers (2 before a
+    first re-plan's rest)."""
     from scipy.stats import spearmanr
 
     from RemanuWorkbench.engine import beads, sample, toolpath
@@ -311,27 +318,21 @@ def layer_variants(rest, case, field, box, true, xy, shape, level_of=lambda defe
                                             rest.spec.alternate, None, 0.2)
         surface = planner.grid.scanned.copy()
         area = beads.process_bead(variant).area_mm2
-        scale = area / beads.process_bead(rest.process).area_mm2      # as sample.plan_tracks welds it
-        nominal = dmap.nominal
-        centre = case.plate_in_scanner.inverse().apply(np.asarray(dp.defect.centroid, float)[None])[0, :2]
-        (groove,) = [g for g in case.grooves if g.depth_at(centre[None])[0] > 0.2]
-        inside = (groove.depth_at(xy) > 0.2).reshape(shape)
+        groove, inside = groove_footprint(case, dp.defect, xy, shape)
+        # the search's best fine-tuned is what plan_beads lays: the planner's choice
+        tuned = [planner.refine(surface, 0, t) for t in planner.search(surface, 0) if t.surface is not None]
         rows = []
-        trials = planner.search(surface, 0)
-        chosen_score = planner.refine(surface, 0, trials[0]).score        # what plan_beads lays
-        for trial in trials:
-            if trial.surface is None:                                # given up by the search
-                continue
-            tuned = planner.refine(surface, 0, trial)
-            laid = [replace(toolpath._bead(dp.layers[0], i + 1, path), area_mm2=area)
-                    for i, path in enumerate(tuned.passes)]
+        for i, trial in enumerate(tuned):
+            laid = [replace(toolpath._bead(dp.layers[0], k + 1, path), area_mm2=area)
+                    for k, path in enumerate(trial.passes)]
             predicted = beads.predict_deposition(dmap, dp.defect, laid, variant)
             welded = sample.PlateField.of(case.grooves, *box)
             welded.z[:] = field.z
-            sample.lay_tracks(welded, [(nominal.from_surface(beads.centre_line(b)), level_of(dp.defect), scale)
-                                       for b in laid], case.plate_in_scanner, true)
+            sample.lay_tracks(welded, sample.plan_tracks(replace(rest, defect_plans=[replace(dp, beads=laid)]),
+                                                         level_offset=welded_before(dp.defect)),
+                              case.plate_in_scanner, true)
             rows.append((predicted.flatness_mm, beads.flatness(welded.x, welded.y, welded.z, inside), len(laid),
-                         tuned.score == chosen_score, predicted.underfill_area_mm2))
+                         i == 0, predicted.underfill_area_mm2))
         rows.sort()
         for predicted, flat, count, chosen, underfill in rows:
             print(f"  {type(groove).__name__:<11} {count:2d} passes: predicted {predicted:.3f} mm"
