@@ -1361,7 +1361,6 @@ def _process_at(process, bead: bead_model.BeadShape, travel_speed_m_min: float, 
 EXPECTED_TIE_MM = 0.02
 
 
-
 def tune(dmap, defect, process, flatness_target_mm: float = 0.5, spacings_mm=None, travel_speeds_m_min=None,
          extra_layers=(0, 1), heights: str = "even", first_layer: int = 1, layer_error_mm: float = 0.0,
          early_stop: bool = False, **plan_options) -> TuneResult:
